@@ -1,0 +1,75 @@
+"""The public Python API; the command line is a thin layer over these functions.
+
+    import mjformation.api as mjf
+    sc = mjf.load("scenarios/paper_example1_consensus.yaml", ["physics.friction=0.5"])
+    out = mjf.run(sc, backend="physics", out="runs/demo")
+    out.result.arrays["pose"], out.metrics["heading_disagreement"]
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from . import results, scenario as _scenario
+from .simulate import Result, simulate
+
+
+def load(source, overrides: list[str] = ()) -> _scenario.Scenario:
+    """A validated Scenario from a YAML path or a plain dict, after `--set`-style overrides."""
+    if isinstance(source, dict):
+        return _scenario.from_dict(source, list(overrides))
+    return _scenario.load(source, list(overrides))
+
+
+@dataclass
+class Outcome:
+    """A finished run: the in-memory Result, and where it was written (None if not written)."""
+
+    result: Result
+    path: Path | None
+    metrics: dict
+
+
+def run(sc, backend: str = "kinematic", out=None, overwrite: bool = False, progress: bool = False,
+        write: bool = True) -> Outcome:
+    """Run a scenario; write its directory (SPEC §8.3) unless write=False. Never loses results:
+    diverged and interrupted runs are written with their status."""
+    target = results.plan(sc.name, backend, out, overwrite) if write else None
+    result = simulate(sc, backend, progress=progress)
+    if target is None:
+        return Outcome(result, None, results.metrics_of(result))
+    path = results.write(result, target)
+    return Outcome(result, path, results.load(path).metrics)
+
+
+def load_run(path) -> results.Run:
+    return results.load(path)
+
+
+def plot(run_dirs, out_dir, fmt: str = "png") -> list[Path]:
+    from .plots import write_plots
+
+    runs = [results.load(p) for p in run_dirs]
+    return write_plots(runs, Path(out_dir), fmt=fmt)
+
+
+def export(run_dir, fmt: str, out=None) -> list[Path]:
+    from .export import export_run
+
+    run = results.load(run_dir)
+    out = Path(out) if out is not None else Path(run_dir) / ("export" if fmt == "csv" else "results.mat")
+    produced = export_run(run, fmt, out)
+    return produced if isinstance(produced, list) else [Path(produced)]
+
+
+def export_mjcf(sc, path) -> Path:
+    from .world import export_mjcf as _export, build_world
+
+    return Path(_export(build_world(sc), path))
+
+
+def render_run(run_dir, out=None, progress: bool = False, copy_to_renders: bool = False, **options) -> Path:
+    from .render import render_run as _render
+
+    return _render(run_dir, out=out, progress=progress, copy_to_renders=copy_to_renders, **options)

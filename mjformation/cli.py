@@ -1,0 +1,137 @@
+"""The command line (SPEC §8.2): argument parsing and exit codes only; every verb calls the API.
+
+Exit codes: 0 success; 1 internal error (a bug: traceback); 2 invalid input (one `error:` line,
+nothing written); 3 the simulation diverged (partial results written); 130 / 143 interrupted by
+SIGINT / SIGTERM (partial results written).
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from pathlib import Path
+
+from . import api
+from .results import RunDirError
+from .schema import ScenarioError
+
+EXIT_OK, EXIT_BUG, EXIT_INPUT, EXIT_DIVERGED = 0, 1, 2, 3
+
+
+class InputError(ValueError):
+    """Invalid input found by the command line itself (not by a scenario)."""
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="mjformation",
+        description="Formation controllers for differential-drive robots: exact kinematic unicycle vs MuJoCo physics.",
+    )
+    sub = p.add_subparsers(dest="verb", required=True, metavar="VERB")
+
+    def scenario_args(sp):
+        sp.add_argument("scenario", metavar="SCENARIO", help="scenario YAML file")
+        sp.add_argument("--set", dest="sets", action="append", default=[], metavar="PATH=VALUE",
+                        help="override a key, e.g. --set physics.friction=0.3 or --set robots.F1.pose=[0,1,0]")
+
+    r = sub.add_parser("run", help="run a scenario and write a run directory")
+    scenario_args(r)
+    r.add_argument("--backend", choices=("kinematic", "physics"), default="kinematic")
+    r.add_argument("--out", metavar="DIR", help="run directory (default runs/<name>/<backend>/<stamp>/)")
+    r.add_argument("--overwrite", action="store_true", help="replace results already in --out")
+    r.add_argument("--render", action="store_true", help="render video.mp4 after the run (and a copy in renders/)")
+    r.add_argument("--plots", action="store_true", help="write the paper-style plots into the run directory")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    v = sub.add_parser("validate", help="check a scenario file and print its resolved form")
+    scenario_args(v)
+    v.add_argument("--quiet", action="store_true", help="print nothing on success")
+
+    sub.add_parser("schema", help="print the reference of every scenario key")
+
+    e = sub.add_parser("export-mjcf", help="write the composed MuJoCo world of a scenario as one MJCF file")
+    scenario_args(e)
+    e.add_argument("--out", required=True, metavar="FILE.xml")
+
+    pl = sub.add_parser("plot", help="paper-style figures of one or more runs (same axes per scenario)")
+    pl.add_argument("runs", nargs="+", metavar="RUN_DIR")
+    pl.add_argument("--out", required=True, metavar="DIR")
+    pl.add_argument("--format", choices=("png", "svg", "pdf"), default="png")
+
+    ex = sub.add_parser("export", help="export a run as CSV tables or a MATLAB .mat file")
+    ex.add_argument("run", metavar="RUN_DIR")
+    ex.add_argument("--format", choices=("csv", "mat"), required=True)
+    ex.add_argument("--out", metavar="PATH", help="output directory (csv) or file (mat); default inside RUN_DIR")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        return _dispatch(args)
+    except (ScenarioError, RunDirError, InputError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 128 + signal.SIGINT
+
+
+def _dispatch(args) -> int:
+    verb = args.verb
+    if verb == "schema":
+        from .scenario import format_reference
+
+        sys.stdout.write(format_reference())
+        return EXIT_OK
+    if verb == "validate":
+        sc = api.load(args.scenario, args.sets)
+        if not args.quiet:
+            sys.stdout.write(sc.to_yaml())
+        return EXIT_OK
+    if verb == "run":
+        return _run(args)
+    if verb == "export-mjcf":
+        sc = api.load(args.scenario, args.sets)
+        path = api.export_mjcf(sc, args.out)
+        print(path)
+        return EXIT_OK
+    if verb == "plot":
+        for path in api.plot(args.runs, args.out, fmt=args.format):
+            print(path)
+        return EXIT_OK
+    if verb == "export":
+        for path in api.export(args.run, args.format, args.out):
+            print(path)
+        return EXIT_OK
+    raise AssertionError(verb)
+
+
+def _run(args) -> int:
+    sc = api.load(args.scenario, args.sets)
+    outcome = api.run(sc, backend=args.backend, out=args.out, overwrite=args.overwrite,
+                      progress=not args.quiet and sys.stderr.isatty())
+    print(outcome.path)
+    if outcome.result.status == "diverged":
+        print(f"error: {outcome.result.error}; partial results in {outcome.path}", file=sys.stderr)
+        return EXIT_DIVERGED
+    if outcome.result.status == "interrupted":
+        print(f"interrupted at t={outcome.result.ticks_completed * sc.control_dt:.2f} s; partial results in {outcome.path}",
+              file=sys.stderr)
+        return 128 + int(outcome.result.signum or signal.SIGINT)
+    if args.plots:
+        api.plot([outcome.path], Path(outcome.path) / "plots")
+    if args.render:
+        try:
+            video = api.render_run(outcome.path, progress=not args.quiet and sys.stderr.isatty(), copy_to_renders=True)
+        except Exception as exc:  # the results are safe: say how to render later
+            print(f"error: rendering failed ({exc}); the results are in {outcome.path}; "
+                  f"render later with: mjformation render {outcome.path}", file=sys.stderr)
+            return EXIT_INPUT
+        print(video)
+    return EXIT_OK
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

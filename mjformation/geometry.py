@@ -1,0 +1,81 @@
+"""Angles and leader–follower geometry shared by controllers, metrics and plots (SPEC §2, §5.2).
+
+Pure, vectorised functions of arrays: the leading axes are free (time, runs, ...), the last axis of
+a pose array is (x, y, θ) and the one before it is the robot; pair results have the pair as the
+last axis.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+
+def wrap(a):
+    """wrap(a) = (a + π) mod 2π − π, into [−π, π)."""
+    return np.mod(np.asarray(a) + np.pi, 2.0 * np.pi) - np.pi
+
+
+def pair_geometry(pose, f_idx, l_idx, d_min: float = 0.0):
+    """Distance–angle geometry of leader–follower pairs (SPEC §5.2, paper Fig. 4 and eqs. 9–11).
+
+    For every pair p with follower f = f_idx[p] and leader l = l_idx[p]:
+      D = max(|p_l − p_f|, d_min),  φ = atan2(y_l − y_f, x_l − x_f),
+      α = wrap(θ_f − φ),            β = wrap(θ_l − φ).
+
+    Args:
+      pose: (..., N, 3) poses x, y, θ (e.g. (T+1, N, 3) from results.npz; θ may be unwrapped).
+      f_idx, l_idx: (P,) integer robot indices of each pair's follower and leader.
+      d_min: the controller's distance guard; the default 0 gives the true distance (what plots and
+        metrics report), the controller passes its `d_min`.
+
+    Returns:
+      (D, phi, alpha, beta), each of shape (..., P).
+    """
+    pose = np.asarray(pose, dtype=float)
+    f_idx = np.asarray(f_idx, dtype=int)
+    l_idx = np.asarray(l_idx, dtype=int)
+    pf = pose[..., f_idx, :]
+    pl = pose[..., l_idx, :]
+    dx = pl[..., 0] - pf[..., 0]
+    dy = pl[..., 1] - pf[..., 1]
+    D = np.hypot(dx, dy)
+    if d_min > 0.0:
+        D = np.maximum(D, d_min)
+    phi = np.arctan2(dy, dx)
+    alpha = wrap(pf[..., 2] - phi)
+    beta = wrap(pl[..., 2] - phi)
+    return D, phi, alpha, beta
+
+
+def pair_errors(D, alpha, D_d, alpha_d):
+    """Formation errors of the l–φ law (SPEC §5.2; paper eq. 12): e_D = D_d − D, e_α = wrap(α_d − α).
+
+    `D`, `alpha` are (..., P); `D_d`, `alpha_d` are (P,) (or broadcastable). Returns (e_D, e_alpha).
+    """
+    e_D = np.asarray(D_d, dtype=float) - np.asarray(D, dtype=float)
+    e_alpha = wrap(np.asarray(alpha_d, dtype=float) - np.asarray(alpha, dtype=float))
+    return e_D, e_alpha
+
+
+def pair_indices(names: Sequence[str], pairs: Sequence[Mapping]):
+    """Index arrays of the `controller.pairs` of an lphi scenario (SPEC §5.2, §8.1).
+
+    Args:
+      names: robot names in result order (results.npz `names`).
+      pairs: the resolved scenario's pairs, each a mapping with `follower`, `leader`, `distance`
+        (D_d) and `angle` (α_d).
+
+    Returns:
+      (f_idx, l_idx, D_d, alpha_d): two (P,) int arrays and two (P,) float arrays.
+    """
+    index = {str(n): i for i, n in enumerate(names)}
+    try:
+        f_idx = np.array([index[str(p["follower"])] for p in pairs], dtype=int)
+        l_idx = np.array([index[str(p["leader"])] for p in pairs], dtype=int)
+    except KeyError as exc:
+        raise ValueError(f"pair names a robot that is not in the run: {exc.args[0]}") from None
+    D_d = np.array([float(p["distance"]) for p in pairs], dtype=float)
+    alpha_d = np.array([float(p["angle"]) for p in pairs], dtype=float)
+    return f_idx, l_idx, D_d, alpha_d

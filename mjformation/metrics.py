@@ -1,0 +1,160 @@
+"""Scalar metrics of a run (SPEC §7): pure functions of the Result arrays.
+
+Every value is JSON-safe: no NaN or inf (undefined values are None → `null`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .geometry import wrap
+
+FLOOR_DISTANCE = 1e-3  # m
+FLOOR_ANGLE = 1e-3  # rad
+FLOOR_SPEED = 1e-3  # m/s
+
+
+def convergence_time(t: np.ndarray, e: np.ndarray, floor: float) -> float | None:
+    """First tick after which |e| stays within max(0.05 · max|e|, floor) to the end.
+
+    None if it never settles, or if it settles less than one second before the run ends.
+    """
+    a = np.abs(np.asarray(e, dtype=float))
+    if len(a) == 0 or not np.isfinite(a).all():
+        return None
+    band = max(0.05 * float(a.max()), floor)
+    outside = np.flatnonzero(a > band)
+    first = 0 if len(outside) == 0 else int(outside[-1]) + 1
+    if first >= len(a) or t[-1] - t[first] < 1.0 - 1e-9:
+        return None
+    return float(t[first])
+
+
+def finite(x) -> float | None:
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def pair_errors(pose: np.ndarray, f, l, D_d, alpha_d) -> tuple[np.ndarray, np.ndarray]:
+    """e_D = D_d − D and e_α = wrap(α_d − α) over time, (T, P) each (SPEC §5.2, no guards)."""
+    dx = pose[:, l, 0] - pose[:, f, 0]
+    dy = pose[:, l, 1] - pose[:, f, 1]
+    D = np.hypot(dx, dy)
+    alpha = wrap(pose[:, f, 2] - np.arctan2(dy, dx))
+    return D_d - D, wrap(alpha_d - alpha)
+
+
+def min_separation(t, pose, names) -> dict | None:
+    """Smallest centre distance between any two robots over the run, with the pair and the time."""
+    n = pose.shape[1]
+    if n < 2 or len(t) == 0:
+        return None
+    best = (math.inf, 0, 0, 0)
+    iu, ju = np.triu_indices(n, 1)
+    chunk = max(1, 2_000_000 // max(1, len(iu)))
+    for a in range(0, len(t), chunk):
+        p = pose[a : a + chunk, :, :2]
+        d = np.hypot(p[:, iu, 0] - p[:, ju, 0], p[:, iu, 1] - p[:, ju, 1])
+        k, m = np.unravel_index(np.argmin(d), d.shape)
+        if d[k, m] < best[0]:
+            best = (float(d[k, m]), int(iu[m]), int(ju[m]), a + int(k))
+    dist, i, j, k = best
+    return {"distance": dist, "pair": [str(names[i]), str(names[j])], "t": float(t[k])}
+
+
+def compute(result) -> dict:
+    """metrics.json content for a Result (status, provenance added by results.write_run)."""
+    sc, a = result.scenario, result.arrays
+    t, pose, vel, applied = a["t"], a["pose"], a["vel"], a["applied"]
+    names = list(sc.names)
+    lead = sc.index(sc.leader.robot)
+    out: dict = {}
+    if len(t) == 0:
+        return out
+    dt = sc.control_dt
+    sat = a["saturated"]
+    out["saturation_fraction"] = {
+        "total": float(sat.mean()),
+        "per_robot": {n: float(sat[:, i].mean()) for i, n in enumerate(names)},
+    }
+    # ∫ (v² + w²) dt with the zero-order hold: the command at t_k is held over [t_k, t_{k+1}).
+    held = applied[:-1] if len(t) > 1 else applied[:0]
+    out["control_effort"] = float(np.sum(held**2) * dt)
+    out["min_separation"] = min_separation(t, pose, names)
+
+    kind = sc.controller.type
+    if kind == "lphi":
+        pairs = sc.controller.pairs
+        f = np.array([sc.index(p.follower) for p in pairs])
+        l = np.array([sc.index(p.leader) for p in pairs])
+        e_D, e_a = pair_errors(pose, f, l, np.array([p.distance for p in pairs]), np.array([p.angle for p in pairs]))
+        out["followers"] = {
+            p.follower: {
+                "distance_error": float(abs(e_D[-1, i])),
+                "angle_error": float(abs(e_a[-1, i])),
+                "convergence_time_distance": convergence_time(t, e_D[:, i], FLOOR_DISTANCE),
+                "convergence_time_angle": convergence_time(t, e_a[:, i], FLOOR_ANGLE),
+            }
+            for i, p in enumerate(pairs)
+        }
+    else:
+        others = [i for i in range(len(names)) if i != lead]
+        if others:
+            e_th = np.max(np.abs(wrap(pose[:, others, 2] - pose[:, [lead], 2])), axis=1)
+            e_v = np.max(np.abs(vel[:, others, 0] - vel[:, [lead], 0]), axis=1)
+            out["heading_disagreement"] = float(e_th[-1])
+            out["speed_disagreement"] = float(e_v[-1])
+            out["convergence_time_heading"] = convergence_time(t, e_th, FLOOR_ANGLE)
+            out["convergence_time_speed"] = convergence_time(t, e_v, FLOOR_SPEED)
+    out.update(physics_metrics(result))
+    return out
+
+
+def physics_metrics(result) -> dict:
+    """Wheel energy, slip and robot–robot contacts, where the backend recorded them."""
+    a, sc = result.arrays, result.scenario
+    if "wheel_torque" not in a or len(a["t"]) == 0:
+        return {}
+    dt = sc.control_dt
+    out = {
+        "wheel_energy": float(np.sum(np.abs(a["wheel_torque"][:-1] * a["wheel_speed"][:-1])) * dt),
+        "slip_lateral_rms": float(np.sqrt(np.mean(a["slip_lat"] ** 2))),
+        "slip_lateral_max": float(np.max(np.abs(a["slip_lat"]))),
+        "slip_longitudinal_rms": float(np.sqrt(np.mean(a["slip_long"] ** 2))),
+        "slip_longitudinal_max": float(np.max(np.abs(a["slip_long"]))),
+    }
+    if "contacts" in a:
+        contact_ticks = np.flatnonzero(a["contacts"] > 0)
+        out["robot_contacts"] = {
+            "ticks": int(len(contact_ticks)),
+            "first_t": float(a["t"][contact_ticks[0]]) if len(contact_ticks) else None,
+            "pairs": contact_pairs(a, list(sc.names)),
+        }
+    return out
+
+
+def contact_pairs(a: dict, names: list[str]) -> list[list[str]]:
+    """Robot pairs that touched at some tick, from the `touching` record (robot index or −1)."""
+    if "touching" not in a:
+        return []
+    touch = a["touching"]
+    pairs = set()
+    ks, i = np.nonzero(touch >= 0)
+    for r, s in zip(i.tolist(), touch[ks, i].tolist()):
+        pairs.add(tuple(sorted((r, int(s)))))
+    return [[names[p], names[q]] for p, q in sorted(pairs)]
+
+
+def json_safe(x):
+    """Replace NaN/inf by None everywhere in nested metric data."""
+    if isinstance(x, dict):
+        return {k: json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [json_safe(v) for v in x]
+    if isinstance(x, (float, np.floating)):
+        return finite(x)
+    if isinstance(x, np.integer):
+        return int(x)
+    return x

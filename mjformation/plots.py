@@ -1,0 +1,475 @@
+"""Figures in the style of the paper's (Figs. 7–9, 12–20), from one or more loaded runs.
+
+Every public `plot_*` function takes one run or several runs *of one scenario* (a `Run` from
+`mjformation.results.load_run`, or a run directory) and returns a `matplotlib.figure.Figure`. The
+figures are built without pyplot, so nothing is registered globally and nothing needs closing.
+
+Conventions, the same in every figure:
+- colour = robot (matplotlib's cycle ``C0, C1, ...`` by the robot's index in the run);
+- line style = run: kinematic solid, physics dashed (a second run of the same backend dotted, a
+  third dash-dot);
+- every line carries a label ``"<robot> [<backend>]"`` (l–φ figures: the pair's follower; physics
+  figures add the wheel, e.g. ``"F1 ω_R target [physics]"``); when two runs share a backend, the
+  run directory's name is appended (``"[physics:20250101-120000]"``); reference lines are labelled
+  by their symbol (``θ_ref``, ``V_ref``, ``D_d F1``, ``α_d F1``);
+- the figure's suptitle names the scenario and the paper figure it corresponds to.
+
+Data is plotted as recorded (SPEC §8.3): headings are the unwrapped θ of ``pose``; speeds are the
+*measured* ``vel``; l–φ quantities are computed from ``pose`` with `mjformation.geometry`
+(D without the controller's ``d_min`` guard).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+
+from .geometry import pair_errors, pair_geometry, pair_indices
+
+FORMATS = ("png", "svg", "pdf")
+BACKEND_STYLES = {"kinematic": "-", "physics": "--"}
+EXTRA_STYLES = (":", "-.", (0, (5, 1, 1, 1)), (0, (1, 3)))
+MAX_LEGEND_ENTRIES = 24
+TIME_FIGSIZE = (8.0, 4.5)
+
+
+@dataclass
+class _Trace:
+    """One run as it appears in a figure."""
+
+    run: Any
+    label: str  # backend, disambiguated when several runs share it
+    style: Any  # matplotlib linestyle
+    names: list[str]
+    t: np.ndarray
+
+    def robot_label(self, robot: str, what: str = "") -> str:
+        return f"{robot}{' ' + what if what else ''} [{self.label}]"
+
+
+# --------------------------------------------------------------------------------------------- runs
+
+
+def _load(run):
+    if isinstance(run, (str, os.PathLike)):
+        from .results import load_run
+
+        return load_run(run)
+    return run
+
+
+def _traces(runs) -> list[_Trace]:
+    """Normalise the argument to traces; several runs must have the same robots in the same order."""
+    if isinstance(runs, (str, os.PathLike)) or hasattr(runs, "arrays"):
+        runs = [runs]
+    runs = [_load(r) for r in runs]
+    if not runs:
+        raise ValueError("no runs to plot")
+    names0 = [str(n) for n in runs[0].arrays["names"]]
+    for r in runs[1:]:
+        names = [str(n) for n in r.arrays["names"]]
+        if names != names0:
+            raise ValueError(
+                f"runs of different scenarios cannot share axes: robots {names0} in {runs[0].path}, "
+                f"{names} in {r.path}"
+            )
+    backends = [str(r.backend) for r in runs]
+    traces, seen = [], {}
+    for r, b in zip(runs, backends):
+        n = seen.get(b, 0)
+        seen[b] = n + 1
+        base = BACKEND_STYLES.get(b, EXTRA_STYLES[0])
+        style = base if n == 0 else EXTRA_STYLES[(n - 1) % len(EXTRA_STYLES)]
+        label = b
+        if backends.count(b) > 1:
+            label = f"{b}:{Path(r.path).name}" if r.path is not None else f"{b}#{n + 1}"
+        traces.append(_Trace(r, label, style, names0, np.asarray(r.arrays["t"], dtype=float)))
+    labels = [tr.label for tr in traces]
+    for k, tr in enumerate(traces):  # two runs in directories of one name: number them
+        if labels.count(tr.label) > 1:
+            tr.label = f"{tr.label}#{k + 1}"
+    return traces
+
+
+def _scenario(traces: list[_Trace]) -> dict:
+    return traces[0].run.scenario or {}
+
+
+def _leader(traces: list[_Trace]) -> tuple[int | None, dict]:
+    leader = _scenario(traces).get("leader") or {}
+    name = leader.get("robot")
+    idx = traces[0].names.index(name) if name in traces[0].names else None
+    return idx, leader
+
+
+def _is_lphi(traces: list[_Trace]) -> bool:
+    return (_scenario(traces).get("controller") or {}).get("type") == "lphi"
+
+
+def _colour(i: int) -> str:
+    return f"C{i % 10}"
+
+
+def _last_finite(a: np.ndarray) -> int | None:
+    ok = np.nonzero(np.isfinite(a).all(axis=-1))[0]
+    return int(ok[-1]) if ok.size else None
+
+
+# ----------------------------------------------------------------------------------- figure pieces
+
+
+def _title(fig: Figure, traces: list[_Trace], what: str, paper: str) -> None:
+    name = _scenario(traces).get("name", "run")
+    backends = ", ".join(tr.label for tr in traces)
+    fig.suptitle(f"{name}: {what} ({paper})\n{backends}", fontsize="medium")
+
+
+def _legend(ax, traces: list[_Trace], title: str | None = None) -> None:
+    handles = [ln for ln in ax.get_lines() if not ln.get_label().startswith("_")]
+    if not handles:
+        return
+    if len(handles) <= MAX_LEGEND_ENTRIES:
+        ncol = 1 if len(handles) <= 8 else 2
+        ax.legend(handles=handles, fontsize="x-small", ncol=ncol, title=title, title_fontsize="x-small")
+        return
+    # Many robots: a compact legend of the runs' line styles (colour = robot, by index).
+    proxies = [Line2D([], [], color="k", linestyle=tr.style, label=tr.label) for tr in traces]
+    ax.legend(handles=proxies, fontsize="x-small", title="colour = robot", title_fontsize="x-small")
+
+
+def _time_figure(
+    traces: list[_Trace],
+    series: Callable[[_Trace], tuple[list[str], list[int], np.ndarray]],
+    refs: Iterable[tuple[float, str, str]],
+    what: str,
+    paper: str,
+    ylabel: str,
+    key: str,
+    legend_title: str | None = None,
+) -> Figure:
+    """One axes of series over time: `series(trace)` gives (labels, colour indices, Y (T+1, S))."""
+    fig = Figure(figsize=TIME_FIGSIZE, layout="constrained")
+    fig.set_label(key)
+    ax = fig.add_subplot()
+    leader_idx, _ = _leader(traces)
+    for tr in traces:
+        names, colours, Y = series(tr)
+        for s, (name, c) in enumerate(zip(names, colours)):
+            lw = 2.0 if c == leader_idx else 1.3
+            ax.plot(tr.t, Y[:, s], color=_colour(c), linestyle=tr.style, linewidth=lw,
+                    label=tr.robot_label(name))
+    for value, label, colour in refs:
+        ax.axhline(value, color=colour, linestyle=(0, (1, 2)), linewidth=1.2, label=label)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel(ylabel)
+    ax.grid(True, alpha=0.3)
+    _legend(ax, traces, legend_title)
+    _title(fig, traces, what, paper)
+    return fig
+
+
+def _robot_series(component: Callable[[dict], np.ndarray]):
+    def series(tr: _Trace):
+        Y = np.asarray(component(tr.run.arrays), dtype=float)
+        return tr.names, list(range(len(tr.names))), Y
+
+    return series
+
+
+def _leader_title(traces: list[_Trace]) -> str | None:
+    idx, _ = _leader(traces)
+    return None if idx is None else f"robot [backend]; leader {traces[0].names[idx]} (thick)"
+
+
+# --------------------------------------------------------------------------- consensus-style plots
+
+
+def plot_headings(runs) -> Figure:
+    """Headings θ_i(t) of all robots and the consensus value (paper Figs. 7 and 14; eqs. 5, 7).
+
+    The consensus value is the leader's reference heading θ_ref when the leader follows a
+    reference (drawn on the 2π branch where the leader's unwrapped heading ends); with a schedule
+    it is the leader's own heading, drawn thick. Headings are plotted unwrapped, as recorded.
+    """
+    traces = _traces(runs)
+    refs = []
+    idx, leader = _leader(traces)
+    ref = leader.get("reference") or {}
+    if "heading" in ref:
+        th_ref = float(ref["heading"])
+        if idx is not None:
+            th = np.asarray(traces[0].run.arrays["pose"], dtype=float)[:, idx, 2]
+            k = _last_finite(th[:, None])
+            if k is not None:
+                th_ref += 2 * np.pi * round((th[k] - th_ref) / (2 * np.pi))
+        refs.append((th_ref, "θ_ref", "k"))
+    return _time_figure(traces, _robot_series(lambda a: a["pose"][:, :, 2]), refs,
+                        "headings θ_i and the consensus value", "cf. paper Figs. 7, 14",
+                        "heading θ (rad)", "headings", _leader_title(traces))
+
+
+def plot_speeds(runs) -> Figure:
+    """Measured forward speeds v_i(t) and the reference V_ref (paper Figs. 8 and 12; eqs. 4, 8)."""
+    traces = _traces(runs)
+    _, leader = _leader(traces)
+    ref = leader.get("reference") or {}
+    refs = [(float(ref["speed"]), "V_ref", "k")] if "speed" in ref else []
+    return _time_figure(traces, _robot_series(lambda a: a["vel"][:, :, 0]), refs,
+                        "linear velocities v_i (measured)", "cf. paper Figs. 8, 12",
+                        "v (m/s)", "speeds", _leader_title(traces))
+
+
+def plot_angular_velocities(runs) -> Figure:
+    """Measured angular velocities w_i(t) (paper Fig. 13; eq. 1, θ̇ = w)."""
+    traces = _traces(runs)
+    return _time_figure(traces, _robot_series(lambda a: a["vel"][:, :, 1]), [],
+                        "angular velocities w_i (measured)", "cf. paper Fig. 13",
+                        "w (rad/s)", "angular_velocities", _leader_title(traces))
+
+
+def plot_trajectories(runs) -> Figure:
+    """X–Y paths with start (○ and arrow) and end (■ and arrow) poses (paper Figs. 9, 15, 20).
+
+    Equal aspect. The arrows show the heading θ at the first tick and at the last finite tick (a
+    diverged or interrupted run ends early). Only the paths are `Line2D`s (one per robot and run);
+    the markers are scatter collections and the arrows quivers, labelled per run.
+    """
+    traces = _traces(runs)
+    fig = Figure(figsize=(7.0, 7.0), layout="constrained")
+    fig.set_label("trajectories")
+    ax = fig.add_subplot()
+    pose0 = np.asarray(traces[0].run.arrays["pose"], dtype=float)
+    finite = pose0[..., :2][np.isfinite(pose0[..., :2]).all(axis=-1)]
+    extent = float(np.ptp(finite, axis=0).max()) if finite.size else 1.0
+    arrow = 0.06 * max(extent, 1e-6)
+    leader_idx, _ = _leader(traces)
+    for tr in traces:
+        pose = np.asarray(tr.run.arrays["pose"], dtype=float)
+        starts, ends, cs, ce = [], [], [], []
+        for i, name in enumerate(tr.names):
+            ax.plot(pose[:, i, 0], pose[:, i, 1], color=_colour(i), linestyle=tr.style,
+                    linewidth=2.0 if i == leader_idx else 1.3, label=tr.robot_label(name))
+            k = _last_finite(pose[:, i, :])
+            if k is None:
+                continue
+            starts.append(pose[0, i])
+            cs.append(_colour(i))
+            ends.append(pose[k, i])
+            ce.append(_colour(i))
+        for poses, colours, marker, what in ((starts, cs, "o", "start"), (ends, ce, "s", "end")):
+            if not poses:
+                continue
+            P = np.array(poses)
+            face = "none" if what == "start" else colours
+            ax.scatter(P[:, 0], P[:, 1], marker=marker, s=30, facecolors=face, edgecolors=colours,
+                       zorder=3, label=f"{what} [{tr.label}]")
+            ax.quiver(P[:, 0], P[:, 1], arrow * np.cos(P[:, 2]), arrow * np.sin(P[:, 2]),
+                      color=colours, angles="xy", scale_units="xy", scale=1.0, width=0.004,
+                      zorder=4, label=f"{what} heading [{tr.label}]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.margins(0.08)
+    ax.set_xlabel("X (m)")
+    ax.set_ylabel("Y (m)")
+    ax.grid(True, alpha=0.3)
+    _legend(ax, traces, "○ start, ■ end; " + (_leader_title(traces) or "robot [backend]"))
+    _title(fig, traces, "trajectories in the X–Y plane", "cf. paper Figs. 9, 15, 20")
+    return fig
+
+
+# ----------------------------------------------------------------------------------- l–φ plots
+
+
+def _pairs(traces: list[_Trace]):
+    if not _is_lphi(traces):
+        raise ValueError("l–φ figures need a run with `controller.type: lphi`")
+    pairs = _scenario(traces)["controller"]["pairs"]
+    f_idx, l_idx, D_d, a_d = pair_indices(traces[0].names, pairs)
+    return pairs, f_idx, l_idx, D_d, a_d
+
+
+def _lphi_figure(runs, quantity: str) -> Figure:
+    traces = _traces(runs)
+    pairs, f_idx, l_idx, D_d, a_d = _pairs(traces)
+    followers = [traces[0].names[i] for i in f_idx]
+
+    def series(tr: _Trace):
+        D, _, alpha, _ = pair_geometry(tr.run.arrays["pose"], f_idx, l_idx)
+        e_D, e_a = pair_errors(D, alpha, D_d, a_d)
+        Y = {"distances": D, "distance_errors": e_D, "angles": alpha, "angle_errors": e_a}[quantity]
+        return followers, list(f_idx), Y
+
+    desired = {"distances": ("D_d", D_d), "angles": ("α_d", a_d)}
+    refs = []
+    if quantity in desired:
+        sym, vals = desired[quantity]
+        refs = [(float(v), f"{sym} {f}", _colour(c)) for v, f, c in zip(vals, followers, f_idx)]
+    what, paper, ylabel = {
+        "distances": ("distances D to the pair leader and desired D_d", "cf. paper Fig. 16", "D (m)"),
+        "distance_errors": ("distance errors e_D = D_d − D", "cf. paper Fig. 17", "e_D (m)"),
+        "angles": ("deviation angles α and desired α_d", "cf. paper Fig. 18", "α (rad)"),
+        "angle_errors": ("angle errors e_α = wrap(α_d − α)", "cf. paper Fig. 19", "e_α (rad)"),
+    }[quantity]
+    title = "follower [backend]; pairs " + ", ".join(f"{p['follower']}←{p['leader']}" for p in pairs)
+    return _time_figure(traces, series, refs, what, paper, ylabel, quantity, title)
+
+
+def plot_distances(runs) -> Figure:
+    """l–φ distances D(t) = |p_l − p_f| per pair, with the desired D_d (paper Fig. 16; eq. 9)."""
+    return _lphi_figure(runs, "distances")
+
+
+def plot_distance_errors(runs) -> Figure:
+    """l–φ distance errors e_D(t) = D_d − D per pair (paper Fig. 17; eq. 12, SPEC §5.2)."""
+    return _lphi_figure(runs, "distance_errors")
+
+
+def plot_angles(runs) -> Figure:
+    """l–φ deviation angles α(t) = wrap(θ_f − φ) per pair, with α_d (paper Fig. 18; eqs. 10–11)."""
+    return _lphi_figure(runs, "angles")
+
+
+def plot_angle_errors(runs) -> Figure:
+    """l–φ angle errors e_α(t) = wrap(α_d − α) per pair (paper Fig. 19; eq. 12, SPEC §5.2)."""
+    return _lphi_figure(runs, "angle_errors")
+
+
+# ------------------------------------------------------------------------------- physics plots
+
+
+def _physics_traces(runs) -> list[_Trace]:
+    traces = [tr for tr in _traces(runs) if "wheel_speed" in tr.run.arrays]
+    if not traces:
+        raise ValueError("wheel and slip figures need a physics run (results with `wheel_speed`)")
+    return traces
+
+
+def plot_wheel_speeds(runs) -> Figure:
+    """Wheel speeds ω_R, ω_L against their targets, one axes per robot (physics runs only).
+
+    No counterpart in the paper (its model has no wheels); the targets are the recorded
+    `wheel_target` (SPEC §2 wheel mapping ω_R = (v + w b/2)/r, ω_L = (v − w b/2)/r, after limits).
+    Measured: robot colour, ω_R solid and ω_L dashed; targets: black, ω_R dotted and ω_L dash-dot.
+    """
+    traces = _physics_traces(runs)
+    names = traces[0].names
+    n = len(names)
+    ncols = 1 if n <= 3 else 2
+    nrows = math.ceil(n / ncols)
+    fig = Figure(figsize=(8.0 if ncols == 1 else 12.0, 2.2 * nrows + 1.0), layout="constrained")
+    fig.set_label("wheel_speeds")
+    axes = fig.subplots(nrows, ncols, sharex=True, squeeze=False).ravel()
+    for i, name in enumerate(names):
+        ax = axes[i]
+        for tr in traces:
+            a = tr.run.arrays
+            for w, wheel in enumerate(("ω_R", "ω_L")):
+                ax.plot(tr.t, a["wheel_speed"][:, i, w], color=_colour(i), linestyle=("-", "--")[w],
+                        linewidth=1.3, label=tr.robot_label(name, wheel))
+                ax.plot(tr.t, a["wheel_target"][:, i, w], color="k", linestyle=(":", "-.")[w],
+                        linewidth=1.0, alpha=0.8, label=tr.robot_label(name, f"{wheel} target"))
+        ax.set_title(name, fontsize="small")
+        ax.set_ylabel("ω (rad/s)")
+        ax.grid(True, alpha=0.3)
+        _legend(ax, traces)
+    for ax in axes[n:]:
+        ax.set_visible(False)
+    for i in range(max(0, n - ncols), n):  # the lowest axes of each column carry the time axis
+        axes[i].set_xlabel("t (s)")
+        axes[i].xaxis.set_tick_params(labelbottom=True)
+    _title(fig, traces, "wheel speeds and targets", "physics only; no counterpart in the paper")
+    return fig
+
+
+def plot_slip(runs) -> Figure:
+    """Lateral slip velocity and longitudinal wheel slip over time (physics runs only; SPEC §2, §6).
+
+    Top: v_lat = −ẋ sin θ + ẏ cos θ, the violation of the nonholonomic constraint (paper eq. 2).
+    Bottom: longitudinal slip r ω − v_contact per wheel (right solid, left dashed).
+    """
+    traces = _physics_traces(runs)
+    names = traces[0].names
+    fig = Figure(figsize=(8.0, 6.5), layout="constrained")
+    fig.set_label("slip")
+    ax_lat, ax_long = fig.subplots(2, 1, sharex=True)
+    for tr in traces:
+        a = tr.run.arrays
+        for i, name in enumerate(names):
+            ax_lat.plot(tr.t, a["slip_lat"][:, i], color=_colour(i), linewidth=1.2,
+                        label=tr.robot_label(name))
+            for w, wheel in enumerate(("R wheel", "L wheel")):
+                ax_long.plot(tr.t, a["slip_long"][:, i, w], color=_colour(i), linestyle=("-", "--")[w],
+                             linewidth=1.2, label=tr.robot_label(name, wheel))
+    ax_lat.set_ylabel("lateral slip v_lat (m/s)")
+    ax_long.set_ylabel("longitudinal slip rω − v (m/s)")
+    ax_long.set_xlabel("t (s)")
+    for ax in (ax_lat, ax_long):
+        ax.grid(True, alpha=0.3)
+        _legend(ax, traces)
+    _title(fig, traces, "wheel slip (eq. 2 violated)", "physics only; no counterpart in the paper")
+    return fig
+
+
+# ----------------------------------------------------------------------------------- all at once
+
+PLOTS: dict[str, Callable[[Any], Figure]] = {
+    "headings": plot_headings,
+    "speeds": plot_speeds,
+    "angular_velocities": plot_angular_velocities,
+    "trajectories": plot_trajectories,
+    "distances": plot_distances,
+    "distance_errors": plot_distance_errors,
+    "angles": plot_angles,
+    "angle_errors": plot_angle_errors,
+    "wheel_speeds": plot_wheel_speeds,
+    "slip": plot_slip,
+}
+"""Every figure by the file stem `write_plots` gives it."""
+
+
+def applicable(runs) -> list[str]:
+    """The `PLOTS` keys that apply to these runs: always the four of both controllers, the l–φ
+    figures for an lphi scenario, wheel and slip figures when one of the runs is a physics run."""
+    traces = _traces(runs)
+    keys = ["headings", "speeds", "angular_velocities", "trajectories"]
+    if _is_lphi(traces):
+        keys += ["distances", "distance_errors", "angles", "angle_errors"]
+    if any("wheel_speed" in tr.run.arrays for tr in traces):
+        keys += ["wheel_speeds", "slip"]
+    return keys
+
+
+def figures(runs) -> dict[str, Figure]:
+    """All applicable figures of one or more runs of one scenario, by `PLOTS` key."""
+    traces = _traces(runs)
+    runs = [tr.run for tr in traces]
+    return {key: PLOTS[key](runs) for key in applicable(runs)}
+
+
+def write_plots(runs, out_dir, fmt: str = "png", dpi: int = 150) -> list[Path]:
+    """Write every applicable figure as `<out_dir>/<key>.<fmt>` (png, svg or pdf); return the paths.
+
+    `runs` is one run or several runs of one scenario (`Run` objects or run directories); several
+    runs share axes (e.g. kinematic solid and physics dashed).
+    """
+    fmt = fmt.lower().lstrip(".")
+    if fmt not in FORMATS:
+        raise ValueError(f"unknown plot format {fmt!r}: choose one of {', '.join(FORMATS)}")
+    traces = _traces(runs)
+    runs = [tr.run for tr in traces]
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for key in applicable(runs):
+        fig = PLOTS[key](runs)
+        path = out / f"{key}.{fmt}"
+        fig.savefig(path, format=fmt, dpi=dpi)
+        paths.append(path)
+    return paths

@@ -1,0 +1,110 @@
+"""Robot presets, the differential-drive wheel mapping and the wheel limits (SPEC §2).
+
+Everything here is a pure function of arrays, vectorised over robots: rows are robots.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Preset:
+    """Physical parameters of one kind of differential-drive robot (SPEC §2 table)."""
+
+    name: str
+    wheel_radius: float  # r (m)
+    track: float  # b, distance between the wheels (m)
+    mass: float  # total mass (kg)
+    length: float  # footprint along the heading (m)
+    width: float  # footprint across the heading (m)
+    max_speed: float  # forward speed limit (m/s); ω_max = max_speed / r
+    max_accel: float  # forward acceleration limit (m/s²); α_wheel = max_accel / r
+
+    @property
+    def omega_max(self) -> float:
+        """Wheel speed limit ω_max (rad/s)."""
+        return self.max_speed / self.wheel_radius
+
+    @property
+    def alpha_wheel(self) -> float:
+        """Wheel acceleration limit α_wheel (rad/s²)."""
+        return self.max_accel / self.wheel_radius
+
+    def with_limits(self, max_speed: float, max_accel: float) -> "Preset":
+        return replace(self, max_speed=max_speed, max_accel=max_accel)
+
+
+PRESETS: dict[str, Preset] = {
+    "p3dx": Preset("p3dx", 0.0975, 0.33, 9.0, 0.455, 0.381, 1.2, 1.0),
+    "burger": Preset("burger", 0.033, 0.16, 1.0, 0.138, 0.178, 0.22, 0.5),
+}
+DEFAULT_PRESET = "p3dx"
+
+
+def wheel_speeds(v, w, r, b):
+    """Wheel speed targets of a unicycle command: ω_R = (v + w b/2)/r, ω_L = (v − w b/2)/r.
+
+    Returns an array (..., 2) with columns (ω_R, ω_L).
+    """
+    half = np.multiply(w, b) / 2.0
+    return np.stack([(v + half) / r, (v - half) / r], axis=-1)
+
+
+def unicycle(omega, r, b):
+    """Inverse wheel mapping: v = r(ω_R + ω_L)/2, w = r(ω_R − ω_L)/b.
+
+    `omega` is (..., 2) with columns (ω_R, ω_L); returns (..., 2) with columns (v, w).
+    """
+    wr, wl = omega[..., 0], omega[..., 1]
+    return np.stack([r * (wr + wl) / 2.0, r * (wr - wl) / b], axis=-1)
+
+
+@dataclass(frozen=True)
+class FleetLimits:
+    """Per-robot constants the limits need, as arrays of shape (N,).
+
+    `omega_max` and `alpha_wheel` are +inf for `limits: none` (steps 2 and 3 skipped).
+    """
+
+    r: np.ndarray
+    b: np.ndarray
+    omega_max: np.ndarray
+    alpha_wheel: np.ndarray
+
+    @property
+    def enabled(self) -> bool:
+        return bool(np.isfinite(self.omega_max).any() or np.isfinite(self.alpha_wheel).any())
+
+
+def apply_limits(cmd, omega_prev, limits: FleetLimits, dt: float):
+    """SPEC §2 steps 1–4 on the raw commands of all robots at one tick.
+
+    Args:
+      cmd: raw (v, w) per robot, shape (N, 2).
+      omega_prev: wheel speeds applied over the previous interval, shape (N, 2).
+      limits: per-robot radius, track and bounds.
+      dt: the control interval.
+
+    Returns:
+      (applied, omega, saturated): applied (v, w) (N, 2); applied wheel speeds (N, 2);
+      a boolean (N,) that is True where the speed or the acceleration limit changed the command.
+    """
+    target = wheel_speeds(cmd[:, 0], cmd[:, 1], limits.r, limits.b)
+    if not limits.enabled:  # `limits: none`: steps 2 and 3 skipped, step 4 still applies
+        return unicycle(target, limits.r, limits.b), target, np.zeros(len(cmd), dtype=bool)
+    # 2. speed limit, scaling both wheels by one factor keeps w/v.
+    m = np.max(np.abs(target), axis=1)
+    over = m > limits.omega_max
+    scale = np.where(over, limits.omega_max / np.where(over, m, 1.0), 1.0)
+    limited = target * scale[:, None]
+    # 3. acceleration limit per wheel, against the previous interval's wheel speeds.
+    step = (limits.alpha_wheel * dt)[:, None]
+    delta = limited - omega_prev
+    clipped = np.clip(delta, -step, step)
+    omega = omega_prev + clipped
+    saturated = over | np.any(clipped != delta, axis=1)
+    # 4. the applied command is the inverse map of the applied wheel speeds.
+    return unicycle(omega, limits.r, limits.b), omega, saturated

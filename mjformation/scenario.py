@@ -1,0 +1,535 @@
+"""Scenario files (SPEC §8.1): YAML → a validated, typed `Scenario`, and back.
+
+The dataclasses below are the schema: their fields, types, defaults and `doc` strings are what
+`mjformation schema` prints. Validation happens once, here, at the boundary; everything downstream
+can trust a `Scenario`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import yaml
+
+from . import controllers
+from .graph import Graph, GraphError, validate as validate_graph
+from .robot import DEFAULT_PRESET, PRESETS, FleetLimits, Preset
+from .schema import ScenarioError, build, convert, join, option, parse_number, suggest, to_plain
+
+SCHEMA_VERSION = 1
+NAME_RE = re.compile(r"[A-Za-z0-9_-]+")
+ROBOT_NAME_RE = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
+TICK_TOL = 1e-9
+
+
+def _positive(obj, path: str, *keys: str) -> None:
+    for key in keys:
+        value = getattr(obj, key)
+        if value is not None and value <= 0:
+            raise ScenarioError(join(path, key), f"must be positive, got {value:g}")
+
+
+def _non_negative(obj, path: str, *keys: str) -> None:
+    for key in keys:
+        if getattr(obj, key) < 0:
+            raise ScenarioError(join(path, key), f"must not be negative, got {getattr(obj, key):g}")
+
+
+def whole_ratio(a: float, b: float) -> int | None:
+    """a / b as an integer if it is one within a relative TICK_TOL, else None."""
+    q = a / b
+    n = round(q)
+    return int(n) if n >= 1 and abs(q - n) <= TICK_TOL * max(1.0, abs(q)) else None
+
+
+# --- the parts of a scenario ----------------------------------------------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class Limits:
+    max_speed: float = option(doc="forward speed limit (m/s); wheel limit ω_max = max_speed / r")
+    max_accel: float = option(doc="forward acceleration limit (m/s²); per wheel α = max_accel / r")
+
+    def check(self, path: str) -> None:
+        _positive(self, path, "max_speed", "max_accel")
+
+
+def _parse_limits(value: Any, path: str):
+    if value == "none":
+        return "none"
+    if isinstance(value, str):
+        raise ScenarioError(path, f"must be a mapping {{max_speed, max_accel}} or 'none', got {value!r}")
+    return build(Limits, value, path)
+
+
+@dataclass(frozen=True, kw_only=True)
+class RobotEntry:
+    name: str = option(doc="robot name [A-Za-z][A-Za-z0-9_]*, unique; order = index in results")
+    pose: tuple[float, float, float] = option(doc="initial pose [x, y, θ] (m, m, rad) of the axle midpoint")
+    speed: float = option(0.0, "initial forward speed (m/s): the speed state and the measured speed at t_0")
+    robot: str | None = option(None, "preset of this robot (mixed fleets); default: the top-level `robot`")
+    preset: Preset = dataclasses.field(default=None, init=False, repr=False, compare=False)
+
+    def check(self, path: str) -> None:
+        if not ROBOT_NAME_RE.fullmatch(self.name):
+            raise ScenarioError(join(path, "name"), f"{self.name!r} is not a valid robot name ([A-Za-z][A-Za-z0-9_]*)")
+        if self.robot is not None and self.robot not in PRESETS:
+            raise ScenarioError(join(path, "robot"), f"unknown preset {self.robot!r}{suggest(self.robot, PRESETS)}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Reference:
+    speed: float = option(doc="reference speed V_ref (m/s)")
+    heading: float = option(doc="reference heading θ_ref (rad)")
+    k_heading: float | None = option(None, "heading gain; default: the consensus controller's, else 1")
+    k_speed: float | None = option(None, "speed gain; default: the consensus controller's, else 1")
+
+    def check(self, path: str) -> None:
+        _positive(self, path, "k_heading", "k_speed")
+
+
+@dataclass(frozen=True, kw_only=True)
+class LeaderSpec:
+    robot: str = option(doc="name of the fleet leader")
+    reference: Reference | None = option(None, "follow a reference speed and heading (SPEC §5.0)")
+    inputs: tuple[tuple[float, float, float], ...] | None = option(
+        None, "or a schedule of rows [t_start, v, w], piecewise constant, first row at 0"
+    )
+
+    def check(self, path: str) -> None:
+        if (self.reference is None) == (self.inputs is None):
+            raise ScenarioError(path, "give exactly one of `reference` and `inputs`")
+        if self.inputs is not None:
+            if not self.inputs:
+                raise ScenarioError(join(path, "inputs"), "needs at least one row")
+            if self.inputs[0][0] != 0:
+                raise ScenarioError(join(path, "inputs.0"), "the first row must start at t = 0")
+            for i in range(1, len(self.inputs)):
+                if self.inputs[i][0] <= self.inputs[i - 1][0]:
+                    raise ScenarioError(join(path, f"inputs.{i}"), "t_start must be strictly increasing")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Edge:
+    sender: str
+    receiver: str
+    weight: float = 1.0
+
+    def to_plain(self):
+        return [self.sender, self.receiver, self.weight]
+
+
+def _parse_edges(value: Any, path: str) -> tuple[Edge, ...]:
+    if not isinstance(value, list):
+        raise ScenarioError(path, "expected a list of [sender, receiver] or [sender, receiver, weight]")
+    edges = []
+    for i, item in enumerate(value):
+        where = join(path, i)
+        if not isinstance(item, list) or len(item) not in (2, 3):
+            raise ScenarioError(where, f"expected [sender, receiver] or [sender, receiver, weight], got {item!r}")
+        sender = convert(str, item[0], join(where, 0))
+        receiver = convert(str, item[1], join(where, 1))
+        weight = parse_number(item[2], join(where, 2)) if len(item) == 3 else 1.0
+        if weight <= 0:
+            raise ScenarioError(join(where, 2), f"edge weight must be positive, got {weight:g}")
+        edges.append(Edge(sender=sender, receiver=receiver, weight=weight))
+    return tuple(edges)
+
+
+@dataclass(frozen=True, kw_only=True)
+class GraphSpec:
+    edges: tuple[Edge, ...] | None = option(
+        None, "list of [sender, receiver] or [sender, receiver, weight] by robot name", parse=_parse_edges
+    )
+    adjacency: tuple[tuple[float, ...], ...] | None = option(
+        None, "or a weighted adjacency matrix, A[i][j] > 0 iff j -> i (row = receiver)"
+    )
+
+    def check(self, path: str) -> None:
+        if (self.edges is None) == (self.adjacency is None):
+            raise ScenarioError(path, "give exactly one of `edges` and `adjacency`")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Patch:
+    center: tuple[float, float] = option(doc="patch centre [x, y] (m)")
+    size: tuple[float, float] = option(doc="patch side lengths [sx, sy] (m)")
+    friction: float = option(doc="wheel–floor friction coefficient on the patch")
+
+    def check(self, path: str) -> None:
+        if min(self.size) <= 0:
+            raise ScenarioError(join(path, "size"), "side lengths must be positive")
+        _positive(self, path, "friction")
+
+
+@dataclass(frozen=True, kw_only=True)
+class RobotOverride:
+    payload: float = option(0.0, "extra mass on the chassis (kg)")
+    wheel_radius_error: float = option(0.0, "real wheel radius = r · (1 + error); the controller uses r")
+    motor_torque: float | None = option(None, "motor torque limit (N·m); default: the preset's")
+
+    def check(self, path: str) -> None:
+        _non_negative(self, path, "payload")
+        _positive(self, path, "motor_torque")
+        if not -0.5 < self.wheel_radius_error < 0.5:
+            raise ScenarioError(join(path, "wheel_radius_error"), "must be within (-0.5, 0.5)")
+
+
+@dataclass(frozen=True, kw_only=True)
+class PhysicsSpec:
+    timestep: float = option(0.002, "MuJoCo timestep (s); control_dt / timestep must be a whole number")
+    friction: float = option(1.0, "wheel–floor friction coefficient μ")
+    patches: tuple[Patch, ...] = option((), "floor patches of other friction (an ice patch)")
+    sensing: Literal["truth", "odometry"] = option("truth", "pose from the simulator, or dead-reckoned from wheels")
+    pose_noise: float = option(0.0, "standard deviation of the measured pose (m and rad), from the seed")
+    encoder_noise: float = option(0.0, "standard deviation of the wheel speed readings (rad/s)")
+    latency_ticks: int = option(0, "actuation latency: whole control ticks between command and motor")
+    overrides: dict[str, RobotOverride] = option(
+        None, "per-robot physical changes by robot name", factory=dict
+    )
+
+    def check(self, path: str) -> None:
+        _positive(self, path, "timestep", "friction")
+        _non_negative(self, path, "pose_noise", "encoder_noise", "latency_ticks")
+
+
+def _parse_controller(value: Any, path: str):
+    if not isinstance(value, dict):
+        raise ScenarioError(path, "expected a mapping with a `type`")
+    kind = value.get("type")
+    if kind is None:
+        raise ScenarioError(join(path, "type"), f"is required (one of {', '.join(controllers.REGISTRY)})")
+    if kind not in controllers.REGISTRY:
+        raise ScenarioError(
+            join(path, "type"),
+            f"unknown controller {kind!r}{suggest(kind, controllers.REGISTRY)}; "
+            f"known: {', '.join(controllers.REGISTRY)}",
+        )
+    return build(controllers.REGISTRY[kind].config, value, path)
+
+
+# --- the scenario ---------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class Scenario:
+    """One experiment: robots, leader, graph, controller, time and physics (SPEC §8.1)."""
+
+    schema: int = option(SCHEMA_VERSION, "version of this format")
+    name: str = option(doc="[A-Za-z0-9_-]+; used in result paths")
+    notes: str = option("", "free text, kept in the resolved scenario")
+    seed: int = option(0, "seed of every random source (noise, communication)")
+    duration: float = option(doc="simulated time (s); duration / control_dt must be a whole number")
+    control_dt: float = option(0.01, "control interval (s): the zero-order hold")
+    robot: str = option(DEFAULT_PRESET, f"default robot preset: {', '.join(PRESETS)}")
+    limits: Any = option(
+        None, "override of the presets' {max_speed, max_accel}, or `none` for the ideal unicycle",
+        parse=_parse_limits,
+    )
+    robots: tuple[RobotEntry, ...] = option(doc="the fleet; order = index in every result array")
+    leader: LeaderSpec = option(doc="the fleet leader and how it moves")
+    graph: GraphSpec | None = option(None, "communication graph (controllers that use one)")
+    controller: Any = option(doc="the formation law: `type` and its keys (below)", parse=_parse_controller)
+    physics: PhysicsSpec = option(None, "physics backend settings", factory=PhysicsSpec)
+
+    # -- validation across keys --
+    def check(self, path: str) -> None:
+        if self.schema != SCHEMA_VERSION:
+            raise ScenarioError("schema", f"unsupported schema version {self.schema} (this is {SCHEMA_VERSION})")
+        if not NAME_RE.fullmatch(self.name):
+            raise ScenarioError("name", f"{self.name!r} must match [A-Za-z0-9_-]+")
+        if self.robot not in PRESETS:
+            raise ScenarioError("robot", f"unknown preset {self.robot!r}{suggest(self.robot, PRESETS)}")
+        _positive(self, "", "duration", "control_dt")
+        if whole_ratio(self.duration, self.control_dt) is None:
+            raise ScenarioError(
+                "duration", f"{self.duration:g} s is not a whole number of control ticks of {self.control_dt:g} s"
+            )
+        if not self.robots:
+            raise ScenarioError("robots", "needs at least one robot")
+        seen: dict[str, int] = {}
+        for i, r in enumerate(self.robots):
+            if r.name in seen:
+                raise ScenarioError(f"robots.{i}.name", f"duplicate robot name {r.name!r}")
+            seen[r.name] = i
+            object.__setattr__(r, "preset", self._preset_of(r))
+        self._check_name("leader.robot", self.leader.robot)
+        if self.leader.inputs is not None:
+            for i, row in enumerate(self.leader.inputs):
+                if row[0] > self.duration + TICK_TOL:
+                    raise ScenarioError(f"leader.inputs.{i}", f"starts at {row[0]:g} s, after the run ends")
+                if i and whole_ratio(row[0], self.control_dt) is None:
+                    raise ScenarioError(f"leader.inputs.{i}", f"t_start {row[0]:g} s is not on a control tick")
+        kind = controllers.REGISTRY[self.controller.type]
+        if kind.uses_graph:
+            if self.graph is None:
+                raise ScenarioError("graph", f"is required by the {kind.name} controller")
+            _ = self.links
+        elif self.graph is not None:
+            raise ScenarioError("graph", f"is not used with the {kind.name} controller (its pairs are the graph)")
+        if self.controller.type == "lphi":
+            self._check_pairs()
+        self._check_physics()
+
+    def _check_name(self, path: str, name: str) -> int:
+        names = self.names
+        if name not in names:
+            raise ScenarioError(path, f"unknown robot {name!r}{suggest(name, names)}")
+        return names.index(name)
+
+    def _preset_of(self, r: RobotEntry) -> Preset:
+        preset = PRESETS[r.robot or self.robot]
+        if isinstance(self.limits, Limits):
+            preset = preset.with_limits(self.limits.max_speed, self.limits.max_accel)
+        return preset
+
+    def _check_pairs(self) -> None:
+        lead = self.index(self.leader.robot)
+        parent: dict[int, int] = {}
+        for i, p in enumerate(self.controller.pairs):
+            f = self._check_name(f"controller.pairs.{i}.follower", p.follower)
+            l = self._check_name(f"controller.pairs.{i}.leader", p.leader)
+            if f == lead:
+                raise ScenarioError(f"controller.pairs.{i}.follower", f"{p.follower} is the fleet leader")
+            if f in parent:
+                raise ScenarioError(f"controller.pairs.{i}.follower", f"{p.follower} is the follower of two pairs")
+            parent[f] = l
+        for i, r in enumerate(self.robots):
+            if i != lead and i not in parent:
+                raise ScenarioError("controller.pairs", f"robot {r.name} is in no pair (every follower needs one)")
+        for start in parent:
+            node, steps = start, 0
+            while node != lead:
+                node = parent[node]
+                steps += 1
+                if steps > len(self.robots):
+                    raise ScenarioError("controller.pairs", f"the pairs through {self.names[start]} form a cycle")
+
+    def _check_physics(self) -> None:
+        ph = self.physics
+        if whole_ratio(self.control_dt, ph.timestep) is None:
+            raise ScenarioError(
+                "physics.timestep", f"control_dt {self.control_dt:g} s is not a whole number of timesteps {ph.timestep:g} s"
+            )
+        for name in ph.overrides:
+            self._check_name(f"physics.overrides.{name}", name)
+
+    # -- derived quantities --
+    @cached_property
+    def names(self) -> list[str]:
+        return [r.name for r in self.robots]
+
+    def index(self, name: str) -> int:
+        return self._index[name]
+
+    @cached_property
+    def _index(self) -> dict[str, int]:
+        return {n: i for i, n in enumerate(self.names)}
+
+    @cached_property
+    def ticks(self) -> int:
+        """T: the run has ticks t_k = k · control_dt for k = 0..T."""
+        return whole_ratio(self.duration, self.control_dt)
+
+    @cached_property
+    def times(self) -> np.ndarray:
+        return np.arange(self.ticks + 1) * self.control_dt
+
+    @cached_property
+    def nstep(self) -> int:
+        """MuJoCo steps per control tick."""
+        return whole_ratio(self.control_dt, self.physics.timestep)
+
+    @cached_property
+    def fleet_limits(self) -> FleetLimits:
+        presets = [r.preset for r in self.robots]
+        r = np.array([p.wheel_radius for p in presets])
+        b = np.array([p.track for p in presets])
+        if self.limits == "none":
+            inf = np.full(len(presets), np.inf)
+            return FleetLimits(r, b, inf, inf.copy())
+        return FleetLimits(r, b, np.array([p.omega_max for p in presets]), np.array([p.alpha_wheel for p in presets]))
+
+    @cached_property
+    def links(self) -> Graph:
+        """Who receives whose state: the consensus graph, or the l–φ pairs (leader → follower)."""
+        if self.controller.type == "lphi":
+            edges = [(self.index(p.leader), self.index(p.follower), 1.0) for p in self.controller.pairs]
+            return Graph.from_edges(len(self.robots), edges)
+        return self._consensus_graph()
+
+    def _consensus_graph(self) -> Graph:
+        spec, n = self.graph, len(self.robots)
+        if spec.edges is not None:
+            triples = []
+            for i, e in enumerate(spec.edges):
+                s = self._check_name(f"graph.edges.{i}.0", e.sender)
+                r = self._check_name(f"graph.edges.{i}.1", e.receiver)
+                triples.append((s, r, e.weight))
+            graph, where = Graph.from_edges(n, triples), "graph.edges"
+        else:
+            rows = spec.adjacency
+            if len(rows) != n or any(len(row) != n for row in rows):
+                raise ScenarioError("graph.adjacency", f"must be a {n}×{n} matrix (one row and column per robot)")
+            try:
+                graph = Graph.from_adjacency(rows)
+            except GraphError as exc:
+                raise ScenarioError("graph.adjacency", str(exc)) from None
+            where = "graph.adjacency"
+        try:
+            validate_graph(graph, self.index(self.leader.robot), self.names)
+        except GraphError as exc:
+            raise ScenarioError(where, str(exc)) from None
+        return graph
+
+    # -- writing back --
+    def to_dict(self) -> dict:
+        """The fully resolved scenario as plain data; loading it gives an equal Scenario."""
+        data = to_plain(self)
+        order = ["schema", "name", "notes", "seed", "duration", "control_dt", "robot", "limits", "robots",
+                 "leader", "graph", "controller", "physics"]
+        return {k: data[k] for k in order if k in data}
+
+    def to_yaml(self) -> str:
+        return yaml.safe_dump(self.to_dict(), sort_keys=False, allow_unicode=True, width=100)
+
+
+# --- loading, overrides ---------------------------------------------------------------------------
+
+
+def read_yaml(path: str | Path) -> Any:
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError("", "no such file", str(path)) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError("", f"cannot read: {exc}", str(path)) from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ScenarioError(where, f"invalid YAML: {problem}", str(path)) from None
+
+
+def from_dict(data: Any, overrides: list[str] = ()) -> Scenario:
+    """A validated Scenario from plain data (a parsed scenario file), after `--set` overrides."""
+    if not isinstance(data, dict):
+        raise ScenarioError("", "a scenario file must be a mapping of keys")
+    data = _deep_copy(data)
+    for item in overrides:
+        apply_set(data, item)
+    try:
+        return build(Scenario, data)
+    except RecursionError:
+        raise ScenarioError("", "the scenario is nested too deeply") from None
+
+
+def load(path: str | Path, overrides: list[str] = ()) -> Scenario:
+    """Load and validate a scenario file; errors carry the file name."""
+    try:
+        return from_dict(read_yaml(path), overrides)
+    except ScenarioError as exc:
+        raise exc.in_file(str(path)) from None
+
+
+def _deep_copy(x):
+    if isinstance(x, dict):
+        return {k: _deep_copy(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_deep_copy(v) for v in x]
+    return x
+
+
+def apply_set(data: dict, item: str) -> None:
+    """Apply one `--set path=value` (value read as YAML) to raw scenario data, in place.
+
+    List items are addressed by index (`robots.1.pose`) or, in lists of named entries, by name
+    (`robots.F1.pose`; l–φ pairs by follower name).
+    """
+    key, sep, raw = item.partition("=")
+    key = key.strip()
+    if not sep or not key:
+        raise ScenarioError("--set", f"expected path=value, got {item!r}")
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else None
+    except yaml.YAMLError:
+        raise ScenarioError(f"--set {key}", f"cannot read value {raw!r} as YAML") from None
+    parts = key.split(".")
+    node: Any = data
+    for depth, part in enumerate(parts):
+        last = depth == len(parts) - 1
+        where = ".".join(parts[: depth + 1])
+        if isinstance(node, dict):
+            if last:
+                node[part] = value
+            else:
+                node = node.setdefault(part, {})
+        elif isinstance(node, list):
+            idx = _list_index(node, part, where)
+            if last:
+                node[idx] = value
+            else:
+                node = node[idx]
+        else:
+            raise ScenarioError(f"--set {key}", f"{'.'.join(parts[:depth])} is not a mapping or list")
+
+
+def _list_index(items: list, part: str, where: str) -> int:
+    if re.fullmatch(r"-?\d+", part):
+        idx = int(part)
+        if not -len(items) <= idx < len(items):
+            raise ScenarioError(f"--set {where}", f"index {idx} is out of range (the list has {len(items)} items)")
+        return idx
+    for i, entry in enumerate(items):
+        if isinstance(entry, dict) and part in (entry.get("name"), entry.get("follower")):
+            return i
+    names = [e.get("name") or e.get("follower") for e in items if isinstance(e, dict)]
+    raise ScenarioError(f"--set {where}", f"no list item named {part!r}{suggest(part, [n for n in names if n])}")
+
+
+def reference_rows() -> list[tuple[str, str, str, str]]:
+    """Every key of the scenario format, generated from the dataclasses (for `mjformation schema`)."""
+    from .schema import reference
+
+    rows = []
+    for key, tp, default, doc in reference(Scenario):
+        if key == "controller":
+            rows.append((key, "mapping", default, doc))
+            for name, kind in controllers.REGISTRY.items():
+                sub = [r for r in reference(kind.config, "controller") if r[0] != "controller.type"]
+                rows.append((f"controller.type: {name}", "", "", kind.doc))
+                rows.extend(sub)
+        elif key == "limits":
+            rows.append((key, "mapping | none (optional)", default, doc))
+            rows.extend(reference(Limits, "limits"))
+        elif key == "graph.edges":
+            rows.append((key, "list of [sender, receiver] or [sender, receiver, weight]", default, doc))
+        else:
+            rows.append((key, tp, default, doc))
+    return rows
+
+
+def format_reference() -> str:
+    rows = reference_rows()
+    width = max(len(r[0]) for r in rows)
+    lines = ["mjformation scenario keys (schema 1). Numbers may be expressions of pi, + - * / ( ).", ""]
+    for key, tp, default, doc in rows:
+        if key.startswith("controller.type:"):
+            lines.append("")
+            lines.append(f"{key}  —  {doc}")
+            continue
+        right = " · ".join(p for p in (tp, f"default {default}" if default not in ("", "required") else default, doc) if p)
+        lines.append(f"{key.ljust(width)}  {right}")
+    return "\n".join(lines) + "\n"
+
+
+__all__ = ["Scenario", "ScenarioError", "load", "from_dict", "apply_set", "format_reference"]
