@@ -92,19 +92,84 @@ def apply_limits(cmd, omega_prev, limits: FleetLimits, dt: float):
       (applied, omega, saturated): applied (v, w) (N, 2); applied wheel speeds (N, 2);
       a boolean (N,) that is True where the speed or the acceleration limit changed the command.
     """
-    target = wheel_speeds(cmd[:, 0], cmd[:, 1], limits.r, limits.b)
-    if not limits.enabled:  # `limits: none`: steps 2 and 3 skipped, step 4 still applies
-        return unicycle(target, limits.r, limits.b), target, np.zeros(len(cmd), dtype=bool)
-    # 2. speed limit, scaling both wheels by one factor keeps w/v.
-    m = np.max(np.abs(target), axis=1)
-    over = m > limits.omega_max
-    scale = np.where(over, limits.omega_max / np.where(over, m, 1.0), 1.0)
-    limited = target * scale[:, None]
-    # 3. acceleration limit per wheel, against the previous interval's wheel speeds.
-    step = (limits.alpha_wheel * dt)[:, None]
-    delta = limited - omega_prev
-    clipped = np.clip(delta, -step, step)
-    omega = omega_prev + clipped
-    saturated = over | np.any(clipped != delta, axis=1)
-    # 4. the applied command is the inverse map of the applied wheel speeds.
-    return unicycle(omega, limits.r, limits.b), omega, saturated
+    applied, omega, saturated = Limiter(limits, dt)(np.asarray(cmd, dtype=float), np.asarray(omega_prev, dtype=float))
+    return applied.copy(), omega.copy(), saturated.copy()
+
+
+class Limiter:
+    """`apply_limits` for one fleet, with its constants and work arrays prepared once.
+
+    The run loop calls it every tick, so it allocates nothing: each step writes into its own
+    buffers (the returned arrays are reused by the next call; copy them to keep them).
+    The arithmetic is SPEC §2's, in its order:
+      1. ω* = ((v + w·b/2)/r, (v − w·b/2)/r)
+      2. m = max |ω*|; if m > ω_max: ω* ← ω* · (ω_max / m)
+      3. ω = ω_prev + clip(ω* − ω_prev, −α·dt, +α·dt)
+      4. v = r(ω_R + ω_L)/2, w = r(ω_R − ω_L)/b
+    """
+
+    def __init__(self, limits: FleetLimits, dt: float):
+        n = len(limits.r)
+        self.enabled = limits.enabled
+        self.r = limits.r
+        self.b = limits.b
+        self.r2 = np.repeat(limits.r[:, None], 2, axis=1)  # r per wheel column
+        self.half_b = np.stack([limits.b / 2.0, -limits.b / 2.0], axis=1)  # (+b/2, −b/2)
+        self.omega_max = limits.omega_max
+        self.step = np.repeat((limits.alpha_wheel * dt)[:, None], 2, axis=1)
+        self.neg_step = -self.step
+        self.target = np.empty((n, 2))
+        self.mag = np.empty((n, 2))
+        self.m = np.empty(n)
+        self.scale = np.empty(n)
+        self.over = np.empty(n, dtype=bool)
+        self.delta = np.empty((n, 2))
+        self.clipped = np.empty((n, 2))
+        self.changed = np.empty((n, 2), dtype=bool)
+        self.omega = np.empty((n, 2))
+        self.applied = np.empty((n, 2))
+        self.saturated = np.zeros(n, dtype=bool)
+        self.tmp = np.empty(n)
+        # column views, made once
+        self._mag_R, self._mag_L = self.mag[:, 0], self.mag[:, 1]
+        self._om_R, self._om_L = self.omega[:, 0], self.omega[:, 1]
+        self._ch_R, self._ch_L = self.changed[:, 0], self.changed[:, 1]
+        self._v, self._w = self.applied[:, 0], self.applied[:, 1]
+        self._scale_col = self.scale[:, None]
+
+    def __call__(self, cmd: np.ndarray, omega_prev: np.ndarray):
+        target = self.target
+        # 1. wheel targets (v ± w·b/2) / r, both wheels in one broadcast
+        np.multiply(cmd[:, 1:2], self.half_b, out=target)
+        np.add(cmd[:, 0:1], target, out=target)
+        np.divide(target, self.r2, out=target)
+        omega = self.omega
+        if self.enabled:
+            # 2. speed limit: one factor for both wheels keeps w/v
+            np.abs(target, out=self.mag)
+            np.maximum(self._mag_R, self._mag_L, out=self.m)
+            np.greater(self.m, self.omega_max, out=self.over)
+            if self.over.any():
+                np.divide(self.omega_max, self.m, out=self.scale)  # m > ω_max > 0 where it is used
+                np.minimum(self.scale, 1.0, out=self.scale)
+                np.multiply(target, self._scale_col, out=target)
+            # 3. acceleration limit per wheel against the previous interval's speeds
+            delta, clipped = self.delta, self.clipped
+            np.subtract(target, omega_prev, out=delta)
+            np.maximum(delta, self.neg_step, out=clipped)
+            np.minimum(clipped, self.step, out=clipped)
+            np.add(omega_prev, clipped, out=omega)
+            np.not_equal(clipped, delta, out=self.changed)
+            np.logical_or(self._ch_R, self._ch_L, out=self.saturated)
+            np.logical_or(self.saturated, self.over, out=self.saturated)
+        else:  # `limits: none`: steps 2 and 3 skipped
+            np.copyto(omega, target)
+        # 4. the applied command is the inverse map of the applied wheel speeds
+        tmp = self.tmp
+        np.add(self._om_R, self._om_L, out=tmp)
+        np.multiply(self.r, tmp, out=self._v)
+        self._v /= 2.0
+        np.subtract(self._om_R, self._om_L, out=tmp)
+        np.multiply(self.r, tmp, out=self._w)
+        self._w /= self.b
+        return self.applied, omega, self.saturated

@@ -16,7 +16,7 @@ import numpy as np
 
 from .backends import Diverged, make_backend
 from .controllers import make_controller
-from .robot import apply_limits, wheel_speeds
+from .robot import Limiter, wheel_speeds
 
 
 class Interrupted(Exception):
@@ -56,6 +56,7 @@ def simulate(scenario, backend: str = "kinematic", progress: bool = False) -> Re
     controller = make_controller(scenario)
     T, n, dt = scenario.ticks, len(scenario.robots), scenario.control_dt
     limits = scenario.fleet_limits
+    limiter = Limiter(limits, dt)
     arrays = {
         "t": scenario.times.copy(),
         "names": np.array(scenario.names),
@@ -81,7 +82,7 @@ def simulate(scenario, backend: str = "kinematic", progress: bool = False) -> Re
             for k in range(T + 1):
                 raw = controller(state, k)
                 _check_command(raw, n, k, scenario)
-                applied, omega, sat = apply_limits(raw, omega_prev, limits, dt)
+                applied, omega, sat = limiter(raw, omega_prev)
                 pose[k] = state.pose
                 vel_log[k] = state.vel
                 cmd_log[k] = raw
@@ -92,7 +93,7 @@ def simulate(scenario, backend: str = "kinematic", progress: bool = False) -> Re
                     k = T + 1
                     break
                 state = sim.advance(applied, omega)
-                omega_prev = omega
+                omega_prev = omega  # the limiter's own buffer: it reads it before overwriting
                 if bar is not None and k % 100 == 0:
                     bar.update(100)
         except Diverged as exc:
@@ -114,6 +115,8 @@ def simulate(scenario, backend: str = "kinematic", progress: bool = False) -> Re
 
 
 def _check_command(raw, n: int, k: int, scenario) -> None:
+    if type(raw) is np.ndarray and raw.shape == (n, 2) and np.isfinite(raw).all():
+        return
     if not isinstance(raw, np.ndarray) or raw.shape != (n, 2):
         shape = getattr(raw, "shape", type(raw).__name__)
         raise ControllerError(

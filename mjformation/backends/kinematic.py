@@ -13,16 +13,38 @@ import numpy as np
 from .base import Backend, FleetState
 
 
-def arc_step(pose: np.ndarray, v: np.ndarray, w: np.ndarray, dt: float, out: np.ndarray | None = None) -> np.ndarray:
-    """Exact pose after holding (v, w) for dt, for all robots; numerically stable through w = 0."""
-    half = w * dt / 2.0
-    chord = v * dt * np.sinc(half / np.pi)  # np.sinc(x) = sin(πx)/(πx)
-    mid = pose[:, 2] + half
-    out = np.empty_like(pose) if out is None else out
-    out[:, 0] = pose[:, 0] + chord * np.cos(mid)
-    out[:, 1] = pose[:, 1] + chord * np.sin(mid)
-    out[:, 2] = pose[:, 2] + w * dt
-    return out
+class ArcWork:
+    """Scratch arrays for `arc_step`, so the run loop integrates without allocating."""
+
+    def __init__(self, n: int):
+        self.wdt, self.half, self.a, self.sinc, self.chord, self.mid = (np.empty(n) for _ in range(6))
+        self.cs = np.empty((n, 2))
+        self.cos, self.sin = self.cs[:, 0], self.cs[:, 1]
+
+
+def arc_step(pose: np.ndarray, v: np.ndarray, w: np.ndarray, dt: float, work: ArcWork | None = None) -> np.ndarray:
+    """Advance `pose` (N, 3) in place by holding (v, w) for dt; exact, stable through w = 0.
+
+    sinc is even, so sinc(u) = sin(a)/a with a = max(|u|, 1e-300): for every u ≠ 0 that is
+    exactly sin(u)/u in double precision, and for u = 0 it gives 1 — no threshold on w.
+    Returns `pose`; `work` holds scratch arrays (allocated here if not given).
+    """
+    k = work or ArcWork(len(pose))
+    np.multiply(w, dt, out=k.wdt)
+    np.divide(k.wdt, 2.0, out=k.half)  # u = w·dt/2
+    np.abs(k.half, out=k.a)
+    np.maximum(k.a, 1e-300, out=k.a)
+    np.sin(k.a, out=k.sinc)
+    np.divide(k.sinc, k.a, out=k.sinc)
+    np.multiply(v, dt, out=k.chord)
+    np.multiply(k.chord, k.sinc, out=k.chord)  # v·dt·sinc(u)
+    np.add(pose[:, 2], k.half, out=k.mid)  # θ + u
+    np.cos(k.mid, out=k.cos)
+    np.sin(k.mid, out=k.sin)
+    np.multiply(k.cs, k.chord[:, None], out=k.cs)
+    pose[:, :2] += k.cs
+    pose[:, 2] += k.wdt
+    return pose
 
 
 class KinematicBackend(Backend):
@@ -35,7 +57,7 @@ class KinematicBackend(Backend):
         self.pose0 = np.array([r.pose for r in scenario.robots], dtype=float)
         self.speed0 = np.array([r.speed for r in scenario.robots], dtype=float)
         self.state = FleetState(self.pose0.copy(), np.zeros((len(self.pose0), 2)))
-        self._next = np.empty_like(self.pose0)
+        self._work = ArcWork(len(self.pose0))
 
     def reset(self) -> FleetState:
         self.state.pose[:] = self.pose0
@@ -45,7 +67,6 @@ class KinematicBackend(Backend):
 
     def advance(self, applied: np.ndarray, omega: np.ndarray) -> FleetState:
         s = self.state
-        arc_step(s.pose, applied[:, 0], applied[:, 1], self.dt, out=self._next)
-        s.pose, self._next = self._next, s.pose
+        arc_step(s.pose, applied[:, 0], applied[:, 1], self.dt, self._work)
         s.vel[:] = applied
         return s

@@ -40,28 +40,37 @@ class Consensus:
         cfg = scenario.controller
         self.kh, self.ks = cfg.k_heading, cfg.k_speed
         self.dt = scenario.control_dt
-        self.graph = scenario.links
+        g = self.graph = scenario.links
         self.leader = Leader(scenario, default_gains=(cfg.k_heading, cfg.k_speed))
-        self.n = len(scenario.robots)
-        self.s = np.array([r.speed for r in scenario.robots], dtype=float)  # speed states s_i
-        self.cmd = np.zeros((self.n, 2))
+        n = self.n = len(scenario.robots)
+        # x[0] = θ_i (measured), x[1] = s_i (speed states): one gather per tick for both
+        self.x = np.zeros((2, n))
+        self.theta, self.s = self.x[0], self.x[1]
+        self.s[:] = [r.speed for r in scenario.robots]
+        self.unit = bool(np.all(g.weight == 1.0))
+        self.diff = np.empty((2, len(g.src)))
+        self.cmd = np.zeros((n, 2))
 
     def __call__(self, state, k: int) -> np.ndarray:
-        g, lead, s = self.graph, self.leader, self.s
+        g, lead, x, s, d = self.graph, self.leader, self.x, self.s, self.diff
         lead.begin(k)
         s[lead.index] = lead.s
-        theta = state.pose[:, 2]
-        heading_err = g.weight * wrap(theta[g.src] - theta[g.dst])
-        speed_err = g.weight * (s[g.src] - s[g.dst])
-        w = self.kh * np.bincount(g.dst, weights=heading_err, minlength=self.n)
-        u = self.ks * np.bincount(g.dst, weights=speed_err, minlength=self.n)
-        v0, w0 = lead.command(theta[lead.index], k)
+        self.theta[:] = state.pose[:, 2]
+        np.subtract(x[:, g.src], x[:, g.dst], out=d)  # (θ_j − θ_i, s_j − s_i) per edge j → i
+        d[0] = wrap(d[0])
+        if not self.unit:
+            d *= g.weight
+        w = np.bincount(g.dst, weights=d[0], minlength=self.n)
+        w *= self.kh  # w_i = k_heading Σ_j A_ij wrap(θ_j − θ_i)
+        u = np.bincount(g.dst, weights=d[1], minlength=self.n)
+        u *= self.ks  # u_i = k_speed Σ_j A_ij (s_j − s_i)
         cmd = self.cmd
-        cmd[:, 0] = s
+        cmd[:, 0] = s  # v_i = s_i
         cmd[:, 1] = w
-        cmd[lead.index] = (v0, w0)
+        cmd[lead.index] = lead.command(self.theta[lead.index], k)
         u[lead.index] = 0.0
-        s += self.dt * u
+        u *= self.dt
+        s += u  # s ← s + dt · u, after the command was issued
         lead.end()
         s[lead.index] = lead.s
         return cmd

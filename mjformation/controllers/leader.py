@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import wrap
+from ..geometry import wrap_scalar
 
 
 class Leader:
@@ -31,14 +31,14 @@ class Leader:
     def begin(self, k: int) -> None:
         """Step 1 of §5.1: with a schedule, s_0 ← v_0(t_k) before anyone reads it."""
         if self.reference is None:
-            self.s = self.v_sched[k]
+            self.s = float(self.v_sched[k])
 
     def command(self, theta0: float, k: int) -> tuple[float, float]:
         """(v_0, w_0) at tick k; computes ṡ_0 for `end`."""
         if self.reference is None:
-            return self.v_sched[k], self.w_sched[k]
+            return float(self.v_sched[k]), float(self.w_sched[k])
         ref = self.reference
-        w0 = self.k_heading * float(wrap(ref.heading - theta0))
+        w0 = self.k_heading * wrap_scalar(ref.heading - float(theta0))
         self.u = self.k_speed * (ref.speed - self.s)
         return self.s, w0
 
