@@ -6,7 +6,8 @@ the recorded float64 values exactly (``nan`` where a partial run has no data):
 
 - ``robots.csv`` — long format, one row per (tick, robot), rows ordered by tick then robot index:
   ``t, tick, robot, x, y, theta, v, w, v_cmd, w_cmd, v_applied, w_applied`` (pose, measured
-  velocity, raw command, applied command); physics runs add ``wheel_target_R, wheel_target_L,
+  velocity, raw command, applied command), then ``saturated`` (``True``/``False``: a limit changed
+  the command) when recorded; physics runs add ``wheel_target_R, wheel_target_L,
   wheel_speed_R, wheel_speed_L, wheel_torque_R, wheel_torque_L, slip_lat, slip_long_R,
   slip_long_L``. Any other per-robot array of results.npz, shape (T+1, N, ...), adds its columns
   (``<key>`` or ``<key>_0, <key>_1, ...``). Wheels are (R, L) as in `mjformation.robot`.
@@ -49,6 +50,7 @@ ROBOT_COLUMNS = {  # known per-robot arrays and their column names; wheels are (
     "vel": ["v", "w"],
     "cmd": ["v_cmd", "w_cmd"],
     "applied": ["v_applied", "w_applied"],
+    "saturated": ["saturated"],
     "wheel_target": ["wheel_target_R", "wheel_target_L"],
     "wheel_speed": ["wheel_speed_R", "wheel_speed_L"],
     "wheel_torque": ["wheel_torque_R", "wheel_torque_L"],
@@ -62,9 +64,9 @@ _IDENT = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
 
 def _load(run):
     if isinstance(run, (str, os.PathLike)):
-        from .results import load_run
+        from .results import load
 
-        return load_run(run)
+        return load(run)
     return run
 
 
@@ -72,18 +74,18 @@ def export_run(run, fmt: str, out=None) -> list[Path]:
     """Export one run as CSV tables or a MATLAB file; return the written paths.
 
     Args:
-      run: a `Run` (`mjformation.results.load_run`) or a run directory.
+      run: a `Run` (`mjformation.results.load`) or a run directory.
       fmt: ``"csv"`` or ``"mat"``.
-      out: csv: the directory to write the tables into (default ``<run>/csv``); mat: the file
-        (default ``<run>/results.mat``; a directory, or a path without the ``.mat`` suffix that is an
-        existing directory, gets ``results.mat`` inside it). Existing files are overwritten.
+      out: csv: the directory to write the tables into (default ``<run>/export``); mat: the file
+        (default ``<run>/results.mat``; a directory, or any path not ending in ``.mat``, gets
+        ``results.mat`` inside it). Existing files are overwritten.
     """
     fmt = fmt.lower().lstrip(".")
     if fmt not in FORMATS:
         raise ValueError(f"unknown export format {fmt!r}: choose one of {', '.join(FORMATS)}")
     run = _load(run)
     if fmt == "csv":
-        out_dir = Path(out) if out is not None else Path(run.path) / "csv"
+        out_dir = Path(out) if out is not None else Path(run.path) / "export"
         return write_csv(run, out_dir)
     if out is None:
         path = Path(run.path) / "results.mat"

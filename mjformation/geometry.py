@@ -7,6 +7,7 @@ last axis.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -79,3 +80,8 @@ def pair_indices(names: Sequence[str], pairs: Sequence[Mapping]):
     D_d = np.array([float(p["distance"]) for p in pairs], dtype=float)
     alpha_d = np.array([float(p["angle"]) for p in pairs], dtype=float)
     return f_idx, l_idx, D_d, alpha_d
+
+
+def wrap_scalar(a: float) -> float:
+    """`wrap` for one Python float (same convention, no array overhead)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi

@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-from .geometry import wrap
+from .geometry import pair_errors, pair_geometry, wrap
 
 FLOOR_DISTANCE = 1e-3  # m
 FLOOR_ANGLE = 1e-3  # rad
@@ -35,15 +35,6 @@ def convergence_time(t: np.ndarray, e: np.ndarray, floor: float) -> float | None
 def finite(x) -> float | None:
     x = float(x)
     return x if math.isfinite(x) else None
-
-
-def pair_errors(pose: np.ndarray, f, l, D_d, alpha_d) -> tuple[np.ndarray, np.ndarray]:
-    """e_D = D_d − D and e_α = wrap(α_d − α) over time, (T, P) each (SPEC §5.2, no guards)."""
-    dx = pose[:, l, 0] - pose[:, f, 0]
-    dy = pose[:, l, 1] - pose[:, f, 1]
-    D = np.hypot(dx, dy)
-    alpha = wrap(pose[:, f, 2] - np.arctan2(dy, dx))
-    return D_d - D, wrap(alpha_d - alpha)
 
 
 def min_separation(t, pose, names) -> dict | None:
@@ -89,7 +80,8 @@ def compute(result) -> dict:
         pairs = sc.controller.pairs
         f = np.array([sc.index(p.follower) for p in pairs])
         l = np.array([sc.index(p.leader) for p in pairs])
-        e_D, e_a = pair_errors(pose, f, l, np.array([p.distance for p in pairs]), np.array([p.angle for p in pairs]))
+        D, _, alpha, _ = pair_geometry(pose, f, l)
+        e_D, e_a = pair_errors(D, alpha, [p.distance for p in pairs], [p.angle for p in pairs])
         out["followers"] = {
             p.follower: {
                 "distance_error": float(abs(e_D[-1, i])),

@@ -1,7 +1,7 @@
 """Figures in the style of the paper's (Figs. 7–9, 12–20), from one or more loaded runs.
 
 Every public `plot_*` function takes one run or several runs *of one scenario* (a `Run` from
-`mjformation.results.load_run`, or a run directory) and returns a `matplotlib.figure.Figure`. The
+`mjformation.results.load`, or a run directory) and returns a `matplotlib.figure.Figure`. The
 figures are built without pyplot, so nothing is registered globally and nothing needs closing.
 
 Conventions, the same in every figure:
@@ -60,9 +60,9 @@ class _Trace:
 
 def _load(run):
     if isinstance(run, (str, os.PathLike)):
-        from .results import load_run
+        from .results import load
 
-        return load_run(run)
+        return load(run)
     return run
 
 
@@ -453,21 +453,32 @@ def figures(runs) -> dict[str, Figure]:
     return {key: PLOTS[key](runs) for key in applicable(runs)}
 
 
-def write_plots(runs, out_dir, fmt: str = "png", dpi: int = 150) -> list[Path]:
+def write_plots(runs, out_dir, fmt: str = "png", dpi: int = 150, only: Iterable[str] | None = None) -> list[Path]:
     """Write every applicable figure as `<out_dir>/<key>.<fmt>` (png, svg or pdf); return the paths.
 
     `runs` is one run or several runs of one scenario (`Run` objects or run directories); several
-    runs share axes (e.g. kinematic solid and physics dashed).
+    runs share axes (e.g. kinematic solid and physics dashed). `only` restricts the figures to
+    these `PLOTS` keys (a key that does not apply to the runs is an error).
     """
     fmt = fmt.lower().lstrip(".")
     if fmt not in FORMATS:
         raise ValueError(f"unknown plot format {fmt!r}: choose one of {', '.join(FORMATS)}")
     traces = _traces(runs)
     runs = [tr.run for tr in traces]
+    keys = applicable(runs)
+    if only is not None:
+        only = list(only)
+        unknown = [k for k in only if k not in PLOTS]
+        if unknown:
+            raise ValueError(f"unknown plot {unknown[0]!r}: choose from {', '.join(PLOTS)}")
+        missing = [k for k in only if k not in keys]
+        if missing:
+            raise ValueError(f"plot {missing[0]!r} does not apply to these runs (applicable: {', '.join(keys)})")
+        keys = [k for k in keys if k in only]
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = []
-    for key in applicable(runs):
+    for key in keys:
         fig = PLOTS[key](runs)
         path = out / f"{key}.{fmt}"
         fig.savefig(path, format=fmt, dpi=dpi)

@@ -397,7 +397,19 @@ class Scenario:
         return {k: data[k] for k in order if k in data}
 
     def to_yaml(self) -> str:
-        return yaml.safe_dump(self.to_dict(), sort_keys=False, allow_unicode=True, width=100)
+        return yaml.dump(self.to_dict(), Dumper=_Dumper, sort_keys=False, allow_unicode=True, width=100)
+
+
+class _Dumper(yaml.SafeDumper):
+    """Short lists of numbers and names ([x, y, θ], schedule rows, edges) on one line."""
+
+
+def _represent_list(dumper, data):
+    flow = all(isinstance(v, (int, float, str, bool)) for v in data) and len(data) <= 8
+    return dumper.represent_sequence("tag:yaml.org,2002:seq", data, flow_style=flow)
+
+
+_Dumper.add_representer(list, _represent_list)
 
 
 # --- loading, overrides ---------------------------------------------------------------------------

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 import yaml
@@ -91,7 +90,8 @@ def consensus_run(path: Path, backend: str = "kinematic", duration: float = 10.0
             pose[k + 1] = _arc(pose[k], cmd[k], dt)
             vel[k + 1] = cmd[k]
         s = s + dt * u
-    arrays = {"t": t, "names": np.array(names), "pose": pose, "cmd": cmd, "applied": cmd.copy(), "vel": vel}
+    arrays = {"t": t, "names": np.array(names), "pose": pose, "cmd": cmd, "applied": cmd.copy(), "vel": vel,
+              "saturated": np.zeros((T + 1, N), dtype=bool)}
     if backend == "physics":
         _physics_extras(arrays, np.random.default_rng(1))
     scenario = {
@@ -132,7 +132,10 @@ def lphi_run(path: Path, backend: str = "kinematic", duration: float = 10.0, dt:
         if k < T:
             pose[k + 1] = _arc(pose[k], cmd[k], dt)
             vel[k + 1] = cmd[k]
-    arrays = {"t": t, "names": np.array(names), "pose": pose, "cmd": cmd, "applied": cmd.copy(), "vel": vel}
+    applied = cmd.copy()
+    applied[:, 1:, 0] = np.clip(cmd[:, 1:, 0], -1.0, 1.0)  # a stand-in for the limits
+    arrays = {"t": t, "names": np.array(names), "pose": pose, "cmd": cmd, "applied": applied, "vel": vel,
+              "saturated": applied[..., 0] != cmd[..., 0]}
     if backend == "physics":
         _physics_extras(arrays, np.random.default_rng(2))
     scenario = {
@@ -146,17 +149,7 @@ def lphi_run(path: Path, backend: str = "kinematic", duration: float = 10.0, dt:
 
 
 def load(path):
-    """The project's `load_run` once mjformation.results provides it; until then a stand-in."""
-    try:
-        from mjformation.results import load_run
-    except ImportError:
-        load_run = None
-    if load_run is not None:
-        return load_run(path)
-    path = Path(path)
-    with np.load(path / "results.npz", allow_pickle=False) as z:
-        arrays = {k: z[k] for k in z.files}
-    metrics = json.loads((path / "metrics.json").read_text())
-    scenario = yaml.safe_load((path / "scenario.yaml").read_text())
-    return SimpleNamespace(arrays=arrays, metrics=metrics, scenario=scenario, path=path,
-                           backend=metrics["provenance"]["backend"])
+    """A run directory read back with the project's loader (mjformation.results.load)."""
+    from mjformation.results import load as load_run
+
+    return load_run(path)
