@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 
+from .channel import link_metrics
 from .geometry import pair_errors, pair_geometry, wrap
 
 FLOOR_DISTANCE = 1e-3  # m
@@ -100,6 +101,9 @@ def compute(result) -> dict:
             out["speed_disagreement"] = float(e_v[-1])
             out["convergence_time_heading"] = convergence_time(t, e_th, FLOOR_ANGLE)
             out["convergence_time_speed"] = convergence_time(t, e_v, FLOOR_SPEED)
+    links = link_metrics(a, names, sc.links.src, sc.links.dst)
+    if links is not None:
+        out["communication"] = links
     out.update(physics_metrics(result))
     return out
 

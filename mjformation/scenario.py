@@ -18,6 +18,7 @@ import numpy as np
 import yaml
 
 from . import controllers
+from .channel import CommunicationSpec, ticks_of
 from .graph import Graph, GraphError, validate as validate_graph
 from .robot import DEFAULT_PRESET, PRESETS, FleetLimits, Preset
 from .schema import ScenarioError, build, convert, join, option, parse_number, suggest, to_plain
@@ -237,6 +238,9 @@ class Scenario:
     graph: GraphSpec | None = option(None, "communication graph (controllers that use one)")
     controller: Any = option(doc="the formation law: `type` and its keys (below)", parse=_parse_controller)
     physics: PhysicsSpec = option(None, "physics backend settings", factory=PhysicsSpec)
+    communication: CommunicationSpec | None = option(
+        None, "the radio between robots: delay, jitter, loss, bursts, link failures (default: perfect)"
+    )
 
     # -- validation across keys --
     def check(self, path: str) -> None:
@@ -261,9 +265,7 @@ class Scenario:
             object.__setattr__(r, "preset", self._preset_of(r))
         self._check_name("leader.robot", self.leader.robot)
         if self.leader.inputs is not None:
-            for i, row in enumerate(self.leader.inputs):
-                if row[0] > self.duration + TICK_TOL:
-                    raise ScenarioError(f"leader.inputs.{i}", f"starts at {row[0]:g} s, after the run ends")
+            for i, row in enumerate(self.leader.inputs):  # rows after the end are allowed, unused
                 if i and whole_ratio(row[0], self.control_dt) is None:
                     raise ScenarioError(f"leader.inputs.{i}", f"t_start {row[0]:g} s is not on a control tick")
         kind = controllers.REGISTRY[self.controller.type]
@@ -276,6 +278,22 @@ class Scenario:
         if self.controller.type == "lphi":
             self._check_pairs()
         self._check_physics()
+        self._check_communication()
+
+    def _check_communication(self) -> None:
+        comm = self.communication
+        if comm is None:
+            return
+        ticks_of(comm.delay, self.control_dt, "communication.delay")
+        ticks_of(comm.jitter, self.control_dt, "communication.jitter")
+        links = set(zip(self.links.src.tolist(), self.links.dst.tolist()))
+        for i, f in enumerate(comm.failures):
+            s = self._check_name(f"communication.failures.{i}.0", f.sender)
+            r = self._check_name(f"communication.failures.{i}.1", f.receiver)
+            if (s, r) not in links:
+                raise ScenarioError(
+                    f"communication.failures.{i}", f"{f.sender} -> {f.receiver} is not a link of the communication graph"
+                )
 
     def _check_name(self, path: str, name: str) -> int:
         names = self.names
@@ -393,7 +411,7 @@ class Scenario:
         """The fully resolved scenario as plain data; loading it gives an equal Scenario."""
         data = to_plain(self)
         order = ["schema", "name", "notes", "seed", "duration", "control_dt", "robot", "limits", "robots",
-                 "leader", "graph", "controller", "physics"]
+                 "leader", "graph", "controller", "physics", "communication"]
         return {k: data[k] for k in order if k in data}
 
     def to_yaml(self) -> str:

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .backends import Diverged, make_backend
+from .channel import make_channel
 from .controllers import make_controller
 from .robot import Limiter, wheel_speeds
 
@@ -53,7 +54,8 @@ class ControllerError(ValueError):
 def simulate(scenario, backend: str = "kinematic", progress: bool = False) -> Result:
     """Run `scenario` on `backend` and return its Result (never raises for divergence or signals)."""
     sim = make_backend(backend, scenario)
-    controller = make_controller(scenario)
+    channel = make_channel(scenario)
+    controller = make_controller(scenario, channel)
     T, n, dt = scenario.ticks, len(scenario.robots), scenario.control_dt
     limits = scenario.fleet_limits
     limiter = Limiter(limits, dt)
@@ -66,7 +68,7 @@ def simulate(scenario, backend: str = "kinematic", progress: bool = False) -> Re
         "vel": np.zeros((T + 1, n, 2)),
         "saturated": np.zeros((T + 1, n), dtype=bool),
     }
-    for name, (shape, dtype) in sim.series().items():
+    for name, (shape, dtype) in {**sim.series(), **channel.series()}.items():
         arrays[name] = np.zeros((T + 1, *shape), dtype=dtype)
     pose, cmd_log, applied_log, vel_log, sat_log = (arrays[k] for k in ("pose", "cmd", "applied", "vel", "saturated"))
     speed0 = np.array([r.speed for r in scenario.robots], dtype=float)
@@ -89,6 +91,7 @@ def simulate(scenario, backend: str = "kinematic", progress: bool = False) -> Re
                 applied_log[k] = applied
                 sat_log[k] = sat
                 sim.record(k, arrays)
+                channel.record(k, arrays)
                 if k == T:
                     k = T + 1
                     break

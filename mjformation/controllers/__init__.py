@@ -1,6 +1,8 @@
 """Formation controllers, looked up by name (`controller.type` in a scenario).
 
-A controller is built once from a validated Scenario and then called every control tick:
+A controller is built once from a validated Scenario and the communication channel (what each
+robot receives from the robots it listens to goes through `channel.exchange`), then called every
+control tick:
 `controller(state, k) -> (N, 2)` raw (v, w) for all robots, vectorised over robots. Each law lives
 in its own module and registers itself here with its configuration dataclass (which is also the
 schema of its keys under `controller:` in the scenario file).
@@ -23,7 +25,7 @@ class Controller(Protocol):
 class ControllerType:
     name: str
     config: type  # a frozen dataclass: the keys under `controller:` besides `type`
-    factory: Callable  # factory(scenario) -> Controller
+    factory: Callable  # factory(scenario, channel) -> Controller
     uses_graph: bool  # True: the scenario's `graph:` is required; False: it must be absent
     doc: str = ""
 
@@ -41,8 +43,13 @@ def register(name: str, config: type, *, uses_graph: bool):
     return decorate
 
 
-def make_controller(scenario) -> Controller:
-    return REGISTRY[scenario.controller.type].factory(scenario)
+def make_controller(scenario, channel=None) -> Controller:
+    """The scenario's controller; `channel` (channel.Channel) carries what robots receive."""
+    if channel is None:
+        from ..channel import make_channel
+
+        channel = make_channel(scenario)
+    return REGISTRY[scenario.controller.type].factory(scenario, channel)
 
 
 # The built-in laws register themselves on import.

@@ -36,19 +36,20 @@ class ConsensusConfig:
 class Consensus:
     """First-order consensus of headings and speeds over a directed graph (paper §III)."""
 
-    def __init__(self, scenario):
+    def __init__(self, scenario, channel):
         cfg = scenario.controller
         self.kh, self.ks = cfg.k_heading, cfg.k_speed
         self.dt = scenario.control_dt
-        g = self.graph = scenario.links
+        self.graph = scenario.links
+        self.channel = channel
         self.leader = Leader(scenario, default_gains=(cfg.k_heading, cfg.k_speed))
         n = self.n = len(scenario.robots)
-        # x[0] = θ_i (measured), x[1] = s_i (speed states): one gather per tick for both
-        self.x = np.zeros((2, n))
-        self.theta, self.s = self.x[0], self.x[1]
+        # x[:, 0] = θ_i (measured), x[:, 1] = s_i (speed state): the message each robot sends
+        self.x = np.zeros((n, 2))
+        self.theta, self.s = self.x[:, 0], self.x[:, 1]
         self.s[:] = [r.speed for r in scenario.robots]
-        self.unit = bool(np.all(g.weight == 1.0))
-        self.diff = np.empty((2, len(g.src)))
+        self.weight = None if np.all(self.graph.weight == 1.0) else self.graph.weight[:, None]
+        self.diff = np.empty((len(self.graph.src), 2))
         self.cmd = np.zeros((n, 2))
 
     def __call__(self, state, k: int) -> np.ndarray:
@@ -56,13 +57,13 @@ class Consensus:
         lead.begin(k)
         s[lead.index] = lead.s
         self.theta[:] = state.pose[:, 2]
-        np.subtract(x[:, g.src], x[:, g.dst], out=d)  # (θ_j − θ_i, s_j − s_i) per edge j → i
-        d[0] = wrap(d[0])
-        if not self.unit:
-            d *= g.weight
-        w = np.bincount(g.dst, weights=d[0], minlength=self.n)
+        received = self.channel.exchange(k, x)  # (θ_j, s_j) as receiver i has them, per edge j → i
+        np.subtract(received, x[g.dst], out=d)  # its own θ_i, s_i are local, never delayed
+        if self.weight is not None:
+            d *= self.weight
+        w = np.bincount(g.dst, weights=wrap(d[:, 0]), minlength=self.n)
         w *= self.kh  # w_i = k_heading Σ_j A_ij wrap(θ_j − θ_i)
-        u = np.bincount(g.dst, weights=d[1], minlength=self.n)
+        u = np.bincount(g.dst, weights=d[:, 1], minlength=self.n)
         u *= self.ks  # u_i = k_speed Σ_j A_ij (s_j − s_i)
         cmd = self.cmd
         cmd[:, 0] = s  # v_i = s_i

@@ -52,7 +52,7 @@ def schedule_table(rows, dt: float, ticks: int) -> tuple[np.ndarray, np.ndarray]
     """Per-tick (v, w) of a piecewise-constant schedule, ticks 0..T."""
     v = np.empty(ticks + 1)
     w = np.empty(ticks + 1)
-    starts = [int(round(row[0] / dt)) for row in rows] + [ticks + 1]
+    starts = [min(int(round(row[0] / dt)), ticks + 1) for row in rows] + [ticks + 1]
     for (t0, vi, wi), a, b in zip(rows, starts[:-1], starts[1:]):
         v[a:b] = vi
         w[a:b] = wi

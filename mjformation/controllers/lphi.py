@@ -60,12 +60,17 @@ def lphi_law(pose, v_l, f, l, D_d, alpha_d, k_v, k_w, cos_eps, d_min):
     pose (N, 3); v_l (P,) the pair leaders' measured speeds; f, l (P,) indices; D_d, alpha_d (P,).
     Returns v_f, w_f (P,) and the errors e_D, e_α (P,).
     """
-    dx = pose[l, 0] - pose[f, 0]
-    dy = pose[l, 1] - pose[f, 1]
+    return lphi_pairs(pose[f], pose[l], v_l, D_d, alpha_d, k_v, k_w, cos_eps, d_min)
+
+
+def lphi_pairs(p_f, p_l, v_l, D_d, alpha_d, k_v, k_w, cos_eps, d_min):
+    """`lphi_law` on per-pair poses: the follower's own p_f (P, 3), the leader's p_l (P, 3) as received."""
+    dx = p_l[:, 0] - p_f[:, 0]
+    dy = p_l[:, 1] - p_f[:, 1]
     D = np.maximum(np.hypot(dx, dy), d_min)
     phi = np.arctan2(dy, dx)
-    alpha = wrap(pose[f, 2] - phi)
-    beta = wrap(pose[l, 2] - phi)
+    alpha = wrap(p_f[:, 2] - phi)
+    beta = wrap(p_l[:, 2] - phi)
     e_D = D_d - D
     e_alpha = wrap(alpha_d - alpha)
     cos_a = np.cos(alpha)
@@ -80,8 +85,9 @@ def lphi_law(pose, v_l, f, l, D_d, alpha_d, k_v, k_w, cos_eps, d_min):
 class Lphi:
     """Distance–angle leader–follower formation (paper §IV), pairs may chain."""
 
-    def __init__(self, scenario):
+    def __init__(self, scenario, channel):
         cfg = scenario.controller
+        self.channel = channel
         self.cfg = cfg
         self.f = np.array([scenario.index(p.follower) for p in cfg.pairs], dtype=np.intp)
         self.l = np.array([scenario.index(p.leader) for p in cfg.pairs], dtype=np.intp)
@@ -89,13 +95,17 @@ class Lphi:
         self.alpha_d = np.array([p.angle for p in cfg.pairs])
         self.leader = Leader(scenario)
         self.cmd = np.zeros((len(scenario.robots), 2))
+        self.message = np.zeros((len(scenario.robots), 4))  # what each robot sends: x, y, θ, v
 
     def __call__(self, state, k: int) -> np.ndarray:
-        c, lead = self.cfg, self.leader
+        c, lead, msg = self.cfg, self.leader, self.message
         lead.begin(k)
-        v_l = state.vel[self.l, 0]
-        v_f, w_f, _, _ = lphi_law(
-            state.pose, v_l, self.f, self.l, self.D_d, self.alpha_d, c.k_v, c.k_w, c.cos_eps, c.d_min
+        msg[:, :3] = state.pose
+        msg[:, 3] = state.vel[:, 0]
+        received = self.channel.exchange(k, msg)  # the pair leader's state, as the follower has it
+        v_f, w_f, _, _ = lphi_pairs(
+            state.pose[self.f], received[:, :3], received[:, 3], self.D_d, self.alpha_d,
+            c.k_v, c.k_w, c.cos_eps, c.d_min,
         )
         cmd = self.cmd
         cmd[self.f, 0] = v_f
