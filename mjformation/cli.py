@@ -110,8 +110,11 @@ def _dispatch(args) -> int:
 
 def _run(args) -> int:
     sc = api.load(args.scenario, args.sets)
-    outcome = api.run(sc, backend=args.backend, out=args.out, overwrite=args.overwrite,
-                      progress=not args.quiet and sys.stderr.isatty())
+    try:
+        outcome = api.run(sc, backend=args.backend, out=args.out, overwrite=args.overwrite,
+                          progress=not args.quiet and sys.stderr.isatty())
+    except ScenarioError as exc:  # found when the run starts (a controller's first answer, say)
+        raise exc.in_file(args.scenario) if not exc.file else exc from None
     print(outcome.path)
     if outcome.result.status == "diverged":
         print(f"error: {outcome.result.error}; partial results in {outcome.path}", file=sys.stderr)

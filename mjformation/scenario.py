@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import re
+from contextvars import ContextVar
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -19,6 +20,7 @@ import yaml
 
 from . import controllers
 from .channel import CommunicationSpec, ticks_of
+from .controllers.user import FreeConfig, build_free_config, find_entry_point, import_plugin
 from .graph import Graph, GraphError, validate as validate_graph
 from .robot import DEFAULT_PRESET, PRESETS, FleetLimits, Preset
 from .schema import ScenarioError, build, convert, join, option, parse_number, suggest, to_plain
@@ -200,19 +202,32 @@ class PhysicsSpec:
         _non_negative(self, path, "pose_noise", "encoder_noise", "latency_ticks")
 
 
+_BASE_DIR: ContextVar[Path | None] = ContextVar("scenario_base_dir", default=None)
+
+
+def _parse_plugins(value: Any, path: str) -> tuple[str, ...]:
+    items = convert(tuple[str, ...], value, path)
+    return tuple(import_plugin(spec, _BASE_DIR.get(), join(path, i)) for i, spec in enumerate(items))
+
+
 def _parse_controller(value: Any, path: str):
     if not isinstance(value, dict):
         raise ScenarioError(path, "expected a mapping with a `type`")
     kind = value.get("type")
     if kind is None:
         raise ScenarioError(join(path, "type"), f"is required (one of {', '.join(controllers.REGISTRY)})")
-    if kind not in controllers.REGISTRY:
+    if not isinstance(kind, str):
+        raise ScenarioError(join(path, "type"), f"expected a controller name, got {kind!r}")
+    if kind not in controllers.REGISTRY and not find_entry_point(kind):
         raise ScenarioError(
             join(path, "type"),
             f"unknown controller {kind!r}{suggest(kind, controllers.REGISTRY)}; "
-            f"known: {', '.join(controllers.REGISTRY)}",
+            f"known: {', '.join(controllers.REGISTRY)} (a user controller needs `plugins:` naming its module)",
         )
-    return build(controllers.REGISTRY[kind].config, value, path)
+    config = controllers.REGISTRY[kind].config
+    if config is FreeConfig:
+        return build_free_config(value, path)
+    return build(config, value, path)
 
 
 # --- the scenario ---------------------------------------------------------------------------------
@@ -229,6 +244,10 @@ class Scenario:
     duration: float = option(doc="simulated time (s); duration / control_dt must be a whole number")
     control_dt: float = option(0.01, "control interval (s): the zero-order hold")
     robot: str = option(DEFAULT_PRESET, f"default robot preset: {', '.join(PRESETS)}")
+    plugins: tuple[str, ...] = option(
+        (), "modules that register user controllers: .py files (relative to this file) or dotted names",
+        parse=_parse_plugins,
+    )
     limits: Any = option(
         None, "override of the presets' {max_speed, max_accel}, or `none` for the ideal unicycle",
         parse=_parse_limits,
@@ -410,7 +429,7 @@ class Scenario:
     def to_dict(self) -> dict:
         """The fully resolved scenario as plain data; loading it gives an equal Scenario."""
         data = to_plain(self)
-        order = ["schema", "name", "notes", "seed", "duration", "control_dt", "robot", "limits", "robots",
+        order = ["schema", "name", "notes", "seed", "duration", "control_dt", "robot", "plugins", "limits", "robots",
                  "leader", "graph", "controller", "physics", "communication"]
         return {k: data[k] for k in order if k in data}
 
@@ -465,10 +484,13 @@ def from_dict(data: Any, overrides: list[str] = ()) -> Scenario:
 
 def load(path: str | Path, overrides: list[str] = ()) -> Scenario:
     """Load and validate a scenario file; errors carry the file name."""
+    token = _BASE_DIR.set(Path(path).resolve().parent)
     try:
         return from_dict(read_yaml(path), overrides)
     except ScenarioError as exc:
         raise exc.in_file(str(path)) from None
+    finally:
+        _BASE_DIR.reset(token)
 
 
 def _deep_copy(x):

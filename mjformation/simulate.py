@@ -18,6 +18,7 @@ from .backends import Diverged, make_backend
 from .channel import make_channel
 from .controllers import make_controller
 from .robot import Limiter, wheel_speeds
+from .schema import ScenarioError
 
 
 class Interrupted(Exception):
@@ -118,13 +119,17 @@ def simulate(scenario, backend: str = "kinematic", progress: bool = False) -> Re
 
 
 def _check_command(raw, n: int, k: int, scenario) -> None:
+    """A wrong shape at the first tick is invalid input (nothing is written, exit 2); a wrong shape
+    later, or a non-finite command, stops the run as diverged with its partial results."""
     if type(raw) is np.ndarray and raw.shape == (n, 2) and np.isfinite(raw).all():
         return
-    if not isinstance(raw, np.ndarray) or raw.shape != (n, 2):
-        shape = getattr(raw, "shape", type(raw).__name__)
-        raise ControllerError(
-            f"controller {scenario.controller.type!r} returned {shape} at tick {k}, expected an array of shape ({n}, 2)"
-        )
+    if not isinstance(raw, np.ndarray) or raw.shape != (n, 2) or raw.dtype.kind not in "fiu":
+        shape = getattr(raw, "shape", None)
+        got = f"an array of shape {shape} ({raw.dtype})" if shape is not None else type(raw).__name__
+        message = f"controller {scenario.controller.type!r} returned {got} at tick {k}, expected a float array of shape ({n}, 2)"
+        if k == 0:
+            raise ScenarioError("controller.type", message)
+        raise ControllerError(message)
     if not np.isfinite(raw).all():
         bad = scenario.names[int(np.flatnonzero(~np.isfinite(raw).all(axis=1))[0])]
         raise ControllerError(

@@ -54,3 +54,4 @@ def make_controller(scenario, channel=None) -> Controller:
 
 # The built-in laws register themselves on import.
 from . import consensus, lphi  # noqa: E402,F401
+from .user import register_controller  # noqa: E402,F401

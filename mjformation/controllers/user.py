@@ -1,0 +1,201 @@
+"""User-defined controllers: register a plain function or a small class under a name.
+
+    import numpy as np
+    from mjformation import register_controller
+
+    @register_controller("spin")
+    def spin(state, k, ctx):
+        '''Every follower turns in place at `rate` (a key under `controller:`).'''
+        cmd = np.zeros((len(state.pose), 2))
+        cmd[:, 1] = ctx.config.rate
+        return cmd              # the leader's row is replaced by its reference/schedule (SPEC §5.0)
+
+A scenario names it with `controller: {type: spin, rate: 0.5}` and finds the module with
+`plugins: [my_controllers.py]` (a file, relative to the scenario file, or a dotted module name) or
+through the `mjformation.controllers` entry-point group of an installed package.
+
+A function gets `(state, k, ctx)`: the FleetState (pose (N, 3), vel (N, 2)), the tick, and a
+Context with the scenario, its config, the communication channel (`ctx.receive(k, message)`
+gives what each link's receiver has of the senders' message, per edge of `ctx.links`), and `ctx.t(k)`.
+A class is built as `cls(scenario, channel)` and called `obj(state, k)`, like the built-in laws; it
+commands the leader itself (mjformation.controllers.leader.Leader does §5.0).
+Without a `config` dataclass the keys under `controller:` are free and reach the function as
+attributes of `ctx.config`.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.metadata
+import importlib.util
+import inspect
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..schema import ScenarioError, join
+from . import REGISTRY, register
+from .leader import Leader
+
+ENTRY_POINT_GROUP = "mjformation.controllers"
+
+
+class FreeConfig:
+    """Keys under `controller:` of a controller registered without a config dataclass."""
+
+    def __init__(self, type: str, values: dict):
+        self.type = type
+        self.values = dict(values)
+
+    def __getattr__(self, name: str) -> Any:
+        try:
+            return self.__dict__["values"][name]
+        except KeyError:
+            raise AttributeError(f"controller {self.__dict__.get('type')!r} has no key {name!r}") from None
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, FreeConfig) and (self.type, self.values) == (other.type, other.values)
+
+    def __repr__(self) -> str:
+        return f"FreeConfig(type={self.type!r}, {self.values!r})"
+
+    def to_plain(self) -> dict:
+        return {"type": self.type, **self.values}
+
+
+@dataclass
+class Context:
+    """What a function controller may use besides the fleet state."""
+
+    scenario: Any
+    channel: Any
+    leader: Leader
+
+    @property
+    def config(self):
+        return self.scenario.controller
+
+    @property
+    def links(self):
+        return self.scenario.links
+
+    def t(self, k: int) -> float:
+        return k * self.scenario.control_dt
+
+    def receive(self, k: int, message: np.ndarray) -> np.ndarray:
+        """Send each robot's row of `message` (N, m); get what each link's receiver has (E, m)."""
+        return self.channel.exchange(k, message)
+
+
+class FunctionController:
+    """Adapter: a plain function of the fleet state becomes a controller; the leader keeps §5.0."""
+
+    def __init__(self, fn, scenario, channel):
+        self.fn = fn
+        self.ctx = Context(scenario, channel, Leader(scenario))
+
+    def __call__(self, state, k: int) -> np.ndarray:
+        lead = self.ctx.leader
+        lead.begin(k)
+        cmd = self.fn(state, k, self.ctx)
+        if isinstance(cmd, np.ndarray) and cmd.ndim == 2 and cmd.shape[1] == 2 and len(cmd) > lead.index:
+            cmd = np.array(cmd, dtype=float)
+            cmd[lead.index] = lead.command(state.pose[lead.index, 2], k)
+        lead.end()
+        return cmd
+
+
+def register_controller(name: str, *, config: type | None = None, uses_graph: bool = True):
+    """Register a user controller under `name`: a function `fn(state, k, ctx)` or a class.
+
+    config: an optional frozen keyword-only dataclass describing its keys (validated like the
+      built-in controllers, listed by `mjformation schema`); without it the keys are free.
+    uses_graph: True if the scenario must give a `graph:` (the links the controller listens on).
+    """
+    if name in ("consensus", "lphi"):
+        raise ValueError(f"{name!r} is a built-in controller")
+
+    def decorate(obj):
+        cfg = config if config is not None else FreeConfig
+        if inspect.isclass(obj):
+            factory = obj
+        else:
+            def factory(scenario, channel, _fn=obj):
+                return FunctionController(_fn, scenario, channel)
+
+            factory.__doc__ = obj.__doc__
+        register(name, cfg, uses_graph=uses_graph)(factory)
+        return obj
+
+    return decorate
+
+
+def build_free_config(value: dict, path: str) -> FreeConfig:
+    from ..schema import parse_number
+
+    values = {}
+    for key, item in value.items():
+        if key == "type":
+            continue
+        if not isinstance(key, str):
+            raise ScenarioError(join(path, key), "keys must be strings")
+        values[key] = parse_number(item, join(path, key)) if isinstance(item, (int, float)) and not isinstance(item, bool) else item
+    return FreeConfig(value["type"], values)
+
+
+# --- finding user controllers ---------------------------------------------------------------------
+
+_loaded: dict[str, object] = {}
+
+
+def import_plugin(spec: str, base: Path | None, path: str) -> str:
+    """Import a module that registers controllers: a .py file (relative to `base`) or a dotted name.
+
+    Returns the spec as the resolved scenario keeps it: files as absolute paths, so that the
+    scenario.yaml of a run directory re-runs from anywhere.
+    """
+    if spec in _loaded:
+        return spec
+    try:
+        if spec.endswith(".py") or "/" in spec:
+            candidates = [Path(spec)] if Path(spec).is_absolute() else [p / spec for p in (base, Path.cwd()) if p]
+            file = next((c for c in candidates if c.is_file()), None)
+            if file is None:
+                raise ScenarioError(path, f"plugin file {spec!r} not found (looked in {', '.join(str(c.parent) for c in candidates)})")
+            file = file.resolve()
+            if str(file) in _loaded:
+                return str(file)
+            mod_name = f"mjformation_plugin_{file.stem}_{abs(hash(str(file)))}"
+            module_spec = importlib.util.spec_from_file_location(mod_name, file)
+            module = importlib.util.module_from_spec(module_spec)
+            sys.modules[mod_name] = module
+            module_spec.loader.exec_module(module)
+            spec = str(file)
+        else:
+            extra = [str(p) for p in (base, Path.cwd()) if p and str(p) not in sys.path]
+            sys.path[:0] = extra
+            try:
+                module = importlib.import_module(spec)
+            finally:
+                for p in extra:
+                    sys.path.remove(p)
+    except ScenarioError:
+        raise
+    except Exception as exc:  # a broken plugin is the user's input: one clear line
+        raise ScenarioError(path, f"cannot import plugin {spec!r}: {type(exc).__name__}: {exc}") from None
+    _loaded[spec] = module
+    return spec
+
+
+def find_entry_point(kind: str) -> bool:
+    """Load `kind` from the `mjformation.controllers` entry points, if an installed package has it."""
+    for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
+        if ep.name == kind:
+            ep.load()  # importing the module registers it (or the object is registered here)
+            if kind not in REGISTRY:
+                register_controller(kind)(ep.load())
+            return True
+    return False

@@ -1,0 +1,154 @@
+"""User-defined controllers (issue 7): registered functions and plugin files, on both backends."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mjformation import api, register_controller
+from mjformation.simulate import simulate
+
+ROOT = Path(__file__).resolve().parents[1]
+EX1 = ROOT / "scenarios" / "paper_example1_consensus.yaml"
+DISPLACEMENT = ROOT / "examples" / "displacement_formation.yaml"
+
+
+@register_controller("test_follow_heading")
+def follow_heading(state, k, ctx):
+    """Every robot turns towards its sender's heading (as received) at the configured speed."""
+    g = ctx.links
+    received = ctx.receive(k, state.pose[:, 2:3])  # (E, 1): the sender's heading per edge
+    cmd = np.zeros((len(state.pose), 2))
+    cmd[:, 0] = ctx.config.speed
+    cmd[g.dst, 1] = ctx.config.gain * (received[:, 0] - state.pose[g.dst, 2])
+    return cmd
+
+
+def scenario_with(controller: dict, duration=3.0, extra=()):
+    return api.load(EX1, [f"controller={json.dumps(controller)}", f"duration={duration}", *extra])
+
+
+@pytest.mark.parametrize("backend", ["kinematic", "physics"])
+def test_a_user_function_controller_runs_on_both_backends(backend, tmp_path):
+    sc = scenario_with({"type": "test_follow_heading", "speed": 0.5, "gain": 2.0})
+    out = api.run(sc, backend=backend, out=tmp_path / backend)
+    assert out.result.status == "complete"
+    cmd, pose = out.result.arrays["cmd"], out.result.arrays["pose"]
+    np.testing.assert_allclose(cmd[:, 1:, 0], 0.5)  # followers: the configured speed
+    # the leader keeps its reference law (SPEC §5.0): it turns towards θ_ref = π/4 from π/3
+    assert cmd[0, 0, 1] == pytest.approx(np.pi / 4 - np.pi / 3)
+    # F1 listens to L0: its yaw-rate command is gain × (θ_L0 − θ_F1)
+    np.testing.assert_allclose(cmd[5, 1, 1], 2.0 * (pose[5, 0, 2] - pose[5, 1, 2]), rtol=1e-12)
+    assert set(out.metrics) >= {"heading_disagreement", "control_effort", "min_separation"}
+    if backend == "physics":
+        assert "wheel_energy" in out.metrics
+
+
+def write_plugin(tmp_path: Path, body: str) -> Path:
+    plugin = tmp_path / "my_plugin.py"
+    plugin.write_text(textwrap.dedent(body))
+    scenario = tmp_path / "scenario.yaml"
+    text = EX1.read_text().replace("controller:\n  type: consensus\n  k_heading: 1.0\n  k_speed: 1.0\n",
+                                   "plugins: [my_plugin.py]\ncontroller: {type: mine}\n")
+    assert "type: mine" in text
+    scenario.write_text(text.replace("duration: 20.0", "duration: 2.0"))
+    return scenario
+
+
+def cli(*args, cwd):
+    proc = subprocess.run([sys.executable, "-m", "mjformation", *map(str, args)], capture_output=True,
+                          text=True, cwd=cwd, timeout=120)
+    return proc.returncode, proc.stdout, proc.stderr
+
+
+def test_a_plugin_file_named_in_the_scenario_runs_from_the_command_line(tmp_path):
+    scenario = write_plugin(tmp_path, """
+        import numpy as np
+        from mjformation import register_controller
+
+        @register_controller("mine")
+        def mine(state, k, ctx):
+            cmd = np.zeros((len(state.pose), 2))
+            cmd[:, 0] = 0.3
+            return cmd
+    """)
+    rc, out, err = cli("run", scenario, "--out", tmp_path / "run", cwd=tmp_path)
+    assert rc == 0, err
+    m = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert m["status"] == "complete"
+    # the resolved scenario names the plugin by absolute path: it re-runs from its run directory
+    rc, _, err = cli("run", tmp_path / "run" / "scenario.yaml", "--out", tmp_path / "again", cwd="/")
+    assert rc == 0, err
+
+
+def test_a_controller_returning_the_wrong_shape_is_stopped_before_the_run(tmp_path):
+    scenario = write_plugin(tmp_path, """
+        import numpy as np
+        from mjformation import register_controller
+
+        @register_controller("mine")
+        def mine(state, k, ctx):
+            return np.zeros((len(state.pose), 3))
+    """)
+    rc, out, err = cli("run", scenario, "--out", tmp_path / "run", cwd=tmp_path)
+    assert rc == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and "Traceback" not in err
+    assert "'mine'" in lines[0] and "(5, 2)" in lines[0] and "scenario.yaml" in lines[0]
+    assert not (tmp_path / "run").exists() and not (tmp_path / "runs").exists()
+
+
+def test_a_controller_returning_nan_mid_run_stops_with_partial_results(tmp_path):
+    scenario = write_plugin(tmp_path, """
+        import numpy as np
+        from mjformation import register_controller
+
+        @register_controller("mine")
+        def mine(state, k, ctx):
+            cmd = np.full((len(state.pose), 2), 0.2)
+            if k >= 50:
+                cmd[2, 1] = np.nan
+            return cmd
+    """)
+    rc, out, err = cli("run", scenario, "--out", tmp_path / "run", cwd=tmp_path)
+    assert rc == 3, err
+    assert "non-finite command for F2" in err and "Traceback" not in err
+    m = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert m["status"] == "diverged" and m["ticks_completed"] == 50
+    with np.load(tmp_path / "run" / "results.npz", allow_pickle=False) as z:
+        assert z["pose"].shape == (50, 5, 3) and np.isfinite(z["pose"]).all()
+
+
+def test_an_unknown_controller_names_the_plugins_key(tmp_path):
+    rc, _, err = cli("validate", EX1, "--set", "controller.type=consenssus", cwd=tmp_path)
+    assert rc == 2 and "did you mean 'consensus'" in err and "plugins" in err
+
+
+def formation_error(sc, pose):
+    """|(p_i − p_L) − (δ_i − δ_L)| at the axle midpoints, per robot, at every tick."""
+    delta = np.array([sc.controller.offsets[n] for n in sc.names])
+    return np.linalg.norm((pose[:, :, :2] - pose[:, :1, :2]) - (delta - delta[0]), axis=-1)
+
+
+def test_displacement_example_holds_its_offsets_where_consensus_only_aligns_headings():
+    sc = api.load(DISPLACEMENT)
+    kin = simulate(sc, "kinematic")
+    err = formation_error(sc, kin.arrays["pose"])
+    assert err[-1].max() < 1e-3  # stated tolerance: 1 mm at t = 20 s on the exact unicycle
+    # the same robots, graph and leader under first-order consensus keep no shape at all
+    cons = simulate(api.load(EX1))
+    assert formation_error(sc, cons.arrays["pose"])[-1].max() > 1.0
+
+
+def test_displacement_example_on_physics_stays_within_a_measured_bound():
+    sc = api.load(DISPLACEMENT)
+    phys = simulate(sc, "physics")
+    assert phys.status == "complete"
+    err = formation_error(sc, phys.arrays["pose"])
+    assert err[-1].max() < 5e-3  # measured 0.1 mm at t = 20 s at μ = 1; bound 5 mm
