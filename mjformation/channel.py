@@ -86,7 +86,7 @@ class CommunicationSpec:
     burst: Burst | None = option(None, "bursty loss: a two-state Gilbert–Elliott model per link")
     failures: tuple[Failure, ...] = option(
         (), "scheduled link failures [sender, receiver, t_from, t_to]: down on [t_from, t_to)",
-        parse=_parse_failures,
+        parse=_parse_failures, shown="list of [sender, receiver, t_from, t_to]",
     )
 
     def check(self, path: str) -> None:

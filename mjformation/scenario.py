@@ -148,7 +148,8 @@ def _parse_edges(value: Any, path: str) -> tuple[Edge, ...]:
 @dataclass(frozen=True, kw_only=True)
 class GraphSpec:
     edges: tuple[Edge, ...] | None = option(
-        None, "list of [sender, receiver] or [sender, receiver, weight] by robot name", parse=_parse_edges
+        None, "edges by robot name, sender -> receiver", parse=_parse_edges,
+        shown="list of [sender, receiver] or [sender, receiver, weight] (optional)",
     )
     adjacency: tuple[tuple[float, ...], ...] | None = option(
         None, "or a weighted adjacency matrix, A[i][j] > 0 iff j -> i (row = receiver)"
@@ -563,8 +564,6 @@ def reference_rows() -> list[tuple[str, str, str, str]]:
         elif key == "limits":
             rows.append((key, "mapping | none (optional)", default, doc))
             rows.extend(reference(Limits, "limits"))
-        elif key == "graph.edges":
-            rows.append((key, "list of [sender, receiver] or [sender, receiver, weight]", default, doc))
         else:
             rows.append((key, tp, default, doc))
     return rows

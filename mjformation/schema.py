@@ -37,11 +37,16 @@ def join(path: str, key: Any) -> str:
     return f"{path}.{key}" if path else str(key)
 
 
-def option(default: Any = dataclasses.MISSING, doc: str = "", *, parse=None, factory=None):
-    """A dataclass field with documentation and, optionally, a custom parser `parse(value, path)`."""
+def option(default: Any = dataclasses.MISSING, doc: str = "", *, parse=None, factory=None, shown: str | None = None):
+    """A dataclass field with documentation and, optionally, a custom parser `parse(value, path)`.
+
+    `shown` replaces the type printed by the key reference (for custom formats such as edge lists).
+    """
     meta = {"doc": doc}
     if parse is not None:
         meta["parse"] = parse
+    if shown is not None:
+        meta["type"] = shown
     if factory is not None:
         return dataclasses.field(default_factory=factory, metadata=meta)
     return dataclasses.field(default=default, metadata=meta)
@@ -260,11 +265,14 @@ def reference(cls, prefix: str = "", seen: tuple = ()) -> list[tuple[str, str, s
         if f.default is not dataclasses.MISSING:
             default = "null" if f.default is None else repr(f.default)
         elif f.default_factory is not dataclasses.MISSING:
-            default = repr(f.default_factory())
+            made = f.default_factory()
+            default = "see below" if dataclasses.is_dataclass(made) else repr(made)
         else:
             default = "required"
         shown = f.metadata.get("type") or type_name(tp)
         rows.append((key, shown, default, f.metadata.get("doc", "")))
+        if "type" in f.metadata:  # a custom format, described by its own line
+            continue
         _, inner = _is_optional(tp)
         nested = inner
         if get_origin(inner) is tuple and get_args(inner)[-1] is Ellipsis:
