@@ -85,3 +85,46 @@ def pair_indices(names: Sequence[str], pairs: Sequence[Mapping]):
 def wrap_scalar(a: float) -> float:
     """`wrap` for one Python float (same convention, no array overhead)."""
     return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def footprints_overlap(pose: np.ndarray, size: np.ndarray):
+    """The first pair (i, j) of robots whose rectangular footprints intersect, or None.
+
+    pose (N, 3) axle midpoints and headings; size (N, 2) length along the heading and width. The
+    footprint is centred on the axle midpoint (as the physics model's chassis box is). Candidate
+    pairs come from the circumscribed circles; each is then decided by the separating-axis test.
+    """
+    n = len(pose)
+    if n < 2:
+        return None
+    radius = np.hypot(size[:, 0], size[:, 1]) / 2.0
+    order = np.argsort(pose[:, 0])  # sweep along x: only neighbours within 2 r_max can touch
+    reach = 2.0 * radius.max()
+    xs = pose[order, 0]
+    for a in range(n):
+        stop = np.searchsorted(xs, xs[a] + reach, side="right")
+        for b in range(a + 1, stop):
+            i, j = sorted((int(order[a]), int(order[b])))
+            if np.hypot(*(pose[i, :2] - pose[j, :2])) < radius[i] + radius[j] and _rectangles_intersect(
+                pose[i], size[i], pose[j], size[j]
+            ):
+                return i, j
+    return None
+
+
+def _rectangles_intersect(p, s, q, t) -> bool:
+    """Separating-axis test for two oriented rectangles (centre, heading; length, width)."""
+
+    def corners(c, size):
+        u = np.array([np.cos(c[2]), np.sin(c[2])])
+        v = np.array([-u[1], u[0]])
+        hl, hw = size[0] / 2.0, size[1] / 2.0
+        return np.array([c[:2] + a * hl * u + b * hw * v for a, b in ((1, 1), (1, -1), (-1, -1), (-1, 1))])
+
+    A, B = corners(p, s), corners(q, t)
+    for c in (p, q):
+        for axis in (np.array([np.cos(c[2]), np.sin(c[2])]), np.array([-np.sin(c[2]), np.cos(c[2])])):
+            pa, pb = A @ axis, B @ axis
+            if pa.max() < pb.min() or pb.max() < pa.min():
+                return False
+    return True

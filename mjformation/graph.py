@@ -97,18 +97,22 @@ def validate(graph: Graph, leader: int, names, require_spanning_tree: bool = Tru
         sender = names[int(graph.src[into_leader][0])]
         raise GraphError(
             f"edge {sender} -> {names[leader]} goes into the leader, which listens only to its "
-            f"reference or schedule{hint}"
+            f"reference or schedule{_other_root(graph, leader, names)}{hint}"
         )
     if require_spanning_tree:
         reached = graph.reachable_from(leader)
         if not reached.all():
             missing = ", ".join(names[i] for i in np.flatnonzero(~reached))
-            other = [r for r in range(graph.n) if r != leader and graph.has_spanning_tree_from(r)]
-            extra = f"; it has one rooted at {names[other[0]]} instead" if other else ""
             raise GraphError(
                 f"no directed spanning tree rooted at the leader {names[leader]}: "
-                f"{missing} never receive(s) its state{extra}{hint}"
+                f"{missing} never receive(s) its state{_other_root(graph, leader, names)}{hint}"
             )
+
+
+def _other_root(graph: Graph, leader: int, names) -> str:
+    """The error's hint when the graph has a spanning tree rooted at another robot (error path only)."""
+    other = next((r for r in range(graph.n) if r != leader and graph.has_spanning_tree_from(r)), None)
+    return f"; the graph has a spanning tree rooted at {names[other]} instead" if other is not None else ""
 
 
 def _transpose_hint(graph: Graph, leader: int, names) -> str:

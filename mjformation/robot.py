@@ -150,8 +150,8 @@ class Limiter:
             np.maximum(self._mag_R, self._mag_L, out=self.m)
             np.greater(self.m, self.omega_max, out=self.over)
             if self.over.any():
-                np.divide(self.omega_max, self.m, out=self.scale)  # m > ω_max > 0 where it is used
-                np.minimum(self.scale, 1.0, out=self.scale)
+                np.maximum(self.m, self.omega_max, out=self.scale)  # ≥ ω_max > 0: no 0/0, no inf
+                np.divide(self.omega_max, self.scale, out=self.scale)  # ω_max / m where m > ω_max, else 1
                 np.multiply(target, self._scale_col, out=target)
             # 3. acceleration limit per wheel against the previous interval's speeds
             delta, clipped = self.delta, self.clipped

@@ -21,6 +21,7 @@ import yaml
 from . import controllers
 from .channel import CommunicationSpec, ticks_of
 from .controllers.user import FreeConfig, build_free_config, find_entry_point, import_plugin
+from .geometry import footprints_overlap
 from .graph import Graph, GraphError, validate as validate_graph
 from .robot import DEFAULT_PRESET, PRESETS, FleetLimits, Preset
 from .schema import ScenarioError, build, convert, join, option, parse_number, suggest, to_plain
@@ -283,6 +284,10 @@ class Scenario:
                 raise ScenarioError(f"robots.{i}.name", f"duplicate robot name {r.name!r}")
             seen[r.name] = i
             object.__setattr__(r, "preset", self._preset_of(r))
+            if self.limits != "none" and abs(r.speed) > r.preset.max_speed:
+                raise ScenarioError(
+                    f"robots.{i}.speed", f"{r.speed:g} m/s is above the {r.preset.name} max_speed {r.preset.max_speed:g} m/s"
+                )
         self._check_name("leader.robot", self.leader.robot)
         if self.leader.inputs is not None:
             for i, row in enumerate(self.leader.inputs):  # rows after the end are allowed, unused
@@ -350,13 +355,25 @@ class Scenario:
                     raise ScenarioError("controller.pairs", f"the pairs through {self.names[start]} form a cycle")
 
     def _check_physics(self) -> None:
+        for name in self.physics.overrides:
+            self._check_name(f"physics.overrides.{name}", name)
+
+    def check_for_physics(self) -> None:
+        """What the physics backend needs beyond a valid scenario: whole MuJoCo steps per tick and
+        robots that do not start inside each other (their footprints would explode apart)."""
         ph = self.physics
         if whole_ratio(self.control_dt, ph.timestep) is None:
             raise ScenarioError(
                 "physics.timestep", f"control_dt {self.control_dt:g} s is not a whole number of timesteps {ph.timestep:g} s"
             )
-        for name in ph.overrides:
-            self._check_name(f"physics.overrides.{name}", name)
+        pose = np.array([r.pose for r in self.robots], dtype=float)
+        size = np.array([(r.preset.length, r.preset.width) for r in self.robots])
+        hit = footprints_overlap(pose, size)
+        if hit is not None:
+            i, j = hit
+            raise ScenarioError(
+                f"robots.{j}.pose", f"{self.names[j]} starts overlapping {self.names[i]} (their footprints intersect)"
+            )
 
     # -- derived quantities --
     @cached_property
@@ -474,10 +491,10 @@ def from_dict(data: Any, overrides: list[str] = ()) -> Scenario:
     """A validated Scenario from plain data (a parsed scenario file), after `--set` overrides."""
     if not isinstance(data, dict):
         raise ScenarioError("", "a scenario file must be a mapping of keys")
-    data = _deep_copy(data)
-    for item in overrides:
-        apply_set(data, item)
     try:
+        data = _deep_copy(data)
+        for item in overrides:
+            apply_set(data, item)
         return build(Scenario, data)
     except RecursionError:
         raise ScenarioError("", "the scenario is nested too deeply") from None
@@ -494,11 +511,19 @@ def load(path: str | Path, overrides: list[str] = ()) -> Scenario:
         _BASE_DIR.reset(token)
 
 
-def _deep_copy(x):
+MAX_NODES = 2_000_000  # a scenario of 100,000 robots has about 10^6 values
+
+
+def _deep_copy(x, budget: list | None = None):
+    """Copy parsed YAML, refusing alias bombs (shared nodes expand on copy: count every node)."""
+    budget = budget if budget is not None else [MAX_NODES]
+    budget[0] -= 1
+    if budget[0] < 0:
+        raise ScenarioError("", f"the scenario has more than {MAX_NODES:,} values (a YAML alias bomb?)")
     if isinstance(x, dict):
-        return {k: _deep_copy(v) for k, v in x.items()}
+        return {k: _deep_copy(v, budget) for k, v in x.items()}
     if isinstance(x, list):
-        return [_deep_copy(v) for v in x]
+        return [_deep_copy(v, budget) for v in x]
     return x
 
 

@@ -16,6 +16,7 @@ def make_backend(name: str, scenario) -> Backend:
     if name == "physics":
         from .physics import PhysicsBackend
 
+        scenario.check_for_physics()
         return PhysicsBackend(scenario)
     raise ValueError(f"unknown backend {name!r} (choose from {', '.join(BACKENDS)})")
 

@@ -59,11 +59,12 @@ class Consensus:
         self.theta[:] = state.pose[:, 2]
         received = self.channel.exchange(k, x)  # (θ_j, s_j) as receiver i has them, per edge j → i
         np.subtract(received, x[g.dst], out=d)  # its own θ_i, s_i are local, never delayed
+        d[:, 0] = wrap(d[:, 0])
         if self.weight is not None:
             d *= self.weight
-        w = np.bincount(g.dst, weights=wrap(d[:, 0]), minlength=self.n)
+        w = np.bincount(g.dst, weights=d[:, 0], minlength=self.n).astype(float, copy=False)
         w *= self.kh  # w_i = k_heading Σ_j A_ij wrap(θ_j − θ_i)
-        u = np.bincount(g.dst, weights=d[:, 1], minlength=self.n)
+        u = np.bincount(g.dst, weights=d[:, 1], minlength=self.n).astype(float, copy=False)
         u *= self.ks  # u_i = k_speed Σ_j A_ij (s_j − s_i)
         cmd = self.cmd
         cmd[:, 0] = s  # v_i = s_i

@@ -1,0 +1,159 @@
+"""The command line (SPEC §8.2): every kind of bad input that SPEC §2–§5 and §8 rule out is refused
+with exit status 2, one `error: ` line naming the file and the key, no traceback and nothing written.
+
+The table runs each case in a real subprocess (`python -m mjformation run FILE --out DIR`), in a
+fresh working directory, so that "no traceback" and "nothing written" are what a user would see.
+"""
+
+from __future__ import annotations
+
+import pytest
+import yaml
+
+from mjformation import cli
+
+from conftest import small_consensus, small_lphi, write_yaml
+
+
+def _set(path, value):
+    def mutate(d):
+        node = d
+        for key in path[:-1]:
+            node = node[key]
+        node[path[-1]] = value
+    return mutate
+
+
+def _drop(path):
+    def mutate(d):
+        node = d
+        for key in path[:-1]:
+            node = node[key]
+        del node[path[-1]]
+    return mutate
+
+
+def _pairs(*rows):
+    return _set(["controller", "pairs"], [
+        {"follower": f, "leader": l, "distance": 1.0, "angle": 0.0} for f, l in rows])
+
+
+C, L = "consensus", "lphi"
+# (id, base scenario, mutation of its data | raw file text | None for no file, extra args, words in the error)
+CASES = [
+    ("leader-both", C, _set(["leader", "inputs"], [[0, 1, 0]]), [], ["leader", "exactly one"]),
+    ("leader-neither", C, _drop(["leader", "reference"]), [], ["leader", "exactly one"]),
+    ("edge-into-leader", C, _set(["graph", "edges"], [["L0", "F1"], ["F1", "F2"], ["F2", "L0"]]), [],
+     ["graph.edges", "into the leader"]),
+    ("self-loop", C, _set(["graph", "edges"], [["L0", "F1"], ["F1", "F2"], ["F2", "F2"]]), [],
+     ["graph.edges", "self-loop"]),
+    ("adjacency-negative", C, _set(["graph"], {"adjacency": [[0, 0, 0], [1, 0, 0], [0, -1, 0]]}), [],
+     ["graph.adjacency", "non-negative"]),
+    ("adjacency-not-square", C, _set(["graph"], {"adjacency": [[0, 0], [1, 0], [0, 1]]}), [],
+     ["graph.adjacency", "3×3"]),
+    ("duration-not-ticks", C, _set(["duration"], 0.52), [], ["duration", "whole number of control ticks"]),
+    ("follower-two-pairs", L, _pairs(("F1", "L0"), ("F2", "L0"), ("F2", "F1")), [],
+     ["controller.pairs.2.follower", "two pairs"]),
+    ("pairs-cycle", L, _pairs(("F1", "F2"), ("F2", "F1")), [], ["controller.pairs", "cycle"]),
+    ("robot-in-no-pair", L, _pairs(("F1", "L0")), [], ["controller.pairs", "F2", "no pair"]),
+    ("unknown-key", C, _set(["durration"], 1.0), [], ["durration", "did you mean 'duration'"]),
+    ("string-for-number", C, _set(["control_dt"], "fast"), [], ["control_dt", "number"]),
+    ("list-for-mapping", C, _set(["leader"], ["L0"]), [], ["leader", "expected a mapping"]),
+    ("yaml-nan", C, _set(["robots", 1, "pose"], [float("nan"), 0, 0]), [], ["robots.1.pose.0", "finite"]),
+    ("yaml-inf", C, _set(["controller", "k_heading"], float("inf")), [], ["controller.k_heading", "finite"]),
+    ("string-nan", C, _set(["leader", "reference", "speed"], "nan"), [], ["leader.reference.speed", "nan"]),
+    ("function-call", C, _set(["robots", 0, "pose"], [0, 0, "__import__('os').system('touch pwned')"]), [],
+     ["robots.0.pose.2", "only numbers"]),
+    ("duplicate-names", C, _set(["robots", 2, "name"], "F1"), [], ["robots.2.name", "duplicate"]),
+    ("unknown-robot-edge", C, _set(["graph", "edges"], [["L0", "F1"], ["F1", "F3"]]), [],
+     ["graph.edges.1.1", "unknown robot 'F3'"]),
+    ("unknown-robot-pair", L, _pairs(("F1", "L9"), ("F2", "F1")), [],
+     ["controller.pairs.0.leader", "unknown robot 'L9'"]),
+    ("graph-with-lphi", L, _set(["graph"], {"edges": [["L0", "F1"], ["F1", "F2"]]}), [], ["graph", "not used"]),
+    ("schedule-not-at-0", L, _set(["leader", "inputs"], [[0.1, 0.5, 0.0]]), [], ["leader.inputs.0", "t = 0"]),
+    ("schedule-not-increasing", L, _set(["leader", "inputs"], [[0, 0.5, 0], [0.3, 0.5, 0.1], [0.2, 0.5, 0]]), [],
+     ["leader.inputs.2", "strictly increasing"]),
+    ("schedule-off-tick", L, _set(["leader", "inputs"], [[0, 0.5, 0], [0.27, 0.5, 0.1]]), [],
+     ["leader.inputs.1", "tick"]),
+    ("invalid-yaml", C, "name: x\nrobots: [unclosed\n  - {\n", [], ["invalid YAML", "line"]),
+    ("missing-file", C, None, [], ["no such file"]),
+    ("set-unknown-item", C, None, ["--set", "robots.F9.pose=[0, 0, 0]"], ["--set robots.F9", "no list item"]),
+    ("physics-timestep", C, _set(["physics"], {"timestep": 0.003}), ["--backend", "physics"], ["physics.timestep", "whole number"]),
+    ("overlapping-start", C, _set(["robots", 1, "pose"], [0.1, 0.0, 0.0]), ["--backend", "physics"], ["robots.1.pose", "overlapping"]),
+]
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
+def test_bad_input_is_refused_cleanly(case, tmp_path, run_cli):
+    ident, base, mutation, extra, words = case
+    path = tmp_path / f"{ident}.yaml"
+    if isinstance(mutation, str):
+        path.write_text(mutation)
+    elif callable(mutation) or ident != "missing-file":
+        data = small_consensus() if base == C else small_lphi()
+        if callable(mutation):
+            mutation(data)
+        write_yaml(path, data)
+    out_dir = tmp_path / "out"
+    rc, out, err = run_cli(["run", path, "--out", out_dir, *extra], cwd=tmp_path)
+    assert rc == 2, (rc, out, err)
+    lines = err.splitlines()
+    assert len(lines) == 1, err
+    line = lines[0]
+    assert line.startswith("error: ")
+    assert "Traceback" not in err and out == ""
+    assert f"{ident}.yaml" in line
+    for w in words:
+        assert w in line, (w, line)
+    # nothing written
+    assert not out_dir.exists()
+    assert not (tmp_path / "runs").exists()
+    assert not (tmp_path / "pwned").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ([] if ident == "missing-file" else [path.name])
+
+
+def test_table_covers_every_case_once():
+    ids = [c[0] for c in CASES]
+    assert len(ids) == len(set(ids))
+
+
+# --- in-process: exit codes and outputs -------------------------------------------------------------------
+
+
+def test_validate_prints_the_resolved_scenario(tmp_path, capsys):
+    path = write_yaml(tmp_path / "ok.yaml", small_consensus())
+    assert cli.main(["validate", str(path)]) == 0
+    cap = capsys.readouterr()
+    data = yaml.safe_load(cap.out)
+    assert data["name"] == "small-consensus" and data["controller"]["type"] == "consensus"
+    assert cap.err == ""
+    assert cli.main(["validate", str(path), "--quiet"]) == 0
+    assert capsys.readouterr().out == ""
+    assert list(tmp_path.iterdir()) == [path]  # validate writes nothing
+
+
+def test_validate_bad_input_in_process(tmp_path, capsys):
+    data = small_consensus()
+    data["controller"]["k_heding"] = 1.0
+    path = write_yaml(tmp_path / "typo.yaml", data)
+    assert cli.main(["validate", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert err.startswith(f"error: {path}: controller.k_heding: unknown key (did you mean 'k_heading'?)")
+
+
+def test_run_writes_and_prints_the_directory(tmp_path, capsys):
+    path = write_yaml(tmp_path / "ok.yaml", small_lphi())
+    out_dir = tmp_path / "out"
+    assert cli.main(["run", str(path), "--out", str(out_dir), "--quiet"]) == 0
+    assert capsys.readouterr().out.strip() == str(out_dir)
+    assert sorted(p.name for p in out_dir.iterdir()) >= ["metrics.json", "results.npz", "scenario.yaml"]
+
+
+def test_usage_errors_exit_2(capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["run"])
+    assert exc.value.code == 2
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["frobnicate"])
+    assert exc.value.code == 2
