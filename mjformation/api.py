@@ -73,3 +73,18 @@ def render_run(run_dir, out=None, progress: bool = False, copy_to_renders: bool 
     from .render import render_run as _render
 
     return _render(run_dir, out=out, progress=progress, copy_to_renders=copy_to_renders, **options)
+
+
+def view(run_dir, speed: float = 1.0) -> None:
+    """Replay a run in MuJoCo's interactive viewer (a window: needs a display)."""
+    import os
+
+    run = results.load(run_dir)
+    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise results.RunDirError(
+            f"{run_dir}: no display for the interactive viewer (DISPLAY is not set); "
+            f"render a video instead: mjformation render {run_dir}"
+        )
+    from .viewer import replay
+
+    replay(run, speed=speed)

@@ -59,6 +59,28 @@ def _parser() -> argparse.ArgumentParser:
     pl.add_argument("--out", required=True, metavar="DIR")
     pl.add_argument("--format", choices=("png", "svg", "pdf"), default="png")
 
+    rd = sub.add_parser("render", help="render a run directory to an MP4 video (headless)")
+    rd.add_argument("run", metavar="RUN_DIR")
+    rd.add_argument("--out", metavar="FILE.mp4", help="default RUN_DIR/video.mp4")
+    rd.add_argument("--size", default="640x480", metavar="WxH", help="frame size, e.g. 1280x720")
+    rd.add_argument("--fps", type=float, default=30.0)
+    rd.add_argument("--camera", default="follow", help="follow (top-down, zooms to the fleet), chase, top, perspective")
+    rd.add_argument("--ghosts", metavar="auto|RUN_DIR",
+                    help="draw the kinematic run's robots as translucent ghosts (auto: simulate it)")
+    rd.add_argument("--no-trails", dest="trails", action="store_false")
+    rd.add_argument("--no-edges", dest="edges", action="store_false", help="no graph edges / l-phi pairs and slots")
+    rd.add_argument("--no-labels", dest="labels", action="store_false")
+    rd.add_argument("--no-text", dest="text", action="store_false", help="no time/scenario/backend stamp")
+    rd.add_argument("--antialias", action="store_true", help="4x multisampling (slow on a CPU)")
+    rd.add_argument("--shadows", action="store_true", help="shadows and reflections (slow on a CPU)")
+    rd.add_argument("--crf", type=float, default=23, help="x264 quality (lower is better)")
+    rd.add_argument("--copy-to-renders", action="store_true", help="also copy the video into ./renders/")
+    rd.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    vw = sub.add_parser("view", help="replay a run in MuJoCo's interactive viewer (needs a display)")
+    vw.add_argument("run", metavar="RUN_DIR")
+    vw.add_argument("--speed", type=float, default=1.0, help="playback speed (1 = real time)")
+
     ex = sub.add_parser("export", help="export a run as CSV tables or a MATLAB .mat file")
     ex.add_argument("run", metavar="RUN_DIR")
     ex.add_argument("--format", choices=("csv", "mat"), required=True)
@@ -66,13 +88,28 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise InputError(f"--size: expected WIDTHxHEIGHT such as 640x480, got {text!r}") from None
+    return w, h
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    from .render import RenderError
+
     try:
         return _dispatch(args)
-    except (ScenarioError, RunDirError, InputError) as exc:
+    except (ScenarioError, RunDirError, InputError, RenderError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_INPUT
+    except ValueError as exc:  # invalid options found by the API (render sizes, plot runs, ...)
+        if args.verb in ("render", "plot", "export", "view"):
+            print(f"error: {exc}", file=sys.stderr)
+            return EXIT_INPUT
+        raise
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 128 + signal.SIGINT
@@ -101,6 +138,19 @@ def _dispatch(args) -> int:
         for path in api.plot(args.runs, args.out, fmt=args.format):
             print(path)
         return EXIT_OK
+    if verb == "render":
+        width, height = _size(args.size)
+        video = api.render_run(
+            args.run, out=args.out, progress=not args.quiet and sys.stderr.isatty(),
+            copy_to_renders=args.copy_to_renders, width=width, height=height, fps=args.fps,
+            camera=args.camera, ghosts=args.ghosts, trails=args.trails, edges=args.edges,
+            labels=args.labels, text=args.text, antialias=args.antialias, shadows=args.shadows, crf=args.crf,
+        )
+        print(video)
+        return EXIT_OK
+    if verb == "view":
+        api.view(args.run, speed=args.speed)
+        return EXIT_OK
     if verb == "export":
         for path in api.export(args.run, args.format, args.out):
             print(path)
@@ -127,10 +177,11 @@ def _run(args) -> int:
         api.plot([outcome.path], Path(outcome.path) / "plots")
     if args.render:
         try:
-            video = api.render_run(outcome.path, progress=not args.quiet and sys.stderr.isatty(), copy_to_renders=True)
-        except Exception as exc:  # the results are safe: say how to render later
-            print(f"error: rendering failed ({exc}); the results are in {outcome.path}; "
-                  f"render later with: mjformation render {outcome.path}", file=sys.stderr)
+            video = api.render_run(outcome.path, progress=not args.quiet and sys.stderr.isatty(),
+                                   copy_to_renders=True, ghosts="auto" if args.backend == "physics" else None)
+        except Exception as exc:  # the results are safe: say how to render them later
+            print(f"error: rendering failed ({type(exc).__name__}: {exc}); the results are complete in "
+                  f"{outcome.path}; render later with: mjformation render {outcome.path}", file=sys.stderr)
             return EXIT_INPUT
         print(video)
     return EXIT_OK
