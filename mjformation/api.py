@@ -4,6 +4,8 @@
     sc = mjf.load("scenarios/paper_example1_consensus.yaml", ["physics.friction=0.5"])
     out = mjf.run(sc, backend="physics", out="runs/demo")
     out.result.arrays["pose"], out.metrics["heading_disagreement"]
+    mjf.plot([out.path], "runs/demo/plots"); mjf.render_run(out.path)
+    mediapy.show_video(mjf.frames(out.path, width=320, height=240), fps=30)   # in a notebook
 """
 
 from __future__ import annotations
@@ -73,6 +75,21 @@ def render_run(run_dir, out=None, progress: bool = False, copy_to_renders: bool 
     from .render import render_run as _render
 
     return _render(run_dir, out=out, progress=progress, copy_to_renders=copy_to_renders, **options)
+
+
+def frames(run_dir, *, width: int = 640, height: int = 480, fps: float = 30, **options):
+    """The video frames of a run as one uint8 array (F, H, W, 3), for `mediapy.show_video`."""
+    import numpy as np
+
+    from .render import FrameRenderer, _ghost_source
+
+    run = results.load(run_dir)
+    ghosts = options.pop("ghosts", None)
+    ghost = _ghost_source(run, ghosts)
+    with FrameRenderer(run, width=width, height=height, fps=fps,
+                       ghost_pose=None if ghost is None else ghost[0],
+                       ghost_t=None if ghost is None else ghost[1], **options) as fr:
+        return np.stack(list(fr.frames(copy=True)))
 
 
 def view(run_dir, speed: float = 1.0) -> None:

@@ -81,6 +81,15 @@ def _parser() -> argparse.ArgumentParser:
     vw.add_argument("run", metavar="RUN_DIR")
     vw.add_argument("--speed", type=float, default=1.0, help="playback speed (1 = real time)")
 
+    from . import report as _report, sweep as _sweep, table1 as _table1
+
+    c = sub.add_parser("compare", help="run a scenario on both backends; write report.md/.html and comparison.json")
+    _report.add_arguments(c)
+    sw = sub.add_parser("sweep", help="run a parameter grid in parallel (resumable); write sweep.csv and plots")
+    _sweep.add_arguments(sw)
+    t1 = sub.add_parser("table1", help="the paper's Table 1 measured on both backends over a friction grid")
+    _table1.add_arguments(t1)
+
     ex = sub.add_parser("export", help="export a run as CSV tables or a MATLAB .mat file")
     ex.add_argument("run", metavar="RUN_DIR")
     ex.add_argument("--format", choices=("csv", "mat"), required=True)
@@ -99,10 +108,11 @@ def _size(text: str) -> tuple[int, int]:
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     from .render import RenderError
+    from .sweep import SweepError
 
     try:
         return _dispatch(args)
-    except (ScenarioError, RunDirError, InputError, RenderError) as exc:
+    except (ScenarioError, RunDirError, InputError, RenderError, SweepError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_INPUT
     except ValueError as exc:  # invalid options found by the API (render sizes, plot runs, ...)
@@ -151,6 +161,10 @@ def _dispatch(args) -> int:
     if verb == "view":
         api.view(args.run, speed=args.speed)
         return EXIT_OK
+    if verb in ("compare", "sweep", "table1"):
+        from . import report, sweep, table1
+
+        return {"compare": report, "sweep": sweep, "table1": table1}[verb].run_cli(args)
     if verb == "export":
         for path in api.export(args.run, args.format, args.out):
             print(path)

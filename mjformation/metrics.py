@@ -132,10 +132,10 @@ def physics_metrics(result) -> dict:
 
 
 def contact_pairs(a: dict, names: list[str]) -> list[list[str]]:
-    """Robot pairs that touched at some tick, from the `touching` record (robot index or −1)."""
-    if "touching" not in a:
+    """Robot pairs that touched at some tick, from the `contact_with` record (robot index or −1)."""
+    if "contact_with" not in a:
         return []
-    touch = a["touching"]
+    touch = a["contact_with"]
     pairs = set()
     ks, i = np.nonzero(touch >= 0)
     for r, s in zip(i.tolist(), touch[ks, i].tolist()):

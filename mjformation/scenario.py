@@ -583,9 +583,11 @@ def reference_rows() -> list[tuple[str, str, str, str]]:
         if key == "controller":
             rows.append((key, "mapping", default, doc))
             for name, kind in controllers.REGISTRY.items():
-                sub = [r for r in reference(kind.config, "controller") if r[0] != "controller.type"]
                 rows.append((f"controller.type: {name}", "", "", kind.doc))
-                rows.extend(sub)
+                if kind.config is FreeConfig:  # a user controller without a config dataclass
+                    rows.append(("controller.<key>", "any", "", "free keys, passed to the controller as ctx.config"))
+                    continue
+                rows.extend(r for r in reference(kind.config, "controller") if r[0] != "controller.type")
         elif key == "limits":
             rows.append((key, "mapping | none (optional)", default, doc))
             rows.extend(reference(Limits, "limits"))
