@@ -54,68 +54,99 @@ class ControllerError(ValueError):
 
 def simulate(scenario, backend: str = "kinematic", progress: bool = False) -> Result:
     """Run `scenario` on `backend` and return its Result (never raises for divergence or signals)."""
-    sim = make_backend(backend, scenario)
-    channel = make_channel(scenario)
-    controller = make_controller(scenario, channel)
-    T, n, dt = scenario.ticks, len(scenario.robots), scenario.control_dt
-    limits = scenario.fleet_limits
-    limiter = Limiter(limits, dt)
-    arrays = {
-        "t": scenario.times.copy(),
-        "names": np.array(scenario.names),
-        "pose": np.zeros((T + 1, n, 3)),
-        "cmd": np.zeros((T + 1, n, 2)),
-        "applied": np.zeros((T + 1, n, 2)),
-        "vel": np.zeros((T + 1, n, 2)),
-        "saturated": np.zeros((T + 1, n), dtype=bool),
-    }
-    for name, (shape, dtype) in {**sim.series(), **channel.series()}.items():
-        arrays[name] = np.zeros((T + 1, *shape), dtype=dtype)
-    pose, cmd_log, applied_log, vel_log, sat_log = (arrays[k] for k in ("pose", "cmd", "applied", "vel", "saturated"))
-    speed0 = np.array([r.speed for r in scenario.robots], dtype=float)
-    omega_prev = wheel_speeds(speed0, np.zeros(n), limits.r, limits.b)
-
-    result = Result(scenario, backend, arrays)
-    bar = _progress(T, scenario.name, backend) if progress else None
+    loop = Loop(scenario, backend)
+    bar = _progress(scenario.ticks, scenario.name, backend) if progress else None
     start = time.perf_counter()
-    k = 0
     with _signals_as_exceptions():
         try:
-            state = sim.reset()
-            for k in range(T + 1):
+            while loop.run(100):
+                if bar is not None:
+                    bar.update(100)
+        except Diverged as exc:
+            loop.result.status, loop.result.error = "diverged", str(exc)
+        except ControllerError as exc:
+            loop.result.status, loop.result.error = "diverged", str(exc)
+        except (Interrupted, KeyboardInterrupt) as exc:
+            loop.result.status = "interrupted"
+            loop.result.signum = getattr(exc, "signum", signal.SIGINT)
+        finally:
+            loop.close()
+            if bar is not None:
+                bar.close()
+    return loop.finish(time.perf_counter() - start)
+
+
+class Loop:
+    """One run, tick by tick: the arrays of SPEC §8.3 filled as the backend advances.
+
+    `run(count)` executes up to `count` ticks and says whether any remain; `finish()` returns the
+    Result, truncated to the ticks completed. simulate() drives it; benchmarks interleave it with
+    bare stepping. Per tick the Python work is a fixed number of array calls, whatever N.
+    """
+
+    def __init__(self, scenario, backend: str = "kinematic"):
+        self.scenario = scenario
+        self.sim = make_backend(backend, scenario)
+        self.channel = make_channel(scenario)
+        self.controller = make_controller(scenario, self.channel)
+        T, n = scenario.ticks, len(scenario.robots)
+        limits = scenario.fleet_limits
+        self.limiter = Limiter(limits, scenario.control_dt)
+        self.arrays = arrays = {
+            "t": scenario.times.copy(),
+            "names": np.array(scenario.names),
+            "pose": np.zeros((T + 1, n, 3)),
+            "cmd": np.zeros((T + 1, n, 2)),
+            "applied": np.zeros((T + 1, n, 2)),
+            "vel": np.zeros((T + 1, n, 2)),
+            "saturated": np.zeros((T + 1, n), dtype=bool),
+        }
+        for name, (shape, dtype) in {**self.sim.series(), **self.channel.series()}.items():
+            arrays[name] = np.zeros((T + 1, *shape), dtype=dtype)
+        speed0 = np.array([r.speed for r in scenario.robots], dtype=float)
+        self.omega_prev = wheel_speeds(speed0, np.zeros(n), limits.r, limits.b)
+        self.result = Result(scenario, backend, arrays)
+        self.k = 0  # the next tick to execute; T + 1 when done
+        self.state = self.sim.reset()
+
+    def run(self, count: int) -> bool:
+        """Execute up to `count` ticks; True while ticks remain."""
+        sc, a, sim, channel, controller, limiter = (
+            self.scenario, self.arrays, self.sim, self.channel, self.controller, self.limiter)
+        pose, cmd_log, applied_log, vel_log, sat_log = a["pose"], a["cmd"], a["applied"], a["vel"], a["saturated"]
+        T, n, state, omega_prev = sc.ticks, len(pose[0]), self.state, self.omega_prev
+        k = self.k
+        stop = min(k + count, T + 1)
+        try:
+            while k < stop:
                 raw = controller(state, k)
-                _check_command(raw, n, k, scenario)
+                _check_command(raw, n, k, sc)
                 applied, omega, sat = limiter(raw, omega_prev)
                 pose[k] = state.pose
                 vel_log[k] = state.vel
                 cmd_log[k] = raw
                 applied_log[k] = applied
                 sat_log[k] = sat
-                sim.record(k, arrays)
-                channel.record(k, arrays)
-                if k == T:
-                    k = T + 1
-                    break
-                state = sim.advance(applied, omega)
-                omega_prev = omega  # the limiter's own buffer: it reads it before overwriting
-                if bar is not None and k % 100 == 0:
-                    bar.update(100)
-        except Diverged as exc:
-            result.status, result.error = "diverged", str(exc)
-        except ControllerError as exc:
-            result.status, result.error = "diverged", str(exc)
-        except (Interrupted, KeyboardInterrupt) as exc:
-            result.status = "interrupted"
-            result.signum = getattr(exc, "signum", signal.SIGINT)
+                sim.record(k, a)
+                channel.record(k, a)
+                if k < T:
+                    state = sim.advance(applied, omega)
+                    omega_prev = omega  # the limiter's own buffer: it reads it before overwriting
+                k += 1
         finally:
-            sim.close()
-            if bar is not None:
-                bar.close()
-    result.wall_time = time.perf_counter() - start
-    result.ticks_completed = k
-    if k < T + 1:
-        result.arrays = {key: (a if key == "names" else a[:k]) for key, a in arrays.items()}
-    return result
+            self.k, self.state, self.omega_prev = k, state, omega_prev
+        return k <= T
+
+    def close(self) -> None:
+        self.sim.close()
+
+    def finish(self, wall_time: float = 0.0) -> Result:
+        result, k = self.result, self.k
+        result.wall_time = wall_time
+        result.ticks_completed = k
+        if k < self.scenario.ticks + 1:
+            result.arrays = {key: (v if key == "names" else v[:k]) for key, v in self.arrays.items()}
+        return result
 
 
 def _check_command(raw, n: int, k: int, scenario) -> None:

@@ -3,8 +3,8 @@
   b = 0.33 m, 9 kg, footprint 0.455 × 0.381 m, max speed 1.2 m/s → ω_max = 12.31 rad/s).
 
   mjformation/world.py loads this file with MjSpec, rescales it to each robot's preset, deletes the
-  elements marked "standalone_*" (a floor and a light so that `python -m mujoco.viewer
-  \-\-mjcf=models/robot.xml` shows the robot on its own) and attaches one copy per scenario robot.
+  elements marked "standalone_*" (a floor and a light, so that MuJoCo's viewer shows the robot
+  on its own: python -m mujoco.viewer with mjcf=models/robot.xml) and attaches one copy per scenario robot.
 
   Frames and conventions
   - body "chassis": its frame is the AXLE MIDPOINT (the point the unicycle model describes), x forward,
@@ -49,12 +49,13 @@
 
     <body name="chassis" pos="0 0 0.0975">
       <freejoint name="root"/>
-      <!-- m = 9 − 2·0.45 kg; CoM x = 0.2·x_caster·9/8.1 (20 % on the caster); solid box inertia -->
-      <inertial pos="-0.04178 0 0.0455" mass="8.1" diaginertia="0.15741 0.16362 0.23771"/>
-      <geom name="chassis" type="box" size="0.2275 0.1905 0.094" pos="0 0 0.0455"
+      <!-- m = 9 − 2·0.45 kg; CoM x = 0.2·x_caster·9/8.1 (20 % on the caster); solid box inertia
+           (world.py recomputes all of this per preset) -->
+      <inertial pos="-0.041861 0 0.045375" mass="8.1" diaginertia="0.121904 0.163663 0.237726"/>
+      <geom name="chassis" type="box" size="0.2275 0.1905 0.094125" pos="0 0 0.045375"
             contype="2" conaffinity="2" condim="3" friction="0.3 0.005 0.0001"
             rgba="0.75 0.2 0.15 1" mass="0"/>
-      <geom name="heading" type="box" size="0.04 0.02 0.004" pos="0.18 0 0.1435"
+      <geom name="heading" type="box" size="0.04 0.02 0.004" pos="0.1795 0 0.1435"
             contype="0" conaffinity="0" rgba="1 1 1 1" mass="0"/>
       <geom name="caster" type="sphere" size="0.034125" pos="-0.188375 0 -0.063375"
             contype="1" conaffinity="0" condim="1" priority="3" friction="0 0 0"
@@ -62,8 +63,8 @@
 
       <body name="wheel_right" pos="0 -0.165 0">
         <joint name="wheel_right" type="hinge" axis="0 1 0" armature="0.01"/>
-        <!-- 0.45 kg disc: I_axle = m r²/2, I_diam = m r²/4 -->
-        <inertial pos="0 0 0" mass="0.45" diaginertia="0.0010695 0.0021389 0.0010695"/>
+        <!-- 0.45 kg disc of width r/2: I_axle = m r²/2, I_diam = m r² (1/4 + 1/48) -->
+        <inertial pos="0 0 0" mass="0.45" diaginertia="0.00115857 0.00213891 0.00115857"/>
         <geom name="wheel_right" type="sphere" size="0.0975" group="3"
               contype="1" conaffinity="0" condim="3" priority="1"
               friction="1 0.005 0.0001" solref="0.005 1" solimp="0.95 0.99 0.001"
@@ -74,7 +75,7 @@
 
       <body name="wheel_left" pos="0 0.165 0">
         <joint name="wheel_left" type="hinge" axis="0 1 0" armature="0.01"/>
-        <inertial pos="0 0 0" mass="0.45" diaginertia="0.0010695 0.0021389 0.0010695"/>
+        <inertial pos="0 0 0" mass="0.45" diaginertia="0.00115857 0.00213891 0.00115857"/>
         <geom name="wheel_left" type="sphere" size="0.0975" group="3"
               contype="1" conaffinity="0" condim="3" priority="1"
               friction="1 0.005 0.0001" solref="0.005 1" solimp="0.95 0.99 0.001"
@@ -87,10 +88,10 @@
 
   <actuator>
     <!-- PI on wheel speed (see the header): act = θ*, τ = kp(θ* − q) + kv(ω* − q̇) -->
-    <general name="wheel_right" joint="wheel_right" dyntype="integrator" actearly="true"
+    <general name="wheel_right" joint="wheel_right" dyntype="integrator"
              gaintype="fixed" gainprm="100" biastype="affine" biasprm="0 -100 -5"
              ctrlrange="-12.3077 12.3077" forcerange="-4 4"/>
-    <general name="wheel_left" joint="wheel_left" dyntype="integrator" actearly="true"
+    <general name="wheel_left" joint="wheel_left" dyntype="integrator"
              gaintype="fixed" gainprm="100" biastype="affine" biasprm="0 -100 -5"
              ctrlrange="-12.3077 12.3077" forcerange="-4 4"/>
   </actuator>

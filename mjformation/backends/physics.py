@@ -1,0 +1,429 @@
+"""MuJoCo physics backend (SPEC §6): N differential-drive robots on a floor with friction.
+
+Every control tick the applied unicycle command has been mapped to wheel speed targets
+ω* = (ω_R, ω_L) (SPEC §2, nominal r and b); the backend gives them to the wheel motors, a PI on
+wheel speed that MuJoCo runs inside mj_step (models/robot.xml):
+
+    act_dot = ω*,   τ = clip(kp (act − q) + kv (ω* − q̇), ±τ_max)      (act = θ*, the target angle)
+
+and steps MuJoCo control_dt / timestep times with one `mj_step(m, d, nstep)` call. The term kv ω*
+is written into `actuator_biasprm[:, 0]` with ctrl (MuJoCo's affine bias has no ctrl term when an
+actuator has an activation). Anti-windup: each tick the target angle is kept within ±e_max of the
+wheel angle, e_max = 2 τ_max / kp, so a blocked wheel does not wind up.
+
+Measured state (`FleetState`, what the controller sees) at t_k:
+  - sensing "truth": pose (x, y, θ) of the chassis frame (the axle midpoint) from the freejoint,
+    θ = atan2(2(q_w q_z + q_x q_y), 1 − 2(q_y² + q_z²)) unwrapped against the previous tick;
+    v = ẋ cos θ + ẏ sin θ, w = ẑ_world · ω (the world yaw rate);
+  - sensing "odometry": dead reckoning from the wheel angle increments Δq over each tick
+    (encoders), with the nominal r and b: Δs = r (Δq_R + Δq_L)/2, Δθ = r (Δq_R − Δq_L)/b,
+    integrated along the arc (SPEC §3 formula); v, w = Δs/dt, Δθ/dt. Encoder noise (std σ_e rad/s)
+    adds σ_e·dt·N(0, 1) to each Δq. Slip shows as drift;
+  - pose noise (std σ_p, m and rad) is added to the measured pose; all noise from `scenario.seed`.
+Actuation latency L ticks: the motors get the wheel targets issued L ticks earlier (the initial
+wheel speeds before that).
+
+Recorded per tick k (series / record; SPEC §6, §8.3). Tick k is the state at t_k, after the
+interval [t_{k−1}, t_k):
+  wheel_target (N, 2)  targets the motors tracked over that interval (initial wheel speeds at k=0;
+                       delayed by the latency; within the motors' ctrlrange ±ω_max)
+  wheel_speed (N, 2)   wheel joint speeds q̇ (rad/s) at t_k
+  wheel_torque (N, 2)  motor torques (N·m, after the force limit) of the interval's last physics step
+  slip_lat (N,)        lateral slip velocity v_lat = −ẋ sin θ + ẏ cos θ at the axle midpoint
+  slip_long (N, 2)     longitudinal slip r_real ω − v_contact per wheel, v_contact = v ± w b/2 the
+                       forward velocity of the wheel centre (right wheel at −b/2: v + w b/2)
+  contacts ()          number of distinct robot–robot pairs in contact (chassis boxes touching)
+  contact_with (N,)    for each robot the lowest index of another robot it touches, −1 if none.
+                       Exact for the set of robots in contact and for every pair whenever no robot
+                       touches more than one other; in a pile-up a pair (i, j) is only listed when
+                       j is i's lowest-index contact or i is j's (`contacts` stays exact). Compact:
+                       (T+1, N) ints instead of (T+1, N, N) bools.
+  qpos (nq,)           the full MuJoCo state
+  true_pose (N, 3), true_vel (N, 2)  only when the measured state is not the truth (odometry or
+                       pose noise): then `pose`/`vel` in the results are what the controller saw.
+
+Divergence (`Diverged`): non-finite qpos/qvel, a MuJoCo warning (bad qacc, qpos, qvel, ctrl;
+contact or constraint buffer full), a chassis tilted more than TIP_ANGLE, or an axle midpoint more
+than max(0.5 r, 2 cm) off its rest height (a robot leaving the floor or sinking through it).
+
+Cost per tick: a fixed number of numpy and MuJoCo calls, independent of N (fancy indexing with
+the index arrays of `mjformation.world.WorldIndex` into preallocated buffers, one mj_step call).
+The returned FleetState holds the backend's own buffers: valid until the next reset/advance
+(the run loop copies it into the result arrays).
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from mjformation.world import WorldIndex, build_world, robot_physics_of
+
+from .base import Backend, Diverged, FleetState
+
+TIP_ANGLE = math.radians(60.0)  # chassis tilt that counts as tipped over
+HEIGHT_TOL = 0.5  # × r: allowed change of the axle height
+HEIGHT_TOL_MIN = 0.02  # m
+WINDUP = 2.0  # anti-windup bound e_max = WINDUP · τ_max / kp on |θ* − q|
+TICK_TOL = 1e-9
+_BAD_WARNINGS = {
+    int(mujoco.mjtWarning.mjWARN_BADQACC): "bad acceleration (NaN/inf/huge qacc)",
+    int(mujoco.mjtWarning.mjWARN_BADQPOS): "bad position (NaN/inf/huge qpos)",
+    int(mujoco.mjtWarning.mjWARN_BADQVEL): "bad velocity (NaN/inf/huge qvel)",
+    int(mujoco.mjtWarning.mjWARN_BADCTRL): "bad control (NaN/inf/huge ctrl)",
+    int(mujoco.mjtWarning.mjWARN_CONTACTFULL): "contact buffer full",
+    int(mujoco.mjtWarning.mjWARN_CNSTRFULL): "constraint buffer full",
+}
+
+
+def steps_per_tick(control_dt: float, timestep: float) -> int:
+    """nstep = control_dt / timestep, which must be a whole number within a relative 1e-9."""
+    if not (timestep > 0 and control_dt > 0):
+        raise ValueError(f"physics timestep {timestep!r} and control_dt {control_dt!r} must be positive")
+    q = control_dt / timestep
+    n = round(q)
+    if n < 1 or abs(q - n) > TICK_TOL * max(1.0, q):
+        raise ValueError(
+            f"control_dt {control_dt:g} s is not a whole number of physics timesteps {timestep:g} s "
+            f"(ratio {q:.12g})"
+        )
+    return int(n)
+
+
+def _arc_in_place(pose: np.ndarray, ds: np.ndarray, dth: np.ndarray) -> None:
+    """Move `pose` (N, 3) along arcs of length Δs turning Δθ (SPEC §3 with Δs = v dt, Δθ = w dt):
+    x += Δs sinc(Δθ/2) cos(θ + Δθ/2), y += Δs sinc(Δθ/2) sin(θ + Δθ/2), θ += Δθ."""
+    chord = ds * np.sinc(dth / (2.0 * np.pi))
+    mid = pose[:, 2] + dth / 2.0
+    pose[:, 0] += chord * np.cos(mid)
+    pose[:, 1] += chord * np.sin(mid)
+    pose[:, 2] += dth
+
+
+def _view_or_none(arr: np.ndarray, idx: np.ndarray):
+    """`arr[idx]` as a view when idx is 0..K−1 in order (then writes need no fancy indexing)."""
+    flat = idx.ravel()
+    if len(flat) == len(arr) and np.array_equal(flat, np.arange(len(arr))):
+        view = arr.reshape(idx.shape)
+        if np.shares_memory(view, arr):
+            return view
+    return None
+
+
+class PhysicsBackend(Backend):
+    """The fleet in MuJoCo: compose the world once, then one mj_step(m, d, nstep) call per tick."""
+
+    name = "physics"
+
+    def __init__(self, scenario):
+        phys = scenario.physics
+        self.dt = float(scenario.control_dt)
+        self.nstep = steps_per_tick(self.dt, float(phys.timestep))
+        self.names = [r.name for r in scenario.robots]
+        self.n = n = len(self.names)
+        self.spec = build_world(scenario)
+        self.model = m = self.spec.compile()
+        self.data = d = mujoco.MjData(m)
+        self.index = ix = WorldIndex(m, self.names)
+        self.params = params = robot_physics_of(scenario)
+        self.r = np.array([p.r for p in params])  # nominal radius (controller, odometry)
+        self.b = np.array([p.b for p in params])
+        self.r_real = ix.wheel_radius[:, 0].copy()  # simulated radius r (1 + ε)
+        self.half_b = -ix.wheel_y  # (+b/2, −b/2): v_contact = v + w·half_b
+        self.kv = ix.kv.copy()
+        self._omega_max = m.actuator_ctrlrange[ix.actuator, 1].copy()  # (N, 2) motor speed limits
+        self.e_max = WINDUP * ix.torque / ix.kp
+        self.pose0 = np.array([r.pose for r in scenario.robots], dtype=float).reshape(n, 3)
+        self.speed0 = np.array([r.speed for r in scenario.robots], dtype=float)
+        self.z0 = self.r_real.copy()  # rest height of the axle midpoint
+        self.sensing = getattr(phys, "sensing", "truth")
+        if self.sensing not in ("truth", "odometry"):
+            raise ValueError(f"physics.sensing must be 'truth' or 'odometry', got {self.sensing!r}")
+        self.pose_noise = float(getattr(phys, "pose_noise", 0.0) or 0.0)
+        self.encoder_noise = float(getattr(phys, "encoder_noise", 0.0) or 0.0)
+        self.latency = int(getattr(phys, "latency_ticks", 0) or 0)
+        self.measured = self.sensing != "truth" or self.pose_noise > 0
+        self.seed = int(getattr(scenario, "seed", 0) or 0)
+        self._rng = np.random.default_rng(self.seed)
+
+        # index arrays, quantity-major: row j of Q is quantity j of every robot (one take each)
+        self._q_idx = np.concatenate([ix.free_q, ix.wheel_q], axis=1).T.copy()  # (9, N)
+        self._v_idx = np.concatenate([ix.free_v, ix.wheel_v], axis=1).T.copy()  # (8, N)
+        self._ctrl = _view_or_none(d.ctrl, ix.ctrl)  # (N, 2) views when the layout allows
+        self._act = _view_or_none(d.act, ix.act)
+        self._force = _view_or_none(d.actuator_force, ix.actuator)
+        ff = m.actuator_biasprm[:, 0]
+        self._ff = _view_or_none(ff, ix.actuator) if np.array_equal(ix.actuator.ravel(), np.arange(m.nu)) else None
+        self._chassis_geom = np.zeros(m.ngeom, dtype=bool)
+        self._chassis_geom[ix.chassis_geom] = True
+
+        # preallocated buffers and their views (no allocation on the hot path)
+        z = np.zeros
+        # Q rows: x y z qw qx qy qz q_R q_L;  V rows: ẋ ẏ ż ωx ωy ωz (body frame) q̇_R q̇_L
+        self._Q, self._V = Q, V = z((9, n)), z((8, n))
+        self._H = z((2, n))  # health: tilt / bound, |Δz| / bound
+        self._tilt, self._a, self._b, self._yaw, self._dth = (z(n) for _ in range(5))
+        self._C, self._S = z(n), z(n)  # cos θ, sin θ
+        self._err, self._e2 = z((n, 2)), z((n, 2))
+        self.true_pose, self.true_vel = z((n, 3)), z((n, 2))
+        self._target = z((n, 2))  # wheel targets of the interval just integrated
+        self._pending = z((max(self.latency, 1), n, 2))  # latency ring: the last L issued targets
+        self._ticks = 0
+        self.state = FleetState(z((n, 3)), z((n, 2))) if self.measured else FleetState(self.true_pose, self.true_vel)
+        self._odom, self._q_wheel_prev = z((n, 3)), z((n, 2))
+        self._noise2, self._noise3 = z((n, 2)), z((n, 3))
+        self._ztol_inv = 1.0 / np.maximum(HEIGHT_TOL * self.r_real, HEIGHT_TOL_MIN)
+        self._tip = (1.0 - math.cos(TIP_ANGLE)) / 2.0  # bound on q_x² + q_y² (up_z = 1 − 2(q_x² + q_y²))
+        self._wheel_qT = Q[7:9].T  # (N, 2)
+        self._wheel_vT = V[6:8].T  # (N, 2)
+        # live views into MjData (persistent buffers), cached to save attribute lookups per tick
+        self._qpos, self._qvel, self._warnings = d.qpos, d.qvel, d.warning.number
+        self._qviews = (Q[2], Q[0:2].T, Q[3:7, None, :], Q[None, 3:7, :])
+        self._vviews = (V[0], V[1], V[5], V[3:5])
+        self._P = P = z((4, 4, n))  # quaternion outer products, index 0..3 = w, x, y, z
+        self._pviews = (P[0, 1], P[0, 2], P[0, 3], P[1, 1], P[1, 2], P[1, 3], P[2, 2], P[2, 3], P[3, 3])
+        self._M = z((2, n))
+        self._theta, self._pose_xy = self.true_pose[:, 2], self.true_pose[:, 0:2]
+        self._v, self._w = self.true_vel[:, 0], self.true_vel[:, 1]
+        self._tip_inv = 1.0 / self._tip
+
+    # --- Backend interface ----------------------------------------------------------------
+    def reset(self) -> FleetState:
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        self._rng = np.random.default_rng(self.seed)
+        theta0 = self.pose0[:, 2]
+        omega0 = np.repeat((self.speed0 / self.r)[:, None], 2, axis=1)  # motor targets ω = s/r
+        v0 = omega0[:, 0] * self.r_real  # the real wheel rolls r_real per radian
+        d.qvel[self._v_idx[0]] = v0 * np.cos(theta0)
+        d.qvel[self._v_idx[1]] = v0 * np.sin(theta0)
+        d.qvel[self._v_idx[6:8].T] = omega0
+        d.act[self.index.act] = d.qpos[self.index.wheel_q]  # θ* = q: no initial torque
+        np.clip(omega0, -self._omega_max, self._omega_max, out=omega0)
+        self._target[:] = omega0
+        self._pending[:] = omega0
+        self._ticks = 0
+        self._write_targets(omega0)
+        mujoco.mj_forward(m, d)
+        self.true_pose[:, 2] = theta0  # the unwrapping reference: θ continues from the given θ_0
+        self._read_truth(0.0)
+        self._odom[:] = self.true_pose
+        self._q_wheel_prev[:] = self._wheel_qT
+        return self._measure()
+
+    def advance(self, applied: np.ndarray, omega: np.ndarray) -> FleetState:
+        if self.latency:
+            slot = self._ticks % self.latency
+            self._target[:] = self._pending[slot]  # issued L ticks ago (or the initial speeds)
+            self._pending[slot] = omega
+        else:
+            self._target[:] = omega
+        # the motors' own speed limit (ctrlrange ±ω_max) also bounds the velocity reference term
+        np.clip(self._target, -self._omega_max, self._omega_max, out=self._target)
+        self._write_targets(self._target)
+        self._anti_windup()
+        mujoco.mj_step(self.model, self.data, self.nstep)
+        self._ticks += 1
+        self._read_truth(self._ticks * self.dt)
+        return self._measure()
+
+    def series(self) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+        n, f8, i4 = self.n, np.dtype(np.float64), np.dtype(np.int32)
+        out = {
+            "wheel_target": ((n, 2), f8),
+            "wheel_speed": ((n, 2), f8),
+            "wheel_torque": ((n, 2), f8),
+            "slip_lat": ((n,), f8),
+            "slip_long": ((n, 2), f8),
+            "contacts": ((), i4),
+            "contact_with": ((n,), i4),
+            "qpos": ((self.model.nq,), f8),
+        }
+        if self.measured:
+            out["true_pose"] = ((n, 3), f8)
+            out["true_vel"] = ((n, 2), f8)
+        return out
+
+    def record(self, k: int, out: dict[str, np.ndarray]) -> None:
+        d, V = self.data, self._V
+        out["wheel_target"][k] = self._target
+        out["wheel_speed"][k] = self._wheel_vT
+        if self._force is not None:
+            out["wheel_torque"][k] = self._force
+        else:
+            np.take(d.actuator_force, self.index.actuator, out=out["wheel_torque"][k])
+        # v_lat = −ẋ sin θ + ẏ cos θ
+        np.multiply(V[1], self._C, out=self._a)
+        np.multiply(V[0], self._S, out=self._b)
+        np.subtract(self._a, self._b, out=out["slip_lat"][k])
+        # r_real ω − v_contact, v_contact = v + w·(+b/2, −b/2) (right wheel at −b/2)
+        sl, e = out["slip_long"][k], self._e2
+        np.multiply(self._wheel_vT, self.r_real[:, None], out=sl)
+        np.multiply(self.true_vel[:, 1:2], self.half_b, out=e)
+        np.add(e, self.true_vel[:, 0:1], out=e)
+        np.subtract(sl, e, out=sl)
+        out["qpos"][k] = self._qpos
+        out["contacts"][k] = self._robot_contacts(out["contact_with"][k])
+        if self.measured:
+            out["true_pose"][k] = self.true_pose
+            out["true_vel"][k] = self.true_vel
+
+    # --- internals --------------------------------------------------------------------------
+    def _write_targets(self, omega: np.ndarray) -> None:
+        """ctrl = ω* and the velocity reference term biasprm[0] = kv ω* of every wheel motor."""
+        if self._ctrl is not None:
+            self._ctrl[...] = omega
+        else:
+            self.data.ctrl[self.index.ctrl] = omega
+        if self._ff is not None:
+            np.multiply(omega, self.kv, out=self._ff)
+        else:
+            self.model.actuator_biasprm[self.index.actuator, 0] = omega * self.kv
+
+    def _anti_windup(self) -> None:
+        """Keep the integrated target θ* within ±e_max of the wheel angle q."""
+        q, e = self._wheel_qT, self._err
+        if self._act is not None:
+            np.subtract(self._act, q, out=e)
+            np.clip(e, -self.e_max, self.e_max, out=e)
+            np.add(q, e, out=self._act)
+        else:
+            act = self.data.act[self.index.act]
+            self.data.act[self.index.act] = q + np.clip(act - q, -self.e_max, self.e_max)
+
+    def _read_truth(self, t: float) -> None:
+        """Read and check the true state of all robots: pose (θ unwrapped), v and w.
+
+        With the chassis quaternion (q_w, q_x, q_y, q_z) and P_ij = q_i q_j (one outer product):
+          tilt  s = q_x² + q_y²            (up_z = 1 − 2 s; tipped over when s > (1 − cos 60°)/2)
+          yaw   atan2(q_w q_z + q_x q_y, 1/2 − q_y² − q_z²)   (heading of the chassis x axis)
+          w     = ẑ_world · ω_body = ω_z + 2[(q_x q_z − q_w q_y) ω_x + (q_y q_z + q_w q_x) ω_y − s ω_z]
+          v     = ẋ cos θ + ẏ sin θ
+        """
+        if self._warnings.any():
+            raise Diverged(t, self._warning_reason())
+        np.take(self._qpos, self._q_idx, out=self._Q)
+        np.take(self._qvel, self._v_idx, out=self._V)
+        z, xy_T, q_col, q_row = self._qviews
+        vx, vy, wz, w_xy = self._vviews
+        P = self._P
+        pwx, pwy, pwz, pxx, pxy, pxz, pyy, pyz, pzz = self._pviews
+        a, b, tilt, H, H0, H1, M = self._a, self._b, self._tilt, self._H, self._H[0], self._H[1], self._M
+        np.multiply(q_col, q_row, out=P)  # P[i, j] = q_i q_j, i, j in (w, x, y, z)
+        # health: tilt and axle height in units of their bounds; `not max <= 1` also catches NaN
+        np.add(pxx, pyy, out=tilt)
+        np.multiply(tilt, self._tip_inv, out=H0)
+        np.subtract(z, self.z0, out=H1)
+        np.multiply(H1, self._ztol_inv, out=H1)
+        np.abs(H1, out=H1)
+        if not H.max() <= 1.0:
+            raise Diverged(t, self._health_reason())
+        # yaw, then unwrap: θ ← θ + wrap(yaw − θ), wrap(x) = (x + π) mod 2π − π
+        np.add(pwz, pxy, out=a)
+        np.add(pyy, pzz, out=b)
+        np.subtract(0.5, b, out=b)
+        yaw = np.arctan2(a, b, out=self._yaw)
+        theta, dth = self._theta, self._dth
+        np.subtract(yaw, theta, out=dth)
+        np.add(dth, math.pi, out=dth)
+        np.mod(dth, 2.0 * math.pi, out=dth)
+        np.subtract(dth, math.pi, out=dth)
+        np.add(theta, dth, out=theta)
+        self._pose_xy[...] = xy_T
+        # v = ẋ cos θ + ẏ sin θ
+        C, S = self._C, self._S
+        np.cos(yaw, out=C)
+        np.sin(yaw, out=S)
+        np.multiply(vx, C, out=a)
+        np.multiply(vy, S, out=b)
+        np.add(a, b, out=self._v)
+        # w = ω_z + 2[(P_xz − P_wy) ω_x + (P_yz + P_wx) ω_y − s ω_z]
+        np.subtract(pxz, pwy, out=M[0])
+        np.add(pyz, pwx, out=M[1])
+        np.multiply(M, w_xy, out=M)
+        np.add(M[0], M[1], out=a)
+        np.multiply(tilt, wz, out=b)
+        np.subtract(a, b, out=a)
+        np.multiply(a, 2.0, out=a)
+        np.add(a, wz, out=self._w)
+
+    def _warning_reason(self) -> str:
+        counts = self.data.warning.number
+        names = [w for w in mujoco.mjtWarning.__members__ if w.startswith("mjWARN_")]
+        hit = [w for w in names if counts[int(getattr(mujoco.mjtWarning, w))] > 0]
+        return "MuJoCo warning: " + ", ".join(_BAD_WARNINGS.get(int(getattr(mujoco.mjtWarning, w)), w) for w in hit)
+
+    def _health_reason(self) -> str:
+        H = self._H
+        if not np.isfinite(self._Q).all() or not np.isfinite(self._V).all():
+            return "non-finite state"
+        i = int(np.argmax(H[0]))
+        if H[0, i] > 1.0:
+            return f"robot {self.names[i]} tipped over (tilt {math.degrees(math.acos(1 - 2 * self._tilt[i])):.0f}°)"
+        i = int(np.argmax(H[1]))
+        return f"robot {self.names[i]} left the floor (axle height {self._Q[2, i]:.3f} m)"
+
+    def _measure(self) -> FleetState:
+        """The state the controller sees: truth, or odometry; plus pose noise."""
+        if not self.measured:
+            return self.state
+        s = self.state
+        if self.sensing == "odometry":
+            if self._ticks > 0:
+                dq = self._wheel_qT - self._q_wheel_prev
+                if self.encoder_noise > 0:
+                    self._rng.standard_normal(out=self._noise2)
+                    dq += self._noise2 * (self.encoder_noise * self.dt)
+                ds = self.r * (dq[:, 0] + dq[:, 1]) / 2.0
+                dth = self.r * (dq[:, 0] - dq[:, 1]) / self.b
+                _arc_in_place(self._odom, ds, dth)
+                s.vel[:, 0] = ds / self.dt
+                s.vel[:, 1] = dth / self.dt
+            else:
+                s.vel[:] = self.true_vel
+            self._q_wheel_prev[:] = self._wheel_qT
+            s.pose[:] = self._odom
+        else:
+            s.pose[:] = self.true_pose
+            s.vel[:] = self.true_vel
+        if self.pose_noise > 0:
+            self._rng.standard_normal(out=self._noise3)
+            s.pose += self._noise3 * self.pose_noise
+        return s
+
+    def _robot_contacts(self, partner: np.ndarray) -> int:
+        """Count distinct robot–robot contact pairs; write each robot's lowest-index partner (−1: none).
+
+        Fast path: a robot–robot contact involves a chassis box (the only geoms robots touch each
+        other with), so a tick without chassis contacts costs three calls.
+        """
+        partner[...] = -1
+        d = self.data
+        if d.ncon == 0:
+            return 0
+        geoms = d.contact.geom
+        if not self._chassis_geom[geoms].any():
+            return 0
+        rob = self.index.geom_robot[geoms]
+        keep = (rob[:, 0] >= 0) & (rob[:, 1] >= 0) & (rob[:, 0] != rob[:, 1])
+        if not keep.any():
+            return 0
+        pairs = np.unique(np.sort(rob[keep], axis=1), axis=0)
+        both = np.concatenate([pairs, pairs[:, ::-1]])  # (i, j) and (j, i)
+        both = both[np.lexsort((both[:, 1], both[:, 0]))]  # by robot, then partner
+        first = np.unique(both[:, 0], return_index=True)[1]  # each robot's lowest-index partner
+        partner[both[first, 0]] = both[first, 1]
+        return len(pairs)
+
+    # --- accessors ---------------------------------------------------------------------------
+    def wheel_speed(self) -> np.ndarray:
+        """Wheel joint speeds (ω_R, ω_L) per robot at the current tick (N, 2), a copy."""
+        return self._V[:, 6:8].copy()
+
+    def export_mjcf(self, path) -> None:
+        """Write this backend's world as one MJCF file."""
+        from mjformation.world import export_mjcf
+
+        export_mjcf(self.spec, path)
