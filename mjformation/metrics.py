@@ -105,6 +105,10 @@ def compute(result) -> dict:
     if links is not None:
         out["communication"] = links
     out.update(physics_metrics(result))
+    if "measured_pose" in a:  # odometry / noisy sensing: how far the estimate drifted from the truth
+        drift = np.hypot(*(a["measured_pose"][:, :, :2] - pose[:, :, :2]).transpose(2, 0, 1))
+        out["odometry_drift"] = {"final": {n: float(drift[-1, i]) for i, n in enumerate(names)},
+                                 "max": float(drift.max())}
     return out
 
 
@@ -115,7 +119,8 @@ def physics_metrics(result) -> dict:
         return {}
     dt = sc.control_dt
     out = {
-        "wheel_energy": float(np.sum(np.abs(a["wheel_torque"][:-1] * a["wheel_speed"][:-1])) * dt),
+        # tick k holds the torque and wheel speed at the end of the interval [t_{k-1}, t_k)
+        "wheel_energy": float(np.sum(np.abs(a["wheel_torque"][1:] * a["wheel_speed"][1:])) * dt),
         "slip_lateral_rms": float(np.sqrt(np.mean(a["slip_lat"] ** 2))),
         "slip_lateral_max": float(np.max(np.abs(a["slip_lat"]))),
         "slip_longitudinal_rms": float(np.sqrt(np.mean(a["slip_long"] ** 2))),

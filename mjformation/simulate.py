@@ -144,8 +144,14 @@ class Loop:
         result, k = self.result, self.k
         result.wall_time = wall_time
         result.ticks_completed = k
+        arrays = dict(self.arrays)
+        if "true_pose" in arrays:  # the controller saw an estimate (odometry, noise): `pose` is the truth,
+            # `measured_pose` what it saw; `vel` stays the measured velocity (SPEC §8.3), `true_vel` the truth
+            arrays["measured_pose"] = arrays.pop("pose")
+            arrays["pose"] = arrays.pop("true_pose")
         if k < self.scenario.ticks + 1:
-            result.arrays = {key: (v if key == "names" else v[:k]) for key, v in self.arrays.items()}
+            arrays = {key: (v if key == "names" else v[:k]) for key, v in arrays.items()}
+        result.arrays = arrays
         return result
 
 
