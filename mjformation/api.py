@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from . import results, scenario as _scenario
-from .simulate import Result, simulate
+from .simulate import Result, deferred_signals, simulate
 
 
 def load(source, overrides: list[str] = ()) -> _scenario.Scenario:
@@ -31,6 +31,7 @@ class Outcome:
     result: Result
     path: Path | None
     metrics: dict
+    late_signal: int | None = None  # SIGINT/SIGTERM that arrived while results were being written
 
 
 def run(sc, backend: str = "kinematic", out=None, overwrite: bool = False, progress: bool = False,
@@ -38,11 +39,15 @@ def run(sc, backend: str = "kinematic", out=None, overwrite: bool = False, progr
     """Run a scenario; write its directory (SPEC §8.3) unless write=False. Never loses results:
     diverged and interrupted runs are written with their status."""
     target = results.plan(sc.name, backend, out, overwrite) if write else None
-    result = simulate(sc, backend, progress=progress)
-    if target is None:
-        return Outcome(result, None, results.metrics_of(result))
-    path = results.write(result, target)
-    return Outcome(result, path, results.load(path).metrics)
+    with deferred_signals() as late:  # a signal between the loop and the rename must not lose the run
+        result = simulate(sc, backend, progress=progress)
+        if target is None:
+            return Outcome(result, None, results.metrics_of(result))
+        path = results.write(result, target)
+    outcome = Outcome(result, path, results.load(path).metrics)
+    if late.signum is not None and result.status == "complete":
+        outcome.late_signal = late.signum  # the run finished; the caller was asked to stop anyway
+    return outcome
 
 
 def load_run(path) -> results.Run:

@@ -99,8 +99,11 @@ class CommunicationSpec:
 
 def ticks_of(seconds: float, dt: float, path: str) -> int:
     """A duration that must be a whole number of control ticks (0 allowed)."""
-    n = round(seconds / dt)
-    if abs(seconds / dt - n) > 1e-9 * max(1.0, abs(seconds / dt)):
+    q = seconds / dt
+    if not np.isfinite(q) or q > 1e8:
+        raise ScenarioError(path, f"{seconds:g} s is more than 10^8 control ticks")
+    n = round(q)
+    if abs(q - n) > 1e-9 * max(1.0, abs(q)):
         raise ScenarioError(path, f"{seconds:g} s is not a whole number of control ticks of {dt:g} s")
     return int(n)
 

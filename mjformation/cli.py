@@ -15,6 +15,7 @@ from pathlib import Path
 from . import api
 from .results import RunDirError
 from .schema import ScenarioError
+from .simulate import Interrupted
 
 EXIT_OK, EXIT_BUG, EXIT_INPUT, EXIT_DIVERGED = 0, 1, 2, 3
 
@@ -123,6 +124,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 128 + signal.SIGINT
+    except Interrupted as exc:
+        print("interrupted", file=sys.stderr)
+        return 128 + exc.signum
 
 
 def _dispatch(args) -> int:
@@ -187,6 +191,9 @@ def _run(args) -> int:
         print(f"interrupted at t={outcome.result.ticks_completed * sc.control_dt:.2f} s; partial results in {outcome.path}",
               file=sys.stderr)
         return 128 + int(outcome.result.signum or signal.SIGINT)
+    if outcome.late_signal is not None:
+        print(f"interrupted after the run completed; results in {outcome.path}", file=sys.stderr)
+        return 128 + int(outcome.late_signal)
     if args.plots:
         api.plot([outcome.path], Path(outcome.path) / "plots")
     if args.render:

@@ -153,6 +153,8 @@ class Limiter:
                 np.maximum(self.m, self.omega_max, out=self.scale)  # ≥ ω_max > 0: no 0/0, no inf
                 np.divide(self.omega_max, self.scale, out=self.scale)  # ω_max / m where m > ω_max, else 1
                 np.multiply(target, self._scale_col, out=target)
+                if not np.isfinite(self.m).all():  # finite commands whose wheel targets overflowed
+                    self._rescale_overflowed(cmd)
             # 3. acceleration limit per wheel against the previous interval's speeds
             delta, clipped = self.delta, self.clipped
             np.subtract(target, omega_prev, out=delta)
@@ -173,3 +175,12 @@ class Limiter:
         np.multiply(self.r, tmp, out=self._w)
         self._w /= self.b
         return self.applied, omega, self.saturated
+
+    def _rescale_overflowed(self, cmd: np.ndarray) -> None:
+        """Step 2 for rows whose targets overflowed to inf: the same direction in wheel space,
+        computed from the command normalised first (the speed limit only keeps w/v anyway)."""
+        bad = ~np.isfinite(self.m)
+        c = cmd[bad]
+        unit = c / np.abs(c).max(axis=1, keepdims=True)
+        t = (unit[:, 0:1] + unit[:, 1:2] * self.half_b[bad]) / self.r2[bad]
+        self.target[bad] = t * (self.omega_max[bad] / np.abs(t).max(axis=1))[:, None]

@@ -8,6 +8,7 @@ can trust a `Scenario`.
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 from contextvars import ContextVar
 from dataclasses import dataclass
@@ -45,9 +46,16 @@ def _non_negative(obj, path: str, *keys: str) -> None:
             raise ScenarioError(join(path, key), f"must not be negative, got {getattr(obj, key):g}")
 
 
+MAX_TICKS = 100_000_000  # 10^8 ticks: 11.6 days at 100 Hz; result arrays ≈ 7 GB per robot-decade
+MAX_ROBOTS = 10_000
+MAX_STEPS_PER_TICK = 100_000
+
+
 def whole_ratio(a: float, b: float) -> int | None:
     """a / b as an integer if it is one within a relative TICK_TOL, else None."""
     q = a / b
+    if not math.isfinite(q) or q > 2.0**53:
+        return None
     n = round(q)
     return int(n) if n >= 1 and abs(q - n) <= TICK_TOL * max(1.0, abs(q)) else None
 
@@ -212,6 +220,12 @@ def _parse_plugins(value: Any, path: str) -> tuple[str, ...]:
     return tuple(import_plugin(spec, _BASE_DIR.get(), join(path, i)) for i, spec in enumerate(items))
 
 
+def _parse_robots(value: Any, path: str) -> tuple[RobotEntry, ...]:
+    if isinstance(value, list) and len(value) > MAX_ROBOTS:
+        raise ScenarioError(path, f"{len(value):,} robots: at most {MAX_ROBOTS:,} are supported")
+    return convert(tuple[RobotEntry, ...], value, path)
+
+
 def _parse_controller(value: Any, path: str):
     if not isinstance(value, dict):
         raise ScenarioError(path, "expected a mapping with a `type`")
@@ -254,7 +268,9 @@ class Scenario:
         None, "override of the presets' {max_speed, max_accel}, or `none` for the ideal unicycle",
         parse=_parse_limits,
     )
-    robots: tuple[RobotEntry, ...] = option(doc="the fleet; order = index in every result array")
+    robots: tuple[RobotEntry, ...] = option(
+        doc=f"the fleet, at most {MAX_ROBOTS:,} robots; order = index in every result array", parse=_parse_robots
+    )
     leader: LeaderSpec = option(doc="the fleet leader and how it moves")
     graph: GraphSpec | None = option(None, "communication graph (controllers that use one)")
     controller: Any = option(doc="the formation law: `type` and its keys (below)", parse=_parse_controller)
@@ -272,6 +288,13 @@ class Scenario:
         if self.robot not in PRESETS:
             raise ScenarioError("robot", f"unknown preset {self.robot!r}{suggest(self.robot, PRESETS)}")
         _positive(self, "", "duration", "control_dt")
+        if self.seed < 0:
+            raise ScenarioError("seed", f"must be a non-negative integer, got {self.seed}")
+        if self.duration / self.control_dt > MAX_TICKS:
+            raise ScenarioError(
+                "duration", f"{self.duration:g} s at control_dt {self.control_dt:g} s is more than "
+                f"{MAX_TICKS:.0e} ticks (split the run, or raise control_dt)"
+            )
         if whole_ratio(self.duration, self.control_dt) is None:
             raise ScenarioError(
                 "duration", f"{self.duration:g} s is not a whole number of control ticks of {self.control_dt:g} s"
@@ -321,10 +344,10 @@ class Scenario:
                 )
 
     def _check_name(self, path: str, name: str) -> int:
-        names = self.names
-        if name not in names:
-            raise ScenarioError(path, f"unknown robot {name!r}{suggest(name, names)}")
-        return names.index(name)
+        i = self._index.get(name) if isinstance(name, str) else None
+        if i is None:
+            raise ScenarioError(path, f"unknown robot {name!r}{suggest(name, self.names)}")
+        return i
 
     def _preset_of(self, r: RobotEntry) -> Preset:
         preset = PRESETS[r.robot or self.robot]
@@ -357,11 +380,17 @@ class Scenario:
     def _check_physics(self) -> None:
         for name in self.physics.overrides:
             self._check_name(f"physics.overrides.{name}", name)
+        if self.physics.latency_ticks > self.ticks:
+            raise ScenarioError("physics.latency_ticks", f"{self.physics.latency_ticks} is longer than the run ({self.ticks} ticks)")
 
     def check_for_physics(self) -> None:
         """What the physics backend needs beyond a valid scenario: whole MuJoCo steps per tick and
         robots that do not start inside each other (their footprints would explode apart)."""
         ph = self.physics
+        if self.control_dt / ph.timestep > MAX_STEPS_PER_TICK:
+            raise ScenarioError(
+                "physics.timestep", f"{ph.timestep:g} s gives more than {MAX_STEPS_PER_TICK:,} MuJoCo steps per control tick"
+            )
         if whole_ratio(self.control_dt, ph.timestep) is None:
             raise ScenarioError(
                 "physics.timestep", f"control_dt {self.control_dt:g} s is not a whole number of timesteps {ph.timestep:g} s"
@@ -479,12 +508,36 @@ def read_yaml(path: str | Path) -> Any:
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError("", f"cannot read: {exc}", str(path)) from None
     try:
-        return yaml.safe_load(text)
+        return yaml.load(text, Loader=_Loader)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}" if mark else ""
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
         raise ScenarioError(where, f"invalid YAML: {problem}", str(path)) from None
+    except (RecursionError, ValueError, OverflowError) as exc:
+        raise ScenarioError("", f"invalid YAML: {type(exc).__name__}: {str(exc)[:120]}", str(path)) from None
+
+
+class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
+    """The safe loader (libyaml's when available: fast, and it refuses absurd nesting), refusing
+    duplicate keys: like unknown keys, a key written twice is a mistake, not the last one's win."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            try:
+                duplicate = key in seen
+            except TypeError:
+                continue  # an unhashable key: the schema reports it
+            if duplicate:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"duplicate key {key!r}", key_node.start_mark)
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
+_Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _Loader.construct_mapping)
 
 
 def from_dict(data: Any, overrides: list[str] = ()) -> Scenario:
@@ -538,9 +591,9 @@ def apply_set(data: dict, item: str) -> None:
     if not sep or not key:
         raise ScenarioError("--set", f"expected path=value, got {item!r}")
     try:
-        value = yaml.safe_load(raw) if raw.strip() else None
-    except yaml.YAMLError:
-        raise ScenarioError(f"--set {key}", f"cannot read value {raw!r} as YAML") from None
+        value = yaml.load(raw, Loader=_Loader) if raw.strip() else None
+    except (yaml.YAMLError, RecursionError, ValueError, OverflowError):
+        raise ScenarioError(f"--set {key}", f"cannot read value {raw[:60]!r} as YAML") from None
     parts = key.split(".")
     node: Any = data
     for depth, part in enumerate(parts):

@@ -12,6 +12,7 @@ from __future__ import annotations
 import ast
 import dataclasses
 import difflib
+import functools
 import math
 import operator
 import types
@@ -84,7 +85,10 @@ def parse_number(value: Any, path: str) -> float:
     if isinstance(value, bool) or value is None:
         raise ScenarioError(path, f"expected a number, got {_show(value)}")
     if isinstance(value, (int, float)):
-        result = float(value)
+        try:
+            result = float(value)
+        except OverflowError:
+            raise ScenarioError(path, "must be finite, got an integer too large for a float") from None
     elif isinstance(value, str):
         text = value.strip()
         if len(text) > 200:
@@ -174,12 +178,17 @@ def convert(tp, value: Any, path: str) -> Any:
     raise TypeError(f"schema type {tp!r} at {path} is not supported")  # a bug in the schema
 
 
+@functools.cache
+def _schema_of(cls) -> tuple[dict, dict]:
+    """Type hints and init fields of a schema dataclass (computed once per class)."""
+    return get_type_hints(cls), {f.name: f for f in dataclasses.fields(cls) if f.init}
+
+
 def build(cls, data: Any, path: str = ""):
     """Build dataclass `cls` from a mapping, checking keys, types and required fields."""
     if not isinstance(data, dict):
         raise ScenarioError(path, f"expected a mapping, got {_show(data)}")
-    hints = get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    hints, fields = _schema_of(cls)
     for key in data:
         if key not in fields:
             raise ScenarioError(join(path, key), f"unknown key{suggest(key, fields)}")

@@ -8,6 +8,7 @@ returns the ticks it completed.
 
 from __future__ import annotations
 
+import os
 import signal
 import time
 from dataclasses import dataclass, field
@@ -57,7 +58,9 @@ def simulate(scenario, backend: str = "kinematic", progress: bool = False) -> Re
     loop = Loop(scenario, backend)
     bar = _progress(scenario.ticks, scenario.name, backend) if progress else None
     start = time.perf_counter()
-    with _signals_as_exceptions():
+    # overflow to inf/NaN is detected and reported as divergence; numpy's own warnings would only
+    # add noise to the one `error:` line
+    with _signals_as_exceptions(), np.errstate(all="ignore"), _quiet_mujoco_warnings():
         try:
             while loop.run(100):
                 if bar is not None:
@@ -92,6 +95,8 @@ class Loop:
         T, n = scenario.ticks, len(scenario.robots)
         limits = scenario.fleet_limits
         self.limiter = Limiter(limits, scenario.control_dt)
+        _check_memory(scenario, {}, {"pose": ((n, 3), np.float64), "cmd": ((n, 2), np.float64),
+                                     "applied": ((n, 2), np.float64), "vel": ((n, 2), np.float64)})
         self.arrays = arrays = {
             "t": scenario.times.copy(),
             "names": np.array(scenario.names),
@@ -101,7 +106,9 @@ class Loop:
             "vel": np.zeros((T + 1, n, 2)),
             "saturated": np.zeros((T + 1, n), dtype=bool),
         }
-        for name, (shape, dtype) in {**self.sim.series(), **self.channel.series()}.items():
+        extra = {**self.sim.series(), **self.channel.series()}
+        _check_memory(scenario, arrays, extra)
+        for name, (shape, dtype) in extra.items():
             arrays[name] = np.zeros((T + 1, *shape), dtype=dtype)
         speed0 = np.array([r.speed for r in scenario.robots], dtype=float)
         self.omega_prev = wheel_speeds(speed0, np.zeros(n), limits.r, limits.b)
@@ -155,6 +162,22 @@ class Loop:
         return result
 
 
+def _check_memory(scenario, arrays: dict, extra: dict) -> None:
+    """Refuse a run whose result arrays cannot fit in memory (invalid input, before allocating)."""
+    T = scenario.ticks
+    need = sum(a.nbytes for a in arrays.values())
+    need += sum((T + 1) * int(np.prod(shape, dtype=np.int64)) * np.dtype(dt).itemsize for shape, dt in extra.values())
+    try:
+        have = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return
+    if need > 0.8 * have:
+        raise ScenarioError(
+            "duration", f"the result arrays of {T + 1:,} ticks × {len(scenario.robots):,} robots would need "
+            f"{need / 2**30:.1f} GiB, more than 80 % of this machine's {have / 2**30:.1f} GiB"
+        )
+
+
 def _check_command(raw, n: int, k: int, scenario) -> None:
     """A wrong shape at the first tick is invalid input (nothing is written, exit 2); a wrong shape
     later, or a non-finite command, stops the run as diverged with its partial results."""
@@ -174,13 +197,34 @@ def _check_command(raw, n: int, k: int, scenario) -> None:
         )
 
 
-class _signals_as_exceptions:
-    """Within the block, SIGTERM raises Interrupted (SIGINT already raises KeyboardInterrupt)."""
+class _quiet_mujoco_warnings:
+    """MuJoCo prints warnings (and appends them to MUJOCO_LOG.TXT in the working directory); the
+    physics backend reads the warning counters instead and reports them as divergence."""
 
     def __enter__(self):
-        self._old = None
+        import mujoco
+
+        self._mujoco = mujoco
+        self._old = mujoco.get_mju_user_warning()
+        mujoco.set_mju_user_warning(lambda message: None)
+        return self
+
+    def __exit__(self, *exc):
+        self._mujoco.set_mju_user_warning(self._old)
+        return False
+
+
+SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+class _signals_as_exceptions:
+    """Within the block, SIGINT and SIGTERM raise Interrupted(signum) (the run loop stops cleanly)."""
+
+    def __enter__(self):
+        self._old = {}
         try:
-            self._old = signal.signal(signal.SIGTERM, self._raise)
+            for sig in SIGNALS:
+                self._old[sig] = signal.signal(sig, self._raise)
         except ValueError:  # not in the main thread: leave signals alone
             pass
         return self
@@ -190,8 +234,31 @@ class _signals_as_exceptions:
         raise Interrupted(signum)
 
     def __exit__(self, *exc):
-        if self._old is not None:
-            signal.signal(signal.SIGTERM, self._old)
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+        return False
+
+
+class deferred_signals:
+    """Within the block, SIGINT and SIGTERM are only recorded (`.signum`): results being written
+    are not lost. The caller decides what to do afterwards (the CLI exits 128 + signum)."""
+
+    def __enter__(self):
+        self.signum = None
+        self._old = {}
+        try:
+            for sig in SIGNALS:
+                self._old[sig] = signal.signal(sig, self._record)
+        except ValueError:
+            pass
+        return self
+
+    def _record(self, signum, frame):
+        self.signum = signum
+
+    def __exit__(self, *exc):
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
         return False
 
 

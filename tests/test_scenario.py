@@ -234,7 +234,8 @@ def test_schema_lists_every_key_and_is_generated(capsys):
     want = set(expected_keys(scenario_mod.Scenario))
     want |= set(expected_keys(scenario_mod.Limits, "limits"))
     for kind in REGISTRY.values():
-        want |= set(expected_keys(kind.config, "controller"))
+        if dataclasses.is_dataclass(kind.config):  # user controllers may take free keys instead
+            want |= set(expected_keys(kind.config, "controller"))
     want.discard("controller.type")  # listed per controller as `controller.type: NAME`
     assert want - listed == set()
     for name in REGISTRY:
