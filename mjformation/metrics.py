@@ -39,20 +39,38 @@ def finite(x) -> float | None:
 
 
 def min_separation(t, pose, names) -> dict | None:
-    """Smallest centre distance between any two robots over the run, with the pair and the time."""
+    """Smallest centre distance between any two robots over the run, with the pair and the time.
+
+    All pairs at once for small fleets; for large ones a k-d tree per tick (nearest neighbour of
+    every robot), O(T · N log N) instead of O(T · N²).
+    """
     n = pose.shape[1]
     if n < 2 or len(t) == 0:
         return None
     best = (math.inf, 0, 0, 0)
-    iu, ju = np.triu_indices(n, 1)
-    chunk = max(1, 2_000_000 // max(1, len(iu)))
-    for a in range(0, len(t), chunk):
-        p = pose[a : a + chunk, :, :2]
-        d = np.hypot(p[:, iu, 0] - p[:, ju, 0], p[:, iu, 1] - p[:, ju, 1])
-        k, m = np.unravel_index(np.argmin(d), d.shape)
-        if d[k, m] < best[0]:
-            best = (float(d[k, m]), int(iu[m]), int(ju[m]), a + int(k))
+    if n > 64:
+        from scipy.spatial import cKDTree
+
+        for k in range(len(t)):
+            p = pose[k, :, :2]
+            if not np.isfinite(p).all():
+                break
+            d, j = cKDTree(p).query(p, k=2)
+            i = int(np.argmin(d[:, 1]))
+            if d[i, 1] < best[0]:
+                best = (float(d[i, 1]), *sorted((i, int(j[i, 1]))), k)
+    else:
+        iu, ju = np.triu_indices(n, 1)
+        chunk = max(1, 2_000_000 // max(1, len(iu)))
+        for a in range(0, len(t), chunk):
+            p = pose[a : a + chunk, :, :2]
+            d = np.hypot(p[:, iu, 0] - p[:, ju, 0], p[:, iu, 1] - p[:, ju, 1])
+            k, m = np.unravel_index(np.argmin(d), d.shape)
+            if d[k, m] < best[0]:
+                best = (float(d[k, m]), int(iu[m]), int(ju[m]), a + int(k))
     dist, i, j, k = best
+    if not math.isfinite(dist):
+        return None
     return {"distance": dist, "pair": [str(names[i]), str(names[j])], "t": float(t[k])}
 
 
