@@ -19,18 +19,8 @@ import time
 import numpy as np
 
 from mjformation import scenario as scenario_mod
-from mjformation.backends.physics import PhysicsBackend
-from mjformation.robot import apply_limits, wheel_speeds
+from mjformation.calibration import drive
 
-
-def arc_step(pose, v, w, dt):
-    """The exact unicycle over one held command (SPEC §3), a new (N, 3) array:
-    x1 = x + v dt sinc(w dt/2) cos(θ + w dt/2), y1 likewise with sin, θ1 = θ + w dt."""
-    half = w * dt / 2.0
-    chord = v * dt * np.sinc(half / np.pi)
-    mid = pose[:, 2] + half
-    return np.column_stack([pose[:, 0] + chord * np.cos(mid), pose[:, 1] + chord * np.sin(mid),
-                            pose[:, 2] + w * dt])
 
 
 def one_robot(preset="p3dx", mu=1.0, timestep=0.002, duration=10.0, patches=(), pose=(0.0, 0.0, 0.0),
@@ -46,41 +36,12 @@ def one_robot(preset="p3dx", mu=1.0, timestep=0.002, duration=10.0, patches=(), 
     return scenario_mod.from_dict(data)
 
 
-def drive(scn, command, ticks=None):
-    """Run `command(k, state) -> raw (N, 2)` through the limits on physics and the exact unicycle.
-
-    Returns (physics poses (T+1, N, 3), kinematic poses (T+1, N, 3), backend, extras dict).
-    """
-    ticks = scn.ticks if ticks is None else ticks
-    be = PhysicsBackend(scn)
-    lim, dt = scn.fleet_limits, scn.control_dt
-    n = len(scn.robots)
-    speed0 = np.array([r.speed for r in scn.robots], dtype=float)
-    omega_prev = wheel_speeds(speed0, np.zeros(n), lim.r, lim.b)
-    buffers = {k: np.zeros((ticks + 1, *shape), dtype) for k, (shape, dtype) in be.series().items()}
-    phys = np.zeros((ticks + 1, n, 3))
-    kin = np.zeros((ticks + 1, n, 3))
-    state = be.reset()
-    phys[0] = state.pose
-    kin[0] = be.pose0
-    for k in range(ticks):
-        raw = np.asarray(command(k, state), dtype=float).reshape(n, 2)
-        applied, omega, _ = apply_limits(raw, omega_prev, lim, dt)
-        be.record(k, buffers)
-        state = be.advance(applied, omega)
-        omega_prev = omega
-        phys[k + 1] = state.pose
-        kin[k + 1] = arc_step(kin[k], applied[:, 0], applied[:, 1], dt)
-    be.record(ticks, buffers)
-    return phys, kin, be, buffers
-
-
 def straight(preset="p3dx", mu=1.0, timestep=0.002, length=5.0, speed=1.0):
     """Drive `length` m at `speed` (ramped by the acceleration limit), then stop."""
     t_cruise = length / speed
     scn = one_robot(preset, mu, timestep, duration=round(t_cruise + 3.0, 2))
     stop = int(round(t_cruise / scn.control_dt))
-    phys, kin, be, ex = drive(scn, lambda k, s: [[speed if k < stop else 0.0, 0.0]])
+    phys, kin, ex, be = drive(scn, lambda k, s: [[speed if k < stop else 0.0, 0.0]])
     p, q = phys[-1, 0], kin[-1, 0]
     lateral = np.max(np.abs(phys[:, 0, 1]))
     return dict(length_kin=q[0], length_phys=p[0], length_err=abs(p[0] - q[0]) / q[0],
@@ -91,7 +52,7 @@ def spin(preset="p3dx", mu=1.0, timestep=0.002, rate=1.0):
     """Turn in place at `rate` rad/s for one full turn (2π / rate s), then stop."""
     scn = one_robot(preset, mu, timestep, duration=round(2 * math.pi / rate + 2.0, 2))
     stop = int(round(2 * math.pi / rate / scn.control_dt))
-    phys, kin, be, ex = drive(scn, lambda k, s: [[0.0, rate if k < stop else 0.0]])
+    phys, kin, ex, be = drive(scn, lambda k, s: [[0.0, rate if k < stop else 0.0]])
     p, q = phys[-1, 0], kin[-1, 0]
     return dict(turn_kin=q[2], turn_phys=p[2], heading_err=abs(p[2] - q[2]),
                 drift=math.hypot(p[0] - q[0], p[1] - q[1]))
@@ -100,7 +61,7 @@ def spin(preset="p3dx", mu=1.0, timestep=0.002, rate=1.0):
 def circle(preset="p3dx", mu=1.0, timestep=0.002, v=1.0, w=0.5, duration=10.0, **physics):
     """Hold (v, w) for `duration` s (ramped by the limits)."""
     scn = one_robot(preset, mu, timestep, duration=duration, **physics)
-    phys, kin, be, ex = drive(scn, lambda k, s: [[v, w]])
+    phys, kin, ex, be = drive(scn, lambda k, s: [[v, w]])
     p, q = phys[-1, 0], kin[-1, 0]
     return dict(pos_err=math.hypot(p[0] - q[0], p[1] - q[1]), heading_err=abs(p[2] - q[2]),
                 slip_lat_rms=float(np.sqrt(np.mean(ex["slip_lat"] ** 2))),

@@ -16,19 +16,10 @@ from mjformation import scenario as scenario_mod
 from mjformation import world
 from mjformation.backends.base import Diverged
 from mjformation.backends.physics import PhysicsBackend, steps_per_tick
-from mjformation.robot import PRESETS, apply_limits, wheel_speeds
+from mjformation.calibration import drive
+from mjformation.robot import PRESETS
 
 G = 9.81
-
-
-def arc_step(pose, v, w, dt):
-    """The exact unicycle over one held command (SPEC §3), a new (N, 3) array:
-    x1 = x + v dt sinc(w dt/2) cos(θ + w dt/2), y1 likewise with sin, θ1 = θ + w dt."""
-    half = w * dt / 2.0
-    chord = v * dt * np.sinc(half / np.pi)
-    mid = pose[:, 2] + half
-    return np.column_stack([pose[:, 0] + chord * np.cos(mid), pose[:, 1] + chord * np.sin(mid),
-                            pose[:, 2] + w * dt])
 
 
 def make_scenario(robots=None, duration=10.0, control_dt=0.01, preset="p3dx", **physics):
@@ -49,32 +40,6 @@ def make_scenario(robots=None, duration=10.0, control_dt=0.01, preset="p3dx", **
         controller=dict(type="consensus"), physics=physics,
     )
     return scenario_mod.from_dict(data)
-
-
-def drive(scn, command, ticks=None):
-    """Run `command(k, state) -> raw (N, 2)` on physics and on the exact unicycle, as the loop does.
-
-    Returns (physics poses (T+1, N, 3), kinematic poses (T+1, N, 3), recorded series, backend).
-    """
-    ticks = scn.ticks if ticks is None else ticks
-    be = PhysicsBackend(scn)
-    lim, dt, n = scn.fleet_limits, scn.control_dt, len(scn.robots)
-    speed0 = np.array([r.speed for r in scn.robots], dtype=float)
-    omega_prev = wheel_speeds(speed0, np.zeros(n), lim.r, lim.b)
-    series = {k: np.zeros((ticks + 1, *shape), dtype) for k, (shape, dtype) in be.series().items()}
-    phys, kin = np.zeros((ticks + 1, n, 3)), np.zeros((ticks + 1, n, 3))
-    state = be.reset()
-    phys[0], kin[0] = state.pose, be.pose0
-    for k in range(ticks):
-        raw = np.asarray(command(k, state), dtype=float).reshape(n, 2)
-        applied, omega, _ = apply_limits(raw, omega_prev, lim, dt)
-        be.record(k, series)
-        state = be.advance(applied, omega)
-        omega_prev = omega
-        phys[k + 1] = state.pose
-        kin[k + 1] = arc_step(kin[k], applied[:, 0], applied[:, 1], dt)
-    be.record(ticks, series)
-    return phys, kin, series, be
 
 
 def circle_error(phys, kin):
