@@ -1,0 +1,88 @@
+"""The output verbs through the command line: plot, export, render, view, export-mjcf (issues 3, 4)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+EX1 = ROOT / "scenarios" / "paper_example1_consensus.yaml"
+
+
+def cli(*args, cwd, env=None):
+    proc = subprocess.run([sys.executable, "-m", "mjformation", *map(str, args)], capture_output=True, text=True,
+                          cwd=cwd, timeout=300, env=env)
+    return proc.returncode, proc.stdout, proc.stderr
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run") / "r"
+    rc, _, err = cli("run", EX1, "--set", "duration=1", "--out", out, cwd=out.parent)
+    assert rc == 0, err
+    return out
+
+
+def one_error_line(rc, err, *words):
+    assert rc == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and "Traceback" not in err, err
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+
+
+@pytest.mark.parametrize("damage", ["missing-npz", "corrupt-npz", "corrupt-json", "no-dir"])
+def test_render_plot_export_refuse_a_broken_run_directory(run_dir, tmp_path, damage):
+    broken = tmp_path / "broken"
+    if damage != "no-dir":
+        broken.mkdir()
+        for f in ("results.npz", "metrics.json", "scenario.yaml"):
+            (broken / f).write_bytes((run_dir / f).read_bytes())
+        if damage == "missing-npz":
+            (broken / "results.npz").unlink()
+        elif damage == "corrupt-npz":
+            (broken / "results.npz").write_bytes(b"PK\x03\x04 not a zip")
+        else:
+            (broken / "metrics.json").write_text("{not json")
+    for verb in (["render", broken, "--size", "64x48"], ["plot", broken, "--out", tmp_path / "p"],
+                 ["export", broken, "--format", "csv", "--out", tmp_path / "e"]):
+        rc, _, err = cli(*verb, cwd=tmp_path)
+        one_error_line(rc, err, str(broken))
+    assert not (broken / "video.mp4").exists() and not (tmp_path / "p").exists()
+
+
+def test_plot_and_export_write_their_files(run_dir, tmp_path):
+    rc, out, err = cli("plot", run_dir, "--out", tmp_path / "plots", "--format", "svg", cwd=tmp_path)
+    assert rc == 0, err
+    assert {p.name for p in (tmp_path / "plots").iterdir()} >= {"headings.svg", "speeds.svg", "trajectories.svg"}
+    rc, out, err = cli("export", run_dir, "--format", "mat", "--out", tmp_path / "r.mat", cwd=tmp_path)
+    assert rc == 0 and (tmp_path / "r.mat").is_file(), err
+
+
+def test_view_without_a_display_says_so(run_dir, tmp_path):
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    rc, _, err = cli("view", run_dir, cwd=tmp_path, env=env)
+    one_error_line(rc, err, "no display", "mjformation render")
+
+
+def test_export_mjcf_writes_a_world_that_mujoco_loads(tmp_path):
+    rc, out, err = cli("export-mjcf", EX1, "--out", tmp_path / "world.xml", cwd=tmp_path)
+    assert rc == 0, err
+    model = mujoco.MjModel.from_xml_path(str(tmp_path / "world.xml"))
+    assert model.nu == 10 and int(np.sum(model.jnt_type == mujoco.mjtJoint.mjJNT_FREE)) == 5
+    for name in ("L0", "F1", "F2", "F3", "F4"):
+        assert mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"{name}/chassis") >= 0
+
+
+def test_render_writes_a_video_of_the_run(run_dir, tmp_path):
+    rc, out, err = cli("render", run_dir, "--out", tmp_path / "v.mp4", "--size", "96x64", "--fps", "10",
+                       "--copy-to-renders", cwd=tmp_path)
+    assert rc == 0, err
+    assert (tmp_path / "v.mp4").stat().st_size > 0
+    assert len(list((tmp_path / "renders").glob("paper-example-1-kinematic-*.mp4"))) == 1
