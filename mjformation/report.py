@@ -510,7 +510,7 @@ def _markdown(sc, cmp, rows, dev, names, fig_keys, video_path, video_note, out) 
     if video_path is not None:
         L.append(f"[{Path(video_path).name}]({_rel(video_path, out)}) — {video_note}")
     else:
-        L.append(f"HOOK: {video_note}. Render it later: "
+        L.append(f"No video ({video_note}). Render it later: "
                  f"`mjformation render {cmp['physics']} --ghosts {cmp['kinematic']}`.")
     return "\n".join(L) + "\n"
 
@@ -554,7 +554,7 @@ def _html(sc, cmp, rows, dev, names, pngs, video_path, video_note, out) -> str:
             H.append(f"<video controls width=\"800\" src=\"{e(_rel(video_path, out))}\"></video>")
         H.append(f"<p>{e(video_note)}</p>")
     else:
-        H.append(f"<p class=\"hook\">HOOK: {e(video_note)}. Render it later: "
+        H.append(f"<p class=\"hook\">No video ({e(video_note)}). Render it later: "
                  f"<code>mjformation render {e(cmp['physics'])} --ghosts {e(cmp['kinematic'])}</code>.</p>")
     H.append("</body></html>")
     return "\n".join(H) + "\n"

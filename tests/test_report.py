@@ -123,7 +123,7 @@ def test_html_is_standalone(short_compare):
     assert "script" not in p.tags and "link" not in p.tags
     low = text.lower()
     assert "url(http" not in low and "@import" not in low and "fonts.googleapis" not in low
-    assert "HOOK" in text or "<video" in text  # the video is there, or its clearly-labelled hook
+    assert "No video" in text or "<video" in text  # the video is there, or a clear note of why not
 
 
 def test_summary_follows_the_numbers(short_compare):
