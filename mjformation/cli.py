@@ -88,7 +88,7 @@ def _parser() -> argparse.ArgumentParser:
     _report.add_arguments(c)
     sw = sub.add_parser("sweep", help="run a parameter grid in parallel (resumable); write sweep.csv and plots")
     _sweep.add_arguments(sw)
-    t1 = sub.add_parser("table1", help="the paper's Table 1 measured on both backends over a friction grid")
+    t1 = sub.add_parser("table1", help="the paper's Table 1 measured on both backends: friction grid, delay and loss robustness")
     _table1.add_arguments(t1)
 
     ex = sub.add_parser("export", help="export a run as CSV tables or a MATLAB .mat file")

@@ -417,6 +417,89 @@ def plot_slip(runs) -> Figure:
     return fig
 
 
+# ------------------------------------------------------------------------------ communication
+
+
+def _link_names(run, E: int) -> list[str]:
+    """'sender->receiver' of each of the run's E links, in link order (`Scenario.links`)."""
+    try:
+        from .results import load_scenario
+
+        links = load_scenario(run).links
+        names = [str(n) for n in run.arrays["names"]]
+        out = [f"{names[a]}->{names[b]}" for a, b in zip(links.src, links.dst)]
+        if len(out) == E:
+            return out
+    except Exception:  # noqa: BLE001 - a scenario that no longer loads: the metrics' link names
+        pass
+    keys = list((getattr(run, "metrics", None) or {}).get("communication") or {})
+    return keys if len(keys) == E else [f"link {e}" for e in range(E)]
+
+
+def delivered_fraction(delivered: np.ndarray) -> float | None:
+    """Share of the messages due within the run (`link_delivered` ≥ 0) that arrived (== 1)."""
+    d = np.asarray(delivered)
+    due = d >= 0
+    return float(np.mean(d[due] == 1)) if due.any() else None
+
+
+def _comm_traces(runs) -> list[_Trace]:
+    traces = [tr for tr in _traces(runs) if "link_age" in tr.run.arrays]
+    if not traces:
+        raise ValueError("the link-age figure needs a run with a communication channel (results with `link_age`)")
+    return traces
+
+
+def plot_link_ages(runs) -> Figure:
+    """Age of each receiver's newest message per link over time (runs with `communication:`).
+
+    One line per link and run, labelled ``"<sender>-><receiver> [<backend>]"`` with the recorded
+    `link_age` (s) as its data; the legend adds each link's delivered fraction (share of the
+    messages due within the run that arrived, `link_delivered`). Colour = the receiving robot (by
+    link when a robot receives on several links); a dotted line marks the configured constant delay,
+    the age of a link that delivers every message. No counterpart in the paper (its network is
+    perfect).
+    """
+    traces = _comm_traces(runs)
+    fig = Figure(figsize=TIME_FIGSIZE, layout="constrained")
+    fig.set_label("link_ages")
+    ax = fig.add_subplot()
+    handles, texts = [], []
+    delays = set()
+    for tr in traces:
+        a = tr.run.arrays
+        age = np.asarray(a["link_age"], dtype=float)
+        E = age.shape[1] if age.ndim == 2 else 0
+        names = _link_names(tr.run, E)
+        receivers = [n.split("->")[-1] for n in names]
+        by_receiver = len(set(receivers)) == len(receivers)
+        delivered = a.get("link_delivered")
+        for e, name in enumerate(names):
+            c = tr.names.index(receivers[e]) if by_receiver and receivers[e] in tr.names else e
+            (ln,) = ax.plot(tr.t[: len(age)], age[:, e], color=_colour(c), linestyle=tr.style, linewidth=1.3,
+                            label=f"{name} [{tr.label}]")
+            frac = delivered_fraction(delivered[:, e]) if delivered is not None else None
+            handles.append(ln)
+            texts.append(f"{ln.get_label()}: {'—' if frac is None else f'{100 * frac:.1f} %'} delivered")
+        comm = (tr.run.scenario or {}).get("communication") or {}
+        if comm.get("delay"):
+            delays.add(float(comm["delay"]))
+    for d in sorted(delays):
+        ref = ax.axhline(d, color="k", linestyle=(0, (1, 2)), linewidth=1.0, label=f"delay {d:g} s")
+        handles.append(ref)
+        texts.append(ref.get_label())
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("age of the newest message received (s)")
+    ax.grid(True, alpha=0.3)
+    if handles and len(handles) <= MAX_LEGEND_ENTRIES:
+        ax.legend(handles, texts, fontsize="x-small", ncol=1 if len(handles) <= 8 else 2,
+                  title="link [backend]: delivered fraction", title_fontsize="x-small")
+    else:
+        _legend(ax, traces)
+    _title(fig, traces, "age of each link's data (communication channel)", "no counterpart in the paper")
+    return fig
+
+
 # ----------------------------------------------------------------------------------- all at once
 
 PLOTS: dict[str, Callable[[Any], Figure]] = {
@@ -430,19 +513,23 @@ PLOTS: dict[str, Callable[[Any], Figure]] = {
     "angle_errors": plot_angle_errors,
     "wheel_speeds": plot_wheel_speeds,
     "slip": plot_slip,
+    "link_ages": plot_link_ages,
 }
 """Every figure by the file stem `write_plots` gives it."""
 
 
 def applicable(runs) -> list[str]:
     """The `PLOTS` keys that apply to these runs: always the four of both controllers, the l–φ
-    figures for an lphi scenario, wheel and slip figures when one of the runs is a physics run."""
+    figures for an lphi scenario, wheel and slip figures when one of the runs is a physics run, the
+    link-age figure when one of the runs has a communication channel (`link_age`)."""
     traces = _traces(runs)
     keys = ["headings", "speeds", "angular_velocities", "trajectories"]
     if _is_lphi(traces):
         keys += ["distances", "distance_errors", "angles", "angle_errors"]
     if any("wheel_speed" in tr.run.arrays for tr in traces):
         keys += ["wheel_speeds", "slip"]
+    if any("link_age" in tr.run.arrays for tr in traces):
+        keys += ["link_ages"]
     return keys
 
 

@@ -15,6 +15,15 @@ What a video shows
   (`ghosts="auto"` simulates one; or give a kinematic run directory), and a text line with time,
   scenario name and backend stamped into each frame.
 
+Link state (runs with a `communication:` channel, i.e. a `link_age` record): each edge / pair arrow
+fades while its receiver's data is stale. With `age` the link's `link_age` at the frame's tick (how
+old the newest message the receiver holds is) and `fresh` = the configured constant delay + jitter
++ one control tick (the age of a link that delivers every message, with one tick of slack),
+alpha = 1 while age ≤ fresh, then falls linearly to `LINK_ALPHA_MIN` (0.15) at age ≥ fresh +
+`LINK_FADE` (0.5 s): a link that is down, or whose messages have been lost for half a second, is
+nearly transparent (`link_alpha`). Runs without communication records draw every arrow opaque,
+exactly as before.
+
 Frames: frame i shows time i / fps, mapped to the nearest logged tick; a run whose last logged tick is
 at t_end has floor(t_end · fps) + 1 frames (both ends included: a 20 s run at 30 fps has 601
 frames, 20.03 s of video). Partial runs (diverged, interrupted) are rendered up to their last tick.
@@ -59,6 +68,7 @@ from . import results
 __all__ = [
     "RenderError", "render_run", "FrameRenderer", "CameraPath", "frame_ticks", "follow_camera",
     "chase_camera", "project", "lphi_slots", "simplify_path", "copy_to_renders_dir", "PALETTE",
+    "link_alpha",
 ]
 
 # matplotlib's default colour cycle (tab10), the plots' colour of robot i
@@ -69,6 +79,8 @@ TRAIL_Z = 0.012  # m above the floor (friction patches stand 4 mm high)
 GHOST_TRAIL_Z = 0.007  # below the robots' own trails (no z-fighting where the paths coincide)
 GHOST_ALPHA = 0.3
 EDGE_RGBA = (0.15, 0.15, 0.15, 1.0)
+LINK_ALPHA_MIN = 0.15  # alpha of an arrow whose data is LINK_FADE or more older than fresh
+LINK_FADE = 0.5  # s: how much staleness (beyond fresh) fades an arrow from 1 to LINK_ALPHA_MIN
 MAX_SIZE = 4096
 # MuJoCo 4.0.1 draws an mjGEOM_ARROW of size[2] = L (as mjv_connector sets it) L/2 long (measured;
 # tests/test_render.py checks the tip): the length is scaled by this to reach the receiver.
@@ -294,6 +306,14 @@ def lphi_slots(pose, follower, leader, distance, angle) -> np.ndarray:
     phi = pose[f, 2] - np.asarray(angle, dtype=float)
     d = np.asarray(distance, dtype=float)
     return pose[l, :2] - d[:, None] * np.column_stack([np.cos(phi), np.sin(phi)])
+
+
+def link_alpha(age, fresh: float, fade: float = LINK_FADE, floor: float = LINK_ALPHA_MIN) -> np.ndarray:
+    """Opacity of a link's arrow from the age (s) of its receiver's newest message: 1 while
+    age ≤ fresh, falling linearly to `floor` at age ≥ fresh + fade."""
+    age = np.asarray(age, dtype=float)
+    stale = np.clip((age - fresh) / fade, 0.0, 1.0) if fade > 0 else (age > fresh).astype(float)
+    return 1.0 - (1.0 - floor) * stale
 
 
 def simplify_path(xy, tol: float, max_run: int = 400) -> np.ndarray:
@@ -552,6 +572,12 @@ class FrameRenderer:
         links = sc.links
         self.edge_src = np.asarray(links.src, dtype=np.intp)
         self.edge_dst = np.asarray(links.dst, dtype=np.intp)
+        self.edge_alpha = None  # (F, E) arrow opacity from the link ages, or None: all opaque
+        age = arr.get("link_age")
+        if age is not None and age.ndim == 2 and age.shape[1] == len(self.edge_src) and len(age) >= T:
+            comm = sc.communication
+            fresh = (float(comm.delay) + float(comm.jitter) if comm is not None else 0.0) + float(sc.control_dt)
+            self.edge_alpha = link_alpha(np.asarray(age, dtype=float)[:T][self.ticks], fresh)
         self.slots = None
         if sc.controller.type == "lphi":
             pairs = sc.controller.pairs
@@ -718,11 +744,16 @@ class FrameRenderer:
         if self.edges:
             z = float(self.top.max()) + 0.05
             w = max(0.03, 0.12 * float(self.radius.mean()))
-            for s, r in zip(self.edge_src, self.edge_dst):
+            alpha = self.edge_alpha[i] if self.edge_alpha is not None else None
+            for e, (s, r) in enumerate(zip(self.edge_src, self.edge_dst)):
                 a, b = pose[s, :2], pose[r, :2]
                 u = b - a
                 L = float(np.hypot(*u))
-                g = self._init(slot, G.mjGEOM_ARROW, _EDGE)
+                if alpha is None or alpha[e] >= 1.0:
+                    g = self._init(slot, G.mjGEOM_ARROW, _EDGE)
+                else:
+                    g = self._init(slot, G.mjGEOM_ARROW, np.array([*EDGE_RGBA[:3], alpha[e]], dtype=np.float32))
+                    g.transparent = 1
                 slot += 1
                 if L <= self.radius[s] + self.radius[r] + 1e-3:
                     g.type = G.mjGEOM_NONE

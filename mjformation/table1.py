@@ -11,7 +11,25 @@ directory per case and backend under OUT/sweeps/, resumable). Writes:
               time of each error, final errors, control effort, wheel energy, minimum inter-robot
               distance, contacts, saturation, deviation from the kinematic run; columns consensus vs
               l–φ × backend; the paper layout in its own table; then how each degrades as friction drops
-  table1.csv  the same numbers in long form: table, case, backend, friction, criterion, value
+              and, unless robustness=False (`--no-robustness`), how each copes with a delayed or lossy
+              radio (below)
+  table1.csv  the same numbers in long form: table, case, backend, friction, delay, loss, criterion,
+              value (delay and loss are empty for the perfect-network rows)
+
+Robustness to the network (issue 8). Consensus and l–φ (apart layout) on Example 2 at μ = 1, on each
+backend, with the channel of `mjformation.channel` (`communication:`): a constant delay on every link
+(default grid 0, 0.05, 0.1, 0.25, 0.5, 1 s, no loss) and a Bernoulli loss per message (default 0,
+0.3, 0.6, 0.8, 0.9, no delay; seed 0: one draw of the losses). One sweep per case and backend
+(`OUT/sweeps/robust-<case>-<backend>`, swept key `communication`; the perfect-network point is
+`{delay: 0, loss: 0}`, shared by both grids). The runs last `robustness_duration` (default 40 s: the
+stand-in schedule's last turn ends at 25 s, and at the scenarios' own 30 s consensus's heading
+error does not settle even on a perfect network, so every delay would "fail" for a reason that is
+not the network; the leader drives straight from 25 s on). A controller *converges* at a network
+setting when its run is complete and every one of its SPEC §7 convergence times is not null
+(consensus: heading and speed; l–φ: distance and angle of every follower). The *smallest failing*
+delay (loss) is the smallest value of the grid at which it does not converge, or none up to the
+largest value tried; table1.md also names the largest value below it that converges and the errors
+that did not settle.
 """
 
 from __future__ import annotations
@@ -29,6 +47,10 @@ CASES = {  # case -> (scenario file, label)
     "lphi-paper": ("paper_example2_lphi.yaml", "l–φ (paper layout)"),
 }
 DEFAULT_SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
+ROBUST_CASES = ("consensus", "lphi-apart")
+DELAYS = (0.0, 0.05, 0.1, 0.25, 0.5, 1.0)  # s
+LOSSES = (0.0, 0.3, 0.6, 0.8, 0.9)
+ROBUST_DURATION = 40.0  # s
 
 
 def _f(x: str):
@@ -96,10 +118,17 @@ def _md_table(header: list[str], rows: list[list]) -> list[str]:
 
 def table1(out_dir, frictions=(1.0, 0.3, 0.1, 0.05), backends=("kinematic", "physics"), workers: int = 2,
            scenarios_dir=None, cases=tuple(CASES), duration: float | None = None, dask: str | None = None,
-           progress: bool = True) -> Path:
-    """Run the cases × backends × frictions and write table1.md / table1.csv; returns out_dir."""
+           progress: bool = True, robustness: bool = True, delays=DELAYS, losses=LOSSES,
+           robustness_duration: float | None = ROBUST_DURATION, robustness_cases=ROBUST_CASES) -> Path:
+    """Run the cases × backends × frictions and write table1.md / table1.csv; returns out_dir.
+
+    With `robustness`, also the `robustness_cases` × backends over the `delays` and `losses` grids
+    (at the nominal friction; runs of `robustness_duration` s, None: the scenario's own duration).
+    """
     out = Path(out_dir)
     scen = Path(scenarios_dir) if scenarios_dir else DEFAULT_SCENARIOS
+    if robustness:
+        _grid(delays, losses)  # invalid grids are refused before anything runs
     frictions = [float(f) for f in frictions]
     nominal = 1.0 if 1.0 in frictions else frictions[0]
     overrides = [f"duration={duration}"] if duration is not None else []
@@ -134,7 +163,7 @@ def table1(out_dir, frictions=(1.0, 0.3, 0.1, 0.05), backends=("kinematic", "phy
                 continue
             for name, v in _criteria(c, row, b):
                 crit.setdefault(name, {})[(c, b)] = v
-                long_rows.append(["table1", c, b, nominal, name, v])
+                long_rows.append(["table1", c, b, nominal, None, None, name, v])
         rank = lambda k: 0 if k == "status" else 1 if k.startswith("convergence") else 2 if k.startswith("final") else 3  # noqa: E731
         crit = dict(sorted(crit.items(), key=lambda kv: rank(kv[0])))  # stable: keeps order within a section
         md.extend([f"## {title} (μ = {nominal:g})", ""])
@@ -173,17 +202,171 @@ def table1(out_dir, frictions=(1.0, 0.3, 0.1, 0.05), backends=("kinematic", "phy
                         crit["robot–robot contact ticks"], crit["saturation fraction"]]
                 rows.append([CASES[c][1], mu, *vals])
                 for name, v in zip(header[2:], vals):
-                    long_rows.append(["friction", c, "physics", mu, name, v])
+                    long_rows.append(["friction", c, "physics", mu, None, None, name, v])
         md += _md_table(header, rows) + [""]
+    if robustness:
+        rc = [c for c in robustness_cases if c in ROBUST_CASES]
+        r_md, r_rows = _robustness(out, scen, rc, backends, nominal, delays, losses, robustness_duration,
+                                   workers, dask, progress)
+        md += r_md
+        long_rows += r_rows
     md += [f"Runs: `{out / 'sweeps'}` (one sweep per case and backend; `sweep.csv` holds every metric).", ""]
     (out / "table1.md").write_text("\n".join(md))
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["table", "case", "backend", "friction", "criterion", "value"])
+    w.writerow(CSV_HEADER)
     for r in long_rows:
-        w.writerow([*r[:5], "" if r[5] is None else (repr(r[5]) if isinstance(r[5], float) else r[5])])
+        w.writerow([_csv(x) for x in r])
     (out / "table1.csv").write_text(buf.getvalue())
     return out
+
+
+CSV_HEADER = ["table", "case", "backend", "friction", "delay", "loss", "criterion", "value"]
+
+
+def _csv(v) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    return repr(v) if isinstance(v, float) else str(v)
+
+
+# --- robustness to delay and loss -------------------------------------------------------------
+
+
+def _grid(delays, losses) -> list[dict]:
+    """The `communication` values swept: the perfect network {delay: 0, loss: 0} first (shared by
+    both grids), then each positive delay (no loss), then each positive loss (no delay)."""
+    delays = sorted({float(d) for d in delays})
+    losses = sorted({float(x) for x in losses})
+    if any(d < 0 for d in delays) or any(not 0 <= x <= 1 for x in losses):
+        from .sweep import SweepError
+
+        raise SweepError("robustness: delays must be >= 0 and losses in [0, 1]")
+    return ([{"delay": 0.0, "loss": 0.0}] + [{"delay": d} for d in delays if d > 0]
+            + [{"loss": x} for x in losses if x > 0])
+
+
+def converged(case: str, row: dict) -> tuple[bool, list[str]]:
+    """(converges, the errors that did not settle) of one sweep row: the run is complete and every
+    SPEC §7 convergence time of the controller is not null (consensus: heading, speed; l–φ: distance
+    and angle of every follower)."""
+    crit = _criteria(case, row, "")
+    never = [k[len("convergence time, "):-len(" (s)")] for k, v in crit
+             if k.startswith("convergence time, ") and "slowest" not in k and v is None]
+    conv = [k for k, _ in crit if k.startswith("convergence time, ") and "slowest" not in k]
+    ok = row.get("status") == "complete" and bool(conv) and not never
+    if row.get("status") != "complete":
+        never = [f"run {row.get('status')}"] + never
+    return ok, never
+
+
+def smallest_failing(points: list[tuple[float, bool]]):
+    """(smallest failing value or None, largest converging value below it or None) of a grid of
+    (value, converges)."""
+    pts = sorted(points)
+    fail = next((v for v, ok in pts if not ok), None)
+    below = [v for v, ok in pts if ok and (fail is None or v < fail)]
+    return fail, (max(below) if below else None)
+
+
+def _robustness(out: Path, scen: Path, cases, backends, nominal, delays, losses, duration, workers, dask,
+                progress) -> tuple[list[str], list[list]]:
+    import json
+
+    values = _grid(delays, losses)
+    param = "communication=" + ",".join(json.dumps(v, separators=(", ", ": ")) for v in values)
+    overrides = [f"physics.friction={nominal!r}"] + ([f"duration={duration!r}"] if duration is not None else [])
+    data: dict[tuple[str, str], list[tuple[dict, dict]]] = {}
+    for case in cases:
+        for backend in backends:
+            d = sweep(scen / CASES[case][0], [param], out / "sweeps" / f"robust-{case}-{backend}", backend=backend,
+                      workers=workers, dask=dask, progress=progress, overrides=overrides, deviation=False,
+                      metrics=["heading_disagreement", "speed_disagreement", "convergence_time_heading",
+                               "convergence_time_speed", "followers.F1.distance_error", "followers.F2.distance_error"])
+            rows = {json.dumps(json.loads(r["communication"]), sort_keys=True): r for r in read_csv(d / "sweep.csv")}
+            data[(case, backend)] = [(v, rows[json.dumps(v, sort_keys=True)]) for v in values]
+
+    T = f"{duration:g} s" if duration is not None else "the scenario's duration"
+    md = [f"## Robustness to communication delay and loss (μ = {nominal:g}, runs of {T})", "",
+          f"Example 2, consensus and l–φ (apart layout), on {' and '.join(backends)}, through the communication "
+          "channel (`communication:`; every link — consensus edge or l–φ leader → follower pair — has the same "
+          "setting): a constant delay (no loss), or a Bernoulli loss per message (no delay; seed 0, one "
+          "draw of the losses). A receiver uses the newest message it has. "
+          + (f"The runs last {T} instead of 30 s: the stand-in schedule's last turn ends at 25 s, and at "
+             "30 s consensus's heading error does not settle even on a perfect network (Table 1 above), "
+             "which would make every delay a failure for a reason that is not the network. "
+             if duration is not None and duration > 30 else "")
+          + "**Converges**: the run is complete and every SPEC §7 convergence time of the controller is "
+          "not null — consensus: heading and speed; l–φ: distance and angle of each follower (the first "
+          "tick after which |e| stays within max(5 % of its peak, floor) to the end, at least 1 s before "
+          "the end). Note that the criterion is relative to the error's peak: a steady offset below 5 % "
+          "of the initial error still counts as settled, so the final errors are listed too.", ""]
+    long_rows: list[list] = []
+    summary = []
+    for case in cases:
+        cols = [b for b in backends if (case, b) in data]
+        if not cols:
+            continue
+        lab = CASES[case][1]
+        if case == "consensus":
+            header = ["network", "backend", "converges", "conv. heading (s)", "conv. speed (s)",
+                      "final heading disagreement (rad)", "final speed disagreement (m/s)"]
+        else:
+            fs = sorted({k.split(".")[1] for _, r in data[(case, cols[0])] for k in r if k.startswith("followers.")})
+            header = ["network", "backend", "converges", *[f"conv. {w} {f} (s)" for f in fs for w in ("D", "α")],
+                      "final distance error, worst (m)", "final angle error, worst (rad)"]
+        table_rows = []
+        for k, v in enumerate(values):
+            for b in cols:
+                v_, r = data[(case, b)][k]
+                crit = dict(_criteria(case, r, b))
+                ok, _ = converged(case, r)
+                delay, loss = float(v.get("delay", 0.0)), float(v.get("loss", 0.0))
+                name = "perfect" if delay == 0 and loss == 0 else f"delay {delay:g} s" if delay else f"loss {loss:.0%}"
+                conv = [crit[c] for c in crit if c.startswith("convergence time, ") and "slowest" not in c]
+                if case == "consensus":
+                    finals = [crit["final heading disagreement (rad)"], crit["final speed disagreement (m/s)"]]
+                else:
+                    fd = [x for c, x in crit.items() if c.startswith("final distance error") and x is not None]
+                    fa = [x for c, x in crit.items() if c.startswith("final angle error") and x is not None]
+                    finals = [max(fd) if fd else None, max(fa) if fa else None]
+                table_rows.append([name, b, "yes" if ok else "**no**", *conv, *finals])
+                long_rows.append(["robustness", case, b, nominal, delay, loss, "status", r.get("status")])
+                long_rows.append(["robustness", case, b, nominal, delay, loss, "converged", ok])
+                for c, x in crit.items():
+                    if c.startswith(("convergence time", "final")):
+                        long_rows.append(["robustness", case, b, nominal, delay, loss, c, x])
+        md += [f"### {lab}", ""] + _md_table(header, table_rows) + [""]
+        for b in cols:
+            pts = data[(case, b)]
+            line = [lab, b]
+            for what in ("delay", "loss"):
+                grid = [(float(v.get(what, 0.0)), converged(case, r)) for v, r in pts
+                        if float(v.get("loss" if what == "delay" else "delay", 0.0)) == 0]
+                fail, below = smallest_failing([(x, ok) for x, (ok, _) in grid])
+                unit = (lambda x: f"{x:g} s") if what == "delay" else (lambda x: f"{x:.0%}")
+                largest = max(x for x, _ in grid)
+                if fail is None:
+                    text = f"none up to {unit(largest)} (the largest tried)"
+                else:
+                    why = next(n for x, (ok, n) in grid if x == fail)
+                    text = (f"{unit(fail)} — " + ("fails even on a perfect network" if fail == 0 else
+                            f"converges at {unit(below)}" if below is not None else "")
+                            + f"; not settled: {', '.join(why)}")
+                line.append(text)
+                long_rows.append(["robustness-threshold", case, b, nominal, None, None,
+                                  f"smallest failing {what}" + (" (s)" if what == "delay" else ""),
+                                  "none" if fail is None else fail])
+            summary.append(line)
+    if summary:
+        md += ["### Smallest failing delay and loss", "",
+               "Found by the sweep: the smallest value of the grid at which the controller does not converge "
+               f"(criterion above); delays tried: {', '.join(f'{float(d):g}' for d in sorted(set(delays)))} s; "
+               f"losses tried: {', '.join(f'{float(x):.0%}' for x in sorted(set(losses)))}.", ""]
+        md += _md_table(["controller", "backend", "smallest failing delay", "smallest failing loss"], summary) + [""]
+    return md, long_rows
 
 
 def _verdict(data, mu, backends) -> list[str]:
@@ -219,6 +402,14 @@ def add_arguments(sp) -> None:
     sp.add_argument("--backends", default="kinematic,physics", metavar="B,B")
     sp.add_argument("--workers", type=int, default=2)
     sp.add_argument("--dask", default=None, metavar="local|tcp://HOST:PORT")
+    sp.add_argument("--no-robustness", action="store_true",
+                    help="skip the delay / loss robustness sweeps (on by default; about a minute on 2 cores)")
+    sp.add_argument("--delays", default=",".join(f"{d:g}" for d in DELAYS), metavar="S,S,...",
+                    help=f"constant delays of the robustness sweep in s (default {','.join(f'{d:g}' for d in DELAYS)})")
+    sp.add_argument("--losses", default=",".join(f"{x:g}" for x in LOSSES), metavar="P,P,...",
+                    help=f"loss probabilities of the robustness sweep (default {','.join(f'{x:g}' for x in LOSSES)})")
+    sp.add_argument("--robustness-duration", type=float, default=ROBUST_DURATION, metavar="S",
+                    help=f"duration of the robustness runs (default {ROBUST_DURATION:g} s; 0: the scenario's own)")
     sp.add_argument("--quiet", action="store_true")
 
 
@@ -232,9 +423,17 @@ def run_cli(args) -> int:
     except ValueError:
         raise SweepError(f"--friction {args.frictions!r}: expected numbers separated by commas") from None
     backends = tuple(b.strip() for b in args.backends.split(","))
+    grids = {}
+    for key in ("delays", "losses"):
+        try:
+            grids[key] = [float(x) for x in getattr(args, key).split(",")]
+        except ValueError:
+            raise SweepError(f"--{key} {getattr(args, key)!r}: expected numbers separated by commas") from None
     try:
         out = table1(args.out, frictions, backends, workers=args.workers, dask=args.dask,
-                     progress=not args.quiet and sys.stderr.isatty())
+                     progress=not args.quiet and sys.stderr.isatty(), robustness=not args.no_robustness,
+                     delays=grids["delays"], losses=grids["losses"],
+                     robustness_duration=args.robustness_duration or None)
     except SweepInterrupted as exc:
         print(str(exc), file=sys.stderr)
         return 128 + int(exc.signum)

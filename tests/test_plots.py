@@ -377,3 +377,53 @@ def test_real_kinematic_run_end_to_end(tmp_path):
         np.testing.assert_array_equal(ln.get_ydata(), wrap(a_d[p] - alpha[:, p]))
     paths = plots.write_plots(run, tmp_path / "plots", fmt="svg", only=["trajectories"])
     assert paths[0].stat().st_size > 0
+
+
+# ------------------------------------------------------------------------ communication (issue 8)
+
+
+@pytest.fixture(scope="module")
+def comm_runs(tmp_path_factory):
+    """Short real runs of Example 2 l–φ (apart) with a lossy, delayed radio, on both backends."""
+    from pathlib import Path
+
+    import mjformation.api as mjf
+
+    root = Path(__file__).resolve().parent.parent
+    sc = mjf.load(root / "scenarios" / "paper_example2_lphi_apart.yaml",
+                  ["duration=2.0", "communication={delay: 0.1, loss: 0.3}"])
+    base = tmp_path_factory.mktemp("comm")
+    return {b: mjf.load_run(mjf.run(sc, backend=b, out=base / b).path) for b in ("kinematic", "physics")}
+
+
+def test_link_age_figure_only_for_runs_with_a_channel(runs, comm_runs):
+    for r in runs.values():
+        assert "link_ages" not in plots.applicable(r)
+    with pytest.raises(ValueError, match="link_age"):
+        plots.plot_link_ages(runs["lk"])
+    assert plots.applicable(comm_runs["kinematic"])[-1] == "link_ages"
+    assert "link_ages" in plots.figures([comm_runs["kinematic"], comm_runs["physics"]])
+
+
+def test_link_age_figure_has_one_line_per_link_with_the_recorded_ages(comm_runs, tmp_path):
+    kin, phys = comm_runs["kinematic"], comm_runs["physics"]
+    fig = plots.plot_link_ages([kin, phys])
+    ax = fig.axes[0]
+    lines = robot_lines(ax)
+    assert set(lines) == {f"L->{f} [{b}]" for f in ("F1", "F2") for b in ("kinematic", "physics")}
+    for run in (kin, phys):
+        age = run.arrays["link_age"]
+        comm = run.metrics["communication"]
+        assert list(comm) == ["L->F1", "L->F2"]  # the metrics' link order: the array's columns
+        for e, link in enumerate(comm):
+            ln = lines[f"{link} [{run.backend}]"]
+            np.testing.assert_array_equal(ln.get_ydata(), age[:, e])
+            np.testing.assert_array_equal(ln.get_xdata(), run.arrays["t"])
+            frac = plots.delivered_fraction(run.arrays["link_delivered"][:, e])
+            assert frac == pytest.approx(comm[link]["delivered_fraction"])
+            legend = [t.get_text() for t in ax.get_legend().get_texts()]
+            assert f"{link} [{run.backend}]: {100 * frac:.1f} % delivered" in legend
+    assert ref_lines(ax)["delay 0.1 s"].get_ydata()[0] == pytest.approx(0.1)
+    assert ln.get_linestyle() == "--"  # physics dashed
+    paths = plots.write_plots(kin, tmp_path, dpi=30, only=["link_ages"])
+    assert paths[0].name == "link_ages.png" and paths[0].read_bytes()[:4] == b"\x89PNG"

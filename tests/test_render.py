@@ -309,3 +309,61 @@ def test_copies_to_renders_never_overwrite(tmp_path):
     paths = [render.copy_to_renders_dir(video, "demo", "physics", tmp_path / "renders") for _ in range(3)]
     assert len(set(paths)) == 3 and all(p.read_bytes() == b"x" for p in paths)
     assert all(p.name.startswith("demo-physics-") and p.suffix == ".mp4" for p in paths)
+
+
+# --- link state (issue 8): arrows fade while a link's data is stale -------------------------------
+
+EX2C = ROOT / "scenarios" / "paper_example2_consensus.yaml"
+
+
+def _arrow_rgba(fr, i):
+    """rgba and transparency of the edge arrows in frame i's scene, in link order."""
+    import mujoco
+
+    fr.render(i)
+    scn = fr.scene
+    geoms = [scn.geoms[k] for k in range(scn.ngeom) if scn.geoms[k].type == mujoco.mjtGeom.mjGEOM_ARROW]
+    assert len(geoms) == len(fr.edge_src)
+    return np.array([g.rgba.copy() for g in geoms]), [int(g.transparent) for g in geoms]
+
+
+def test_link_alpha_function():
+    a = render.link_alpha([0.0, 0.1, 0.11, 0.36, 0.61, 5.0], fresh=0.11)
+    np.testing.assert_allclose(a, [1.0, 1.0, 1.0, 1.0 - 0.85 * 0.5, 0.15, 0.15])
+    assert np.all(np.diff(render.link_alpha(np.linspace(0, 2, 50), 0.2)) <= 0)
+
+
+def test_failed_link_arrow_fades_and_recovers(tmp_path_factory):
+    """L → F1 down on [0.5, 1.5) s: its arrow is faint inside the window, opaque before and after;
+    F1 → F2 stays opaque. Without communication every arrow is opaque, as before."""
+    failed = _run(tmp_path_factory, EX2C, ["duration=2.5", "communication={failures: [[L, F1, 0.5, 1.5]]}"],
+                  "kinematic")
+    plain = _run(tmp_path_factory, EX2C, ["duration=2.5"], "kinematic")
+    kw = dict(width=W, height=H, text=False, labels=False, trails=False, fps=10)
+    with render.FrameRenderer(load(failed), **kw) as fr:
+        e = [k for k, (s, r) in enumerate(zip(fr.edge_src, fr.edge_dst)) if (s, r) == (0, 1)][0]
+        other = 1 - e
+        times = fr.frame_time
+        before = int(np.argmin(np.abs(times - 0.3)))
+        inside = int(np.argmin(np.abs(times - 1.4)))
+        after = int(np.argmin(np.abs(times - 2.0)))
+        rgba = {k: _arrow_rgba(fr, k) for k in (before, inside, after)}
+        faded = fr.render(inside).copy()
+        fr.edge_alpha = None  # the same frame drawn opaque: the faded arrow shows fewer dark pixels
+        opaque = fr.render(inside).copy()
+    a_in = rgba[inside][0][e, 3]
+    assert a_in == pytest.approx(render.LINK_ALPHA_MIN)  # down for 0.9 s: nearly transparent
+    assert rgba[inside][1][e] == 1
+    for k in (before, after):
+        assert rgba[k][0][e, 3] == 1.0 > a_in and rgba[k][1][e] == 0
+    for k in (before, inside, after):
+        assert rgba[k][0][other, 3] == 1.0
+    assert np.allclose(rgba[inside][0][e, :3], render.EDGE_RGBA[:3])
+    dark = lambda img: (img.astype(int).max(axis=2) < 80).sum()  # noqa: E731
+    assert dark(faded) < dark(opaque)
+    with render.FrameRenderer(load(plain), **kw) as fr:
+        assert fr.edge_alpha is None
+        for k in range(0, fr.n_frames, 5):
+            rgba, transparent = _arrow_rgba(fr, k)
+            np.testing.assert_array_equal(rgba, np.tile(np.array(render.EDGE_RGBA, np.float32), (len(rgba), 1)))
+            assert transparent == [0] * len(rgba)
