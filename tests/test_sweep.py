@@ -176,16 +176,17 @@ def test_dask_localcluster_gives_the_same_csv(tmp_path):
 
 
 def test_friction_sweep_deviation_and_slip_grow_as_friction_drops(tmp_path):
-    """Example 2 l–φ apart on physics, μ = 1, 0.1, 0.02 (30 s each: the leader schedule needs 25 s).
-    Worst-robot RMS deviation from the kinematic run and lateral slip RMS must grow as μ drops.
-    Tolerance: each value ≥ 0.8 × the one at the next higher μ, plus 1 mm (deviation) / 0.1 mm/s
-    (slip) absolute, and ×10 overall. The 6-point grid down to 0.02 is bench/bench_sweep.py friction:
-    there F2's deviation dips from 1.56 m at μ = 0.1 to 1.32 m at 0.05 (within this tolerance)."""
+    """Example 2 l–φ apart on physics over the issue's grid μ = 1, 0.5, 0.2, 0.1, 0.05, 0.02 (30 s
+    each: the leader schedule needs 25 s). Worst-robot RMS deviation from the kinematic run and
+    lateral slip RMS must grow as μ drops. Stated tolerance: each value ≥ 0.8 × the one at the next
+    higher μ, plus 1 mm (deviation) / 0.1 mm/s (slip) absolute, and ×10 overall — F2's deviation dips
+    from 1.56 m at μ = 0.1 to 1.32 m at 0.05 (0.85×, within it); slip is strictly monotone."""
     pytest.importorskip("mujoco")
-    out = sw.sweep(EX2_APART, ["physics.friction=1.0,0.1,0.02"], tmp_path / "mu", backend="physics", workers=2,
-                   progress=False)
+    grid = [1.0, 0.5, 0.2, 0.1, 0.05, 0.02]
+    out = sw.sweep(EX2_APART, ["physics.friction=" + ",".join(map(str, grid))], tmp_path / "mu", backend="physics",
+                   workers=2, progress=False)
     rows = sw.read_csv(out / "sweep.csv")
-    assert [float(r["physics.friction"]) for r in rows] == [1.0, 0.1, 0.02]
+    assert [float(r["physics.friction"]) for r in rows] == grid
     assert all(r["status"] == "complete" for r in rows)
     dev = [float(r["deviation.position_deviation_rms_max"]) for r in rows]
     slip = [float(r["slip_lateral_rms"]) for r in rows]
