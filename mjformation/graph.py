@@ -78,11 +78,6 @@ class Graph:
     def has_spanning_tree_from(self, root: int) -> bool:
         return bool(self.reachable_from(root).all())
 
-    def is_tree(self) -> bool:
-        """Every robot but one receives exactly one edge (a directed spanning tree when rooted)."""
-        indeg = np.bincount(self.dst, minlength=self.n)
-        return len(self.src) == self.n - 1 and int(np.sum(indeg == 0)) == 1
-
 
 def validate(graph: Graph, leader: int, names, require_spanning_tree: bool = True) -> None:
     """SPEC §4 checks, each a GraphError naming the problem and, for a transposed matrix, the fix."""

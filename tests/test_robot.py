@@ -3,7 +3,6 @@ random commands and over whole simulated runs."""
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 import pytest
