@@ -386,6 +386,10 @@ class _Stamp:
             g = self._glyphs[ch] = np.asarray(im, dtype=np.float32) / 255.0
         return g
 
+    def chars_fitting(self, width: int) -> int:
+        """How many monospace characters fit on one line of a frame `width` pixels wide."""
+        return max(1, int((width - 2 * self.pad) // max(1.0, self._font.getlength("M"))))
+
     def apply(self, frame: np.ndarray, text: str) -> None:
         """Draw `text` (white on a darkened band) at the frame's top-left corner, in place."""
         if not text:
@@ -813,8 +817,14 @@ class FrameRenderer:
         return buf
 
     def caption(self, i: int) -> str:
+        """Time, scenario and backend; a long scenario name is shortened with … to fit the frame."""
         extra = " (ghosts: kinematic)" if self.ghost is not None else ""
-        return f"t={self.frame_time[i]:.2f} s  {self.scenario.name}  {self.backend}{extra}"
+        head, name, tail = f"t={self.frame_time[i]:.2f} s  ", self.scenario.name, f"  {self.backend}{extra}"
+        fits = self._stamp.chars_fitting(self.width) if self._stamp is not None else None
+        if fits is not None and len(head) + len(name) + len(tail) > fits:
+            keep = max(1, fits - len(head) - len(tail) - 1)
+            name = name[:keep] + "…"
+        return head + name + tail
 
     def segmentation(self, i: int) -> np.ndarray:
         """Robot index of every pixel of frame i (H, W), −1 where no robot geom is seen."""

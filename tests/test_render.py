@@ -367,3 +367,16 @@ def test_failed_link_arrow_fades_and_recovers(tmp_path_factory):
             rgba, transparent = _arrow_rgba(fr, k)
             np.testing.assert_array_equal(rgba, np.tile(np.array(render.EDGE_RGBA, np.float32), (len(rgba), 1)))
             assert transparent == [0] * len(rgba)
+
+
+def test_the_stamp_shortens_a_long_scenario_name_to_fit_the_frame(tmp_path):
+    from mjformation import results
+    from mjformation.render import FrameRenderer
+
+    long_name = "x" * 200
+    sc = api.load(EX1, ["duration=0.2", f"name={long_name}"])
+    out = api.run(sc, out=tmp_path / "run")
+    with FrameRenderer(results.load(out.path), width=160, height=120, fps=5) as fr:
+        caption = fr.caption(0)
+        assert caption.startswith("t=0.00 s") and caption.endswith("kinematic") and "…" in caption
+        assert len(caption) <= fr._stamp.chars_fitting(160)
