@@ -55,6 +55,7 @@ def main() -> None:
     for n in args.n:
         sc = api.load(tree_scenario(n, args.duration))
         ticks = sc.ticks
+        simulate(api.load(tree_scenario(n, 0.02)))  # warm-up: loads the compiled kernels
         loop = min(simulate(sc).wall_time for _ in range(args.repeat))
         bare = min(floor(n, ticks) for _ in range(args.repeat))
         print(f"{n:>6} {loop / args.duration:>13.5f} {bare / args.duration:>14.5f} {loop / bare:>7.2f}")

@@ -45,10 +45,12 @@ def bench(n: int, timestep: float, seconds: float, chunk: int = 50) -> dict:
     m, nstep = loop.sim.model, loop.sim.nstep
     d = mujoco.MjData(m)  # bare stepping: the same model, its own data, fixed wheel targets
     d.ctrl[:] = 5.0
+    loop.run(1)  # warm-up, untimed: the first call loads the compiled kernels
+    mujoco.mj_step(m, d, nstep)
     t_bare = t_loop = 0.0
     gc.disable()
     try:
-        done = 0
+        done = 1
         while done < sc.ticks:
             c = min(chunk, sc.ticks - done)
             t0 = time.perf_counter()
@@ -63,9 +65,10 @@ def bench(n: int, timestep: float, seconds: float, chunk: int = 50) -> dict:
     finally:
         gc.enable()
     assert loop.result.status == "complete" and np.isfinite(loop.arrays["pose"][:done]).all()
-    return {"n": n, "timestep": timestep, "ticks": done, "bare": t_bare, "loop": t_loop,
-            "ratio": t_bare / t_loop, "rtf": done * sc.control_dt / t_loop,
-            "us_per_tick_bare": 1e6 * t_bare / done, "us_per_tick_loop": 1e6 * t_loop / done}
+    timed = done - 1
+    return {"n": n, "timestep": timestep, "ticks": timed, "bare": t_bare, "loop": t_loop,
+            "ratio": t_bare / t_loop, "rtf": timed * sc.control_dt / t_loop,
+            "us_per_tick_bare": 1e6 * t_bare / timed, "us_per_tick_loop": 1e6 * t_loop / timed}
 
 
 def main() -> None:

@@ -9,6 +9,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from . import _kernels
+
 
 @dataclass(frozen=True)
 class Preset:
@@ -97,11 +99,11 @@ def apply_limits(cmd, omega_prev, limits: FleetLimits, dt: float):
 
 
 class Limiter:
-    """`apply_limits` for one fleet, with its constants and work arrays prepared once.
+    """`apply_limits` for one fleet, with its constants and output arrays prepared once.
 
-    The run loop calls it every tick, so it allocates nothing: each step writes into its own
-    buffers (the returned arrays are reused by the next call; copy them to keep them).
-    The arithmetic is SPEC §2's, in its order:
+    The run loop calls it every tick, so it allocates nothing: the returned arrays are its own
+    buffers, reused by the next call (copy them to keep them). The arithmetic is SPEC §2's, in its
+    order, written out per robot in `_kernels.limit`:
       1. ω* = ((v + w·b/2)/r, (v − w·b/2)/r)
       2. m = max |ω*|; if m > ω_max: ω* ← ω* · (ω_max / m)
       3. ω = ω_prev + clip(ω* − ω_prev, −α·dt, +α·dt)
@@ -111,76 +113,16 @@ class Limiter:
     def __init__(self, limits: FleetLimits, dt: float):
         n = len(limits.r)
         self.enabled = limits.enabled
-        self.r = limits.r
-        self.b = limits.b
-        self.r2 = np.repeat(limits.r[:, None], 2, axis=1)  # r per wheel column
-        self.half_b = np.stack([limits.b / 2.0, -limits.b / 2.0], axis=1)  # (+b/2, −b/2)
-        self.omega_max = limits.omega_max
-        self.step = np.repeat((limits.alpha_wheel * dt)[:, None], 2, axis=1)
-        self.neg_step = -self.step
+        self.r = np.ascontiguousarray(limits.r, dtype=float)
+        self.b = np.ascontiguousarray(limits.b, dtype=float)
+        self.omega_max = np.ascontiguousarray(limits.omega_max, dtype=float)
+        self.step = np.ascontiguousarray(limits.alpha_wheel * dt, dtype=float)
         self.target = np.empty((n, 2))
-        self.mag = np.empty((n, 2))
-        self.m = np.empty(n)
-        self.scale = np.empty(n)
-        self.over = np.empty(n, dtype=bool)
-        self.delta = np.empty((n, 2))
-        self.clipped = np.empty((n, 2))
-        self.changed = np.empty((n, 2), dtype=bool)
         self.omega = np.empty((n, 2))
         self.applied = np.empty((n, 2))
         self.saturated = np.zeros(n, dtype=bool)
-        self.tmp = np.empty(n)
-        # column views, made once
-        self._mag_R, self._mag_L = self.mag[:, 0], self.mag[:, 1]
-        self._om_R, self._om_L = self.omega[:, 0], self.omega[:, 1]
-        self._ch_R, self._ch_L = self.changed[:, 0], self.changed[:, 1]
-        self._v, self._w = self.applied[:, 0], self.applied[:, 1]
-        self._scale_col = self.scale[:, None]
 
     def __call__(self, cmd: np.ndarray, omega_prev: np.ndarray):
-        target = self.target
-        # 1. wheel targets (v ± w·b/2) / r, both wheels in one broadcast
-        np.multiply(cmd[:, 1:2], self.half_b, out=target)
-        np.add(cmd[:, 0:1], target, out=target)
-        np.divide(target, self.r2, out=target)
-        omega = self.omega
-        if self.enabled:
-            # 2. speed limit: one factor for both wheels keeps w/v
-            np.abs(target, out=self.mag)
-            np.maximum(self._mag_R, self._mag_L, out=self.m)
-            np.greater(self.m, self.omega_max, out=self.over)
-            if self.over.any():
-                np.maximum(self.m, self.omega_max, out=self.scale)  # ≥ ω_max > 0: no 0/0, no inf
-                np.divide(self.omega_max, self.scale, out=self.scale)  # ω_max / m where m > ω_max, else 1
-                np.multiply(target, self._scale_col, out=target)
-                if not np.isfinite(self.m).all():  # finite commands whose wheel targets overflowed
-                    self._rescale_overflowed(cmd)
-            # 3. acceleration limit per wheel against the previous interval's speeds
-            delta, clipped = self.delta, self.clipped
-            np.subtract(target, omega_prev, out=delta)
-            np.maximum(delta, self.neg_step, out=clipped)
-            np.minimum(clipped, self.step, out=clipped)
-            np.add(omega_prev, clipped, out=omega)
-            np.not_equal(clipped, delta, out=self.changed)
-            np.logical_or(self._ch_R, self._ch_L, out=self.saturated)
-            np.logical_or(self.saturated, self.over, out=self.saturated)
-        else:  # `limits: none`: steps 2 and 3 skipped
-            np.copyto(omega, target)
-        # 4. the applied command is the inverse map of the applied wheel speeds
-        tmp = self.tmp
-        np.add(self._om_R, self._om_L, out=tmp)
-        np.multiply(self.r, tmp, out=self._v)
-        self._v /= 2.0
-        np.subtract(self._om_R, self._om_L, out=tmp)
-        np.multiply(self.r, tmp, out=self._w)
-        self._w /= self.b
-        return self.applied, omega, self.saturated
-
-    def _rescale_overflowed(self, cmd: np.ndarray) -> None:
-        """Step 2 for rows whose targets overflowed to inf: the same direction in wheel space,
-        computed from the command normalised first (the speed limit only keeps w/v anyway)."""
-        bad = ~np.isfinite(self.m)
-        c = cmd[bad]
-        unit = c / np.abs(c).max(axis=1, keepdims=True)
-        t = (unit[:, 0:1] + unit[:, 1:2] * self.half_b[bad]) / self.r2[bad]
-        self.target[bad] = t * (self.omega_max[bad] / np.abs(t).max(axis=1))[:, None]
+        _kernels.limit(cmd, omega_prev, self.r, self.b, self.omega_max, self.step, self.enabled,
+                       self.target, self.omega, self.applied, self.saturated)
+        return self.applied, self.omega, self.saturated

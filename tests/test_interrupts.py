@@ -285,7 +285,7 @@ def test_sweep_interrupt_keeps_finished_rows_and_resumes(tmp_path):
     scen = write_yaml(tmp_path / "s.yaml", small_consensus())
     out = tmp_path / "sw"
     args = ["-m", "mjformation.sweep", scen, "--param", "controller.k_heading=0.5,1,2,4,8,16", "--out", out,
-            "--backend", "kinematic", "--workers", "1", "--quiet", "--set", "duration=150"]
+            "--backend", "kinematic", "--workers", "1", "--quiet", "--set", "duration=600"]
     proc = _popen(args, tmp_path)
     rows_path = out / "rows.jsonl"
     deadline = time.time() + 60
@@ -308,7 +308,7 @@ def test_sweep_interrupt_keeps_finished_rows_and_resumes(tmp_path):
         assert FILES <= {p.name for p in d.iterdir()}, d
     done_before = {r["id"] for r in rows}
     mtimes = {i: (out / "runs" / i / "results.npz").stat().st_mtime_ns for i in done_before}
-    rc = subprocess.run([sys.executable, *map(str, args[:-2]), "--set", "duration=150"], cwd=tmp_path, env=_env(),
+    rc = subprocess.run([sys.executable, *map(str, args[:-2]), "--set", "duration=600"], cwd=tmp_path, env=_env(),
                         capture_output=True, text=True, timeout=300)
     assert rc.returncode == 0, rc.stderr
     rows = [json.loads(ln) for ln in rows_path.read_text().splitlines() if ln.strip()]

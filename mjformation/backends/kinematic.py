@@ -10,40 +10,17 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import _kernels
 from .base import Backend, FleetState
 
 
-class ArcWork:
-    """Scratch arrays for `arc_step`, so the run loop integrates without allocating."""
-
-    def __init__(self, n: int):
-        self.wdt, self.half, self.a, self.sinc, self.chord, self.mid = (np.empty(n) for _ in range(6))
-        self.cs = np.empty((n, 2))
-        self.cos, self.sin = self.cs[:, 0], self.cs[:, 1]
-
-
-def arc_step(pose: np.ndarray, v: np.ndarray, w: np.ndarray, dt: float, work: ArcWork | None = None) -> np.ndarray:
+def arc_step(pose: np.ndarray, v: np.ndarray, w: np.ndarray, dt: float) -> np.ndarray:
     """Advance `pose` (N, 3) in place by holding (v, w) for dt; exact, stable through w = 0.
 
-    sinc is even, so sinc(u) = sin(a)/a with a = max(|u|, 1e-300): for every u ≠ 0 that is
-    exactly sin(u)/u in double precision, and for u = 0 it gives 1 — no threshold on w.
-    Returns `pose`; `work` holds scratch arrays (allocated here if not given).
+    sinc(u) is computed as sin(a)/a with a = max(|u|, 1e-300) (sinc is even): exactly sin(u)/u
+    for every u ≠ 0 and 1 at u = 0, with no threshold on w. Returns `pose`.
     """
-    k = work or ArcWork(len(pose))
-    np.multiply(w, dt, out=k.wdt)
-    np.divide(k.wdt, 2.0, out=k.half)  # u = w·dt/2
-    np.abs(k.half, out=k.a)
-    np.maximum(k.a, 1e-300, out=k.a)
-    np.sin(k.a, out=k.sinc)
-    np.divide(k.sinc, k.a, out=k.sinc)
-    np.multiply(v, dt, out=k.chord)
-    np.multiply(k.chord, k.sinc, out=k.chord)  # v·dt·sinc(u)
-    np.add(pose[:, 2], k.half, out=k.mid)  # θ + u
-    np.cos(k.mid, out=k.cos)
-    np.sin(k.mid, out=k.sin)
-    np.multiply(k.cs, k.chord[:, None], out=k.cs)
-    pose[:, :2] += k.cs
-    pose[:, 2] += k.wdt
+    _kernels.arc(pose, np.asarray(v, dtype=float), np.asarray(w, dtype=float), float(dt))
     return pose
 
 
@@ -57,7 +34,6 @@ class KinematicBackend(Backend):
         self.pose0 = np.array([r.pose for r in scenario.robots], dtype=float)
         self.speed0 = np.array([r.speed for r in scenario.robots], dtype=float)
         self.state = FleetState(self.pose0.copy(), np.zeros((len(self.pose0), 2)))
-        self._work = ArcWork(len(self.pose0))
 
     def reset(self) -> FleetState:
         self.state.pose[:] = self.pose0
@@ -67,6 +43,6 @@ class KinematicBackend(Backend):
 
     def advance(self, applied: np.ndarray, omega: np.ndarray) -> FleetState:
         s = self.state
-        arc_step(s.pose, applied[:, 0], applied[:, 1], self.dt, self._work)
+        arc_step(s.pose, applied[:, 0], applied[:, 1], self.dt)
         s.vel[:] = applied
         return s

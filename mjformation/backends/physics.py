@@ -61,6 +61,7 @@ import numpy as np
 
 from mjformation.world import WorldIndex, build_world, robot_physics_of
 
+from .. import _kernels
 from .base import Backend, Diverged, FleetState
 
 TIP_ANGLE = math.radians(60.0)  # chassis tilt that counts as tipped over
@@ -135,6 +136,7 @@ class PhysicsBackend(Backend):
         self.kv = ix.kv.copy()
         self._omega_max = m.actuator_ctrlrange[ix.actuator, 1].copy()  # (N, 2) motor speed limits
         self.e_max = WINDUP * ix.torque / ix.kp
+        self._neg_omega_max, self._neg_e_max = -self._omega_max, -self.e_max
         self.pose0 = np.array([r.pose for r in scenario.robots], dtype=float).reshape(n, 3)
         self.speed0 = np.array([r.speed for r in scenario.robots], dtype=float)
         self.z0 = self.r_real.copy()  # rest height of the axle midpoint
@@ -164,7 +166,7 @@ class PhysicsBackend(Backend):
         # Q rows: x y z qw qx qy qz q_R q_L;  V rows: ẋ ẏ ż ωx ωy ωz (body frame) q̇_R q̇_L
         self._Q, self._V = Q, V = z((9, n)), z((8, n))
         self._H = z((2, n))  # health: tilt / bound, |Δz| / bound
-        self._tilt, self._a, self._b, self._yaw, self._dth = (z(n) for _ in range(5))
+        self._tilt, self._a, self._b = z(n), z(n), z(n)
         self._C, self._S = z(n), z(n)  # cos θ, sin θ
         self._err, self._e2 = z((n, 2)), z((n, 2))
         self.true_pose, self.true_vel = z((n, 3)), z((n, 2))
@@ -180,11 +182,6 @@ class PhysicsBackend(Backend):
         self._wheel_vT = V[6:8].T  # (N, 2)
         # live views into MjData (persistent buffers), cached to save attribute lookups per tick
         self._qpos, self._qvel, self._warnings = d.qpos, d.qvel, d.warning.number
-        self._qviews = (Q[2], Q[0:2].T, Q[3:7, None, :], Q[None, 3:7, :])
-        self._vviews = (V[0], V[1], V[5], V[3:5])
-        self._P = P = z((4, 4, n))  # quaternion outer products, index 0..3 = w, x, y, z
-        self._pviews = (P[0, 1], P[0, 2], P[0, 3], P[1, 1], P[1, 2], P[1, 3], P[2, 2], P[2, 3], P[3, 3])
-        self._M = z((2, n))
         self._theta, self._pose_xy = self.true_pose[:, 2], self.true_pose[:, 0:2]
         self._v, self._w = self.true_vel[:, 0], self.true_vel[:, 1]
         self._tip_inv = 1.0 / self._tip
@@ -221,7 +218,8 @@ class PhysicsBackend(Backend):
         else:
             self._target[:] = omega
         # the motors' own speed limit (ctrlrange ±ω_max) also bounds the velocity reference term
-        np.clip(self._target, -self._omega_max, self._omega_max, out=self._target)
+        np.minimum(self._target, self._omega_max, out=self._target)  # clip to ±ω_max (np.clip's
+        np.maximum(self._target, self._neg_omega_max, out=self._target)  # wrapper costs more here)
         self._write_targets(self._target)
         self._anti_windup()
         mujoco.mj_step(self.model, self.data, self.nstep)
@@ -287,7 +285,8 @@ class PhysicsBackend(Backend):
         q, e = self._wheel_qT, self._err
         if self._act is not None:
             np.subtract(self._act, q, out=e)
-            np.clip(e, -self.e_max, self.e_max, out=e)
+            np.minimum(e, self.e_max, out=e)
+            np.maximum(e, self._neg_e_max, out=e)
             np.add(q, e, out=self._act)
         else:
             act = self.data.act[self.index.act]
@@ -296,7 +295,7 @@ class PhysicsBackend(Backend):
     def _read_truth(self, t: float) -> None:
         """Read and check the true state of all robots: pose (θ unwrapped), v and w.
 
-        With the chassis quaternion (q_w, q_x, q_y, q_z) and P_ij = q_i q_j (one outer product):
+        With the chassis quaternion (q_w, q_x, q_y, q_z), in one compiled pass (_kernels.chassis_truth):
           tilt  s = q_x² + q_y²            (up_z = 1 − 2 s; tipped over when s > (1 − cos 60°)/2)
           yaw   atan2(q_w q_z + q_x q_y, 1/2 − q_y² − q_z²)   (heading of the chassis x axis)
           w     = ẑ_world · ω_body = ω_z + 2[(q_x q_z − q_w q_y) ω_x + (q_y q_z + q_w q_x) ω_y − s ω_z]
@@ -304,50 +303,10 @@ class PhysicsBackend(Backend):
         """
         if self._warnings.any():
             raise Diverged(t, self._warning_reason())
-        np.take(self._qpos, self._q_idx, out=self._Q)
-        np.take(self._qvel, self._v_idx, out=self._V)
-        z, xy_T, q_col, q_row = self._qviews
-        vx, vy, wz, w_xy = self._vviews
-        P = self._P
-        pwx, pwy, pwz, pxx, pxy, pxz, pyy, pyz, pzz = self._pviews
-        a, b, tilt, H, H0, H1, M = self._a, self._b, self._tilt, self._H, self._H[0], self._H[1], self._M
-        np.multiply(q_col, q_row, out=P)  # P[i, j] = q_i q_j, i, j in (w, x, y, z)
-        # health: tilt and axle height in units of their bounds; `not max <= 1` also catches NaN
-        np.add(pxx, pyy, out=tilt)
-        np.multiply(tilt, self._tip_inv, out=H0)
-        np.subtract(z, self.z0, out=H1)
-        np.multiply(H1, self._ztol_inv, out=H1)
-        np.abs(H1, out=H1)
-        if not H.max() <= 1.0:
+        if not _kernels.chassis_truth(self._qpos, self._qvel, self._q_idx, self._v_idx, self.z0, self._tip_inv,
+                                      self._ztol_inv, self._Q, self._V, self._H, self._tilt, self._C, self._S,
+                                      self._theta, self._pose_xy, self._v, self._w):
             raise Diverged(t, self._health_reason())
-        # yaw, then unwrap: θ ← θ + wrap(yaw − θ), wrap(x) = (x + π) mod 2π − π
-        np.add(pwz, pxy, out=a)
-        np.add(pyy, pzz, out=b)
-        np.subtract(0.5, b, out=b)
-        yaw = np.arctan2(a, b, out=self._yaw)
-        theta, dth = self._theta, self._dth
-        np.subtract(yaw, theta, out=dth)
-        np.add(dth, math.pi, out=dth)
-        np.mod(dth, 2.0 * math.pi, out=dth)
-        np.subtract(dth, math.pi, out=dth)
-        np.add(theta, dth, out=theta)
-        self._pose_xy[...] = xy_T
-        # v = ẋ cos θ + ẏ sin θ
-        C, S = self._C, self._S
-        np.cos(yaw, out=C)
-        np.sin(yaw, out=S)
-        np.multiply(vx, C, out=a)
-        np.multiply(vy, S, out=b)
-        np.add(a, b, out=self._v)
-        # w = ω_z + 2[(P_xz − P_wy) ω_x + (P_yz + P_wx) ω_y − s ω_z]
-        np.subtract(pxz, pwy, out=M[0])
-        np.add(pyz, pwx, out=M[1])
-        np.multiply(M, w_xy, out=M)
-        np.add(M[0], M[1], out=a)
-        np.multiply(tilt, wz, out=b)
-        np.subtract(a, b, out=a)
-        np.multiply(a, 2.0, out=a)
-        np.add(a, wz, out=self._w)
 
     def _warning_reason(self) -> str:
         counts = self.data.warning.number

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..geometry import wrap
+from .. import _kernels
 from ..schema import option
 from . import register
 from .leader import Leader
@@ -48,23 +48,20 @@ class Consensus:
         self.x = np.zeros((n, 2))
         self.theta, self.s = self.x[:, 0], self.x[:, 1]
         self.s[:] = [r.speed for r in scenario.robots]
-        self.weight = None if np.all(self.graph.weight == 1.0) else self.graph.weight[:, None]
-        self.diff = np.empty((len(self.graph.src), 2))
+        self.weight = np.ascontiguousarray(self.graph.weight, dtype=float)
+        self.dst = np.ascontiguousarray(self.graph.dst)
+        self.w, self.u = np.zeros(n), np.zeros(n)
         self.cmd = np.zeros((n, 2))
 
     def __call__(self, state, k: int) -> np.ndarray:
-        g, lead, x, s, d = self.graph, self.leader, self.x, self.s, self.diff
+        lead, x, s, w, u = self.leader, self.x, self.s, self.w, self.u
         lead.begin(k)
         s[lead.index] = lead.s
         self.theta[:] = state.pose[:, 2]
         received = self.channel.exchange(k, x)  # (θ_j, s_j) as receiver i has them, per edge j → i
-        np.subtract(received, x[g.dst], out=d)  # its own θ_i, s_i are local, never delayed
-        d[:, 0] = wrap(d[:, 0])
-        if self.weight is not None:
-            d *= self.weight
-        w = np.bincount(g.dst, weights=d[:, 0], minlength=self.n).astype(float, copy=False)
+        # Σ_j A_ij wrap(θ_j − θ_i) and Σ_j A_ij (s_j − s_i), with i's own θ_i, s_i (local, never delayed)
+        _kernels.consensus_sums(received, x, self.dst, self.weight, w, u)
         w *= self.kh  # w_i = k_heading Σ_j A_ij wrap(θ_j − θ_i)
-        u = np.bincount(g.dst, weights=d[:, 1], minlength=self.n).astype(float, copy=False)
         u *= self.ks  # u_i = k_speed Σ_j A_ij (s_j − s_i)
         cmd = self.cmd
         cmd[:, 0] = s  # v_i = s_i

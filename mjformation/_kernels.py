@@ -1,0 +1,127 @@
+"""Compiled per-tick kernels for the two shared mechanisms of every run: the wheel limits (SPEC §2)
+and the exact arc step (SPEC §3).
+
+NumPy costs 1–2 µs a call on these machines, so at small N a tick is bounded by the number of
+array calls, not by arithmetic. These kernels do each mechanism in one call, robot by robot, in
+SPEC's order of operations written out as scalar code (so the order is explicit, not hidden in
+broadcasting). Controllers stay plain vectorised NumPy. Compiled once per machine (numba's cache).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+
+
+@numba.njit(cache=True, nogil=True)
+def limit(cmd, omega_prev, r, b, omega_max, step, enabled, target, omega, applied, saturated):
+    """SPEC §2 steps 1–4 for every robot; writes target, omega, applied (N, 2) and saturated (N,)."""
+    for i in range(cmd.shape[0]):
+        v, w = cmd[i, 0], cmd[i, 1]
+        half_b = b[i] / 2.0
+        # 1. wheel targets ω* = ((v + w·b/2)/r, (v − w·b/2)/r)
+        tr = (v + w * half_b) / r[i]
+        tl = (v - w * half_b) / r[i]
+        target[i, 0], target[i, 1] = tr, tl
+        if not enabled:  # `limits: none`: steps 2 and 3 skipped
+            omega[i, 0], omega[i, 1] = tr, tl
+            saturated[i] = False
+        else:
+            # 2. speed limit: one factor for both wheels keeps w/v
+            m = max(abs(tr), abs(tl))
+            over = m > omega_max[i]
+            if over:
+                if math.isinf(m):  # a finite command whose targets overflowed: same direction
+                    c = max(abs(v), abs(w))
+                    tr = (v / c + (w / c) * half_b) / r[i]
+                    tl = (v / c - (w / c) * half_b) / r[i]
+                    m = max(abs(tr), abs(tl))
+                scale = omega_max[i] / m
+                tr *= scale
+                tl *= scale
+            # 3. acceleration limit per wheel against the previous interval's speeds
+            dr = tr - omega_prev[i, 0]
+            dl = tl - omega_prev[i, 1]
+            cr = min(max(dr, -step[i]), step[i])
+            cl = min(max(dl, -step[i]), step[i])
+            omega[i, 0] = omega_prev[i, 0] + cr
+            omega[i, 1] = omega_prev[i, 1] + cl
+            saturated[i] = over or cr != dr or cl != dl
+        # 4. the applied command is the inverse map of the applied wheel speeds
+        applied[i, 0] = r[i] * (omega[i, 0] + omega[i, 1]) / 2.0
+        applied[i, 1] = r[i] * (omega[i, 0] - omega[i, 1]) / b[i]
+
+
+@numba.njit(cache=True, nogil=True)
+def arc(pose, v, w, dt):
+    """Advance pose (N, 3) in place by holding (v, w) for dt: SPEC §3's exact arc.
+
+    sinc is even, so sinc(u) = sin(a)/a with a = max(|u|, 1e-300): exactly sin(u)/u in double
+    precision for u ≠ 0, and 1 at u = 0 — no threshold on w.
+    """
+    for i in range(pose.shape[0]):
+        u = w[i] * dt / 2.0
+        a = max(abs(u), 1e-300)
+        chord = v[i] * dt * (math.sin(a) / a)
+        mid = pose[i, 2] + u
+        pose[i, 0] += chord * math.cos(mid)
+        pose[i, 1] += chord * math.sin(mid)
+        pose[i, 2] += w[i] * dt
+
+
+@numba.njit(cache=True, nogil=True)
+def consensus_sums(received, x, dst, weight, w, u):
+    """Edge sums of first-order consensus (SPEC §5.1), in edge-list order (bincount's order):
+
+        w_i = Σ_{j→i} A_ij wrap(θ_j − θ_i),   u_i = Σ_{j→i} A_ij (s_j − s_i)
+
+    received (E, 2): (θ_j, s_j) as each edge's receiver has them; x (N, 2): own (θ_i, s_i);
+    wrap(a) = (a + π) mod 2π − π (Python's float modulo, as np.mod). Writes w, u (N,).
+    """
+    w[:] = 0.0
+    u[:] = 0.0
+    two_pi = 2.0 * math.pi
+    for e in range(dst.shape[0]):
+        i = dst[e]
+        dtheta = ((received[e, 0] - x[i, 0]) + math.pi) % two_pi - math.pi
+        w[i] += weight[e] * dtheta
+        u[i] += weight[e] * (received[e, 1] - x[i, 1])
+
+
+@numba.njit(cache=True, nogil=True)
+def chassis_truth(qpos, qvel, q_idx, v_idx, z0, tip_inv, ztol_inv, Q, V, H, tilt, C, S, theta, xy, v, w):
+    """The true planar state of every chassis from MuJoCo's qpos/qvel, and its health.
+
+    Q (9, N) gets x y z q_w q_x q_y q_z q_R q_L; V (8, N) ẋ ẏ ż ω_x ω_y ω_z (body) q̇_R q̇_L. With the
+    products P_ij = q_i q_j of the chassis quaternion:
+      tilt s = q_x² + q_y²    (up_z = 1 − 2s);  H = (s / s_max, |z − z0| / z_tol): healthy while ≤ 1
+      yaw   = atan2(P_wz + P_xy, 1/2 − P_yy − P_zz),  θ ← θ + wrap(yaw − θ)   (θ stays unwrapped)
+      v     = ẋ cos(yaw) + ẏ sin(yaw)
+      w     = ω_z + 2[(P_xz − P_wy) ω_x + (P_yz + P_wx) ω_y − s ω_z]   (world-z yaw rate)
+    Returns True when every robot is healthy (NaN counts as unhealthy).
+    """
+    healthy = True
+    two_pi = 2.0 * math.pi
+    for i in range(Q.shape[1]):
+        for j in range(9):
+            Q[j, i] = qpos[q_idx[j, i]]
+        for j in range(8):
+            V[j, i] = qvel[v_idx[j, i]]
+        qw, qx, qy, qz = Q[3, i], Q[4, i], Q[5, i], Q[6, i]
+        s = qx * qx + qy * qy
+        tilt[i] = s
+        H[0, i] = s * tip_inv
+        H[1, i] = abs(Q[2, i] - z0[i]) * ztol_inv[i]
+        if not (H[0, i] <= 1.0 and H[1, i] <= 1.0):
+            healthy = False
+        yaw = math.atan2(qw * qz + qx * qy, 0.5 - (qy * qy + qz * qz))
+        theta[i] += ((yaw - theta[i]) + math.pi) % two_pi - math.pi
+        xy[i, 0], xy[i, 1] = Q[0, i], Q[1, i]
+        c, sn = math.cos(yaw), math.sin(yaw)
+        C[i], S[i] = c, sn
+        v[i] = V[0, i] * c + V[1, i] * sn
+        wz = V[5, i]
+        a = (qx * qz - qw * qy) * V[3, i] + (qy * qz + qw * qx) * V[4, i]
+        w[i] = (a - s * wz) * 2.0 + wz
+    return healthy
