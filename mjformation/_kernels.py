@@ -125,3 +125,49 @@ def chassis_truth(qpos, qvel, q_idx, v_idx, z0, tip_inv, ztol_inv, Q, V, H, tilt
         a = (qx * qz - qw * qy) * V[3, i] + (qy * qz + qw * qx) * V[4, i]
         w[i] = (a - s * wz) * 2.0 + wz
     return healthy
+
+
+@numba.njit(cache=True, nogil=True)
+def motor_targets(target, omega_max, kv, ctrl, ctrl_idx, biasprm, actuator, act, act_idx, wheel_q, e_max):
+    """Write the wheel motors' inputs for the next interval (physics backend), for every wheel:
+
+      ω* ← clip(ω*, −ω_max, ω_max)              (the motor's own speed limit, ctrlrange)
+      ctrl = ω*,  biasprm[·, 0] = kv ω*          (the PI's velocity reference: τ = kp(θ* − q) + kv(ω* − q̇))
+      θ* ← q + clip(θ* − q, −e_max, e_max)       (anti-windup of the integrated target angle)
+    """
+    for i in range(target.shape[0]):
+        for j in range(2):
+            t = min(max(target[i, j], -omega_max[i, j]), omega_max[i, j])
+            target[i, j] = t
+            ctrl[ctrl_idx[i, j]] = t
+            biasprm[actuator[i, j], 0] = t * kv[i, j]
+            q = wheel_q[i, j]
+            e = act[act_idx[i, j]] - q
+            act[act_idx[i, j]] = q + max(min(e, e_max[i, j]), -e_max[i, j])
+
+
+@numba.njit(cache=True, nogil=True)
+def slips(V, C, S, wheel_v, r_real, vel, half_b, slip_lat, slip_long):
+    """Lateral slip v_lat = −ẋ sin θ + ẏ cos θ, and per wheel r ω − v_contact with
+    v_contact = v + w·(+b/2, −b/2) (right wheel at −b/2), for every robot."""
+    for i in range(C.shape[0]):
+        slip_lat[i] = V[1, i] * C[i] - V[0, i] * S[i]
+        for j in range(2):
+            slip_long[i, j] = wheel_v[i, j] * r_real[i] - (vel[i, 1] * half_b[i, j] + vel[i, 0])
+
+
+@numba.njit(cache=True, nogil=True)
+def any_marked(mask, idx):
+    """True if any entry of the int array `idx` (any shape) indexes a True of `mask`."""
+    for k in idx.ravel():
+        if mask[k]:
+            return True
+    return False
+
+
+@numba.njit(cache=True, nogil=True)
+def any_nonzero(a):
+    for x in a:
+        if x != 0:
+            return True
+    return False

@@ -136,7 +136,7 @@ class PhysicsBackend(Backend):
         self.kv = ix.kv.copy()
         self._omega_max = m.actuator_ctrlrange[ix.actuator, 1].copy()  # (N, 2) motor speed limits
         self.e_max = WINDUP * ix.torque / ix.kp
-        self._neg_omega_max, self._neg_e_max = -self._omega_max, -self.e_max
+        self._neg_e_max = -self.e_max
         self.pose0 = np.array([r.pose for r in scenario.robots], dtype=float).reshape(n, 3)
         self.speed0 = np.array([r.speed for r in scenario.robots], dtype=float)
         self.z0 = self.r_real.copy()  # rest height of the axle midpoint
@@ -217,11 +217,12 @@ class PhysicsBackend(Backend):
             self._pending[slot] = omega
         else:
             self._target[:] = omega
-        # the motors' own speed limit (ctrlrange ±ω_max) also bounds the velocity reference term
-        np.minimum(self._target, self._omega_max, out=self._target)  # clip to ±ω_max (np.clip's
-        np.maximum(self._target, self._neg_omega_max, out=self._target)  # wrapper costs more here)
-        self._write_targets(self._target)
-        self._anti_windup()
+        # clip to the motors' own speed limit (ctrlrange ±ω_max, which also bounds the velocity
+        # reference term), write ctrl and kv·ω*, and keep θ* within ±e_max of q: one compiled pass
+        ix = self.index
+        _kernels.motor_targets(self._target, self._omega_max, self.kv, self.data.ctrl, ix.ctrl,
+                               self.model.actuator_biasprm, ix.actuator, self.data.act, ix.act,
+                               self._wheel_qT, self.e_max)
         mujoco.mj_step(self.model, self.data, self.nstep)
         self._ticks += 1
         self._read_truth(self._ticks * self.dt)
@@ -252,16 +253,9 @@ class PhysicsBackend(Backend):
             out["wheel_torque"][k] = self._force
         else:
             np.take(d.actuator_force, self.index.actuator, out=out["wheel_torque"][k])
-        # v_lat = −ẋ sin θ + ẏ cos θ
-        np.multiply(V[1], self._C, out=self._a)
-        np.multiply(V[0], self._S, out=self._b)
-        np.subtract(self._a, self._b, out=out["slip_lat"][k])
-        # r_real ω − v_contact, v_contact = v + w·(+b/2, −b/2) (right wheel at −b/2)
-        sl, e = out["slip_long"][k], self._e2
-        np.multiply(self._wheel_vT, self.r_real[:, None], out=sl)
-        np.multiply(self.true_vel[:, 1:2], self.half_b, out=e)
-        np.add(e, self.true_vel[:, 0:1], out=e)
-        np.subtract(sl, e, out=sl)
+        # v_lat = −ẋ sin θ + ẏ cos θ; r_real ω − v_contact, v_contact = v + w·(+b/2, −b/2)
+        _kernels.slips(V, self._C, self._S, self._wheel_vT, self.r_real, self.true_vel, self.half_b,
+                       out["slip_lat"][k], out["slip_long"][k])
         out["qpos"][k] = self._qpos
         out["contacts"][k] = self._robot_contacts(out["contact_with"][k])
         if self.measured:
@@ -301,7 +295,7 @@ class PhysicsBackend(Backend):
           w     = ẑ_world · ω_body = ω_z + 2[(q_x q_z − q_w q_y) ω_x + (q_y q_z + q_w q_x) ω_y − s ω_z]
           v     = ẋ cos θ + ẏ sin θ
         """
-        if self._warnings.any():
+        if _kernels.any_nonzero(self._warnings):
             raise Diverged(t, self._warning_reason())
         if not _kernels.chassis_truth(self._qpos, self._qvel, self._q_idx, self._v_idx, self.z0, self._tip_inv,
                                       self._ztol_inv, self._Q, self._V, self._H, self._tilt, self._C, self._S,
@@ -363,7 +357,7 @@ class PhysicsBackend(Backend):
         if d.ncon == 0:
             return 0
         geoms = d.contact.geom
-        if not self._chassis_geom[geoms].any():
+        if not _kernels.any_marked(self._chassis_geom, geoms):
             return 0
         rob = self.index.geom_robot[geoms]
         keep = (rob[:, 0] >= 0) & (rob[:, 1] >= 0) & (rob[:, 0] != rob[:, 1])
