@@ -100,6 +100,7 @@ from dm_env import specs
 
 from . import scenario as _scenario
 from .backends.base import FleetState
+from . import _kernels
 from .backends.physics import HEIGHT_TOL, HEIGHT_TOL_MIN, TIP_ANGLE, WINDUP, steps_per_tick
 from .controllers.leader import Leader
 from .controllers.lphi import lphi_pairs
@@ -248,12 +249,12 @@ class FormationTask(control.Task):
         return state
 
     def _write_targets(self, physics, omega: np.ndarray) -> None:
-        """The physics backend's motor interface: ctrl = ω*, biasprm[0] = kv ω*, anti-windup."""
+        """The physics backend's motor interface, the same compiled pass: clip to ctrlrange,
+        ctrl = ω*, biasprm[0] = kv ω*, anti-windup of the integrated target angle."""
         ix, m, d = self.index(physics), physics.model.ptr, physics.data.ptr
-        d.ctrl[ix.ctrl] = omega
-        m.actuator_biasprm[ix.actuator, 0] = omega * ix.kv
-        q = d.qpos[ix.wheel_q]
-        d.act[ix.act] = q + np.clip(d.act[ix.act] - q, -self._e_max, self._e_max)
+        _kernels.motor_targets(np.array(omega, dtype=float), m.actuator_ctrlrange[ix.actuator, 1], ix.kv,
+                               d.ctrl, ix.ctrl, m.actuator_biasprm, ix.actuator, d.act, ix.act,
+                               d.qpos[ix.wheel_q], self._e_max)
 
     # --- dm_control Task interface ----------------------------------------------------------
     def action_spec(self, physics):
