@@ -15,7 +15,7 @@ from pathlib import Path
 from . import api
 from .results import RunDirError
 from .schema import ScenarioError
-from .simulate import Interrupted
+from .simulate import Interrupted, _signals_as_exceptions
 
 EXIT_OK, EXIT_BUG, EXIT_INPUT, EXIT_DIVERGED = 0, 1, 2, 3
 
@@ -112,7 +112,10 @@ def main(argv: list[str] | None = None) -> int:
     from .sweep import SweepError
 
     try:
-        return _dispatch(args)
+        if args.verb in ("run", "compare", "sweep", "table1"):  # these keep their results on signals themselves
+            return _dispatch(args)
+        with _signals_as_exceptions():  # SIGTERM, like Ctrl-C, unwinds cleanly (no partial video left)
+            return _dispatch(args)
     except (ScenarioError, RunDirError, InputError, RenderError, SweepError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_INPUT

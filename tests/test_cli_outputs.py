@@ -86,3 +86,29 @@ def test_render_writes_a_video_of_the_run(run_dir, tmp_path):
     assert rc == 0, err
     assert (tmp_path / "v.mp4").stat().st_size > 0
     assert len(list((tmp_path / "renders").glob("paper-example-1-kinematic-*.mp4"))) == 1
+
+
+def test_sigterm_during_render_exits_143_and_leaves_no_partial_video(tmp_path):
+    import signal
+    import time
+
+    run = tmp_path / "run"
+    rc, _, err = cli("run", EX1, "--set", "duration=60", "--out", run, cwd=tmp_path)
+    assert rc == 0, err
+    out = tmp_path / "v"
+    proc = subprocess.Popen([sys.executable, "-m", "mjformation", "render", str(run), "--out", str(out / "video.mp4"),
+                             "--size", "320x240", "--quiet"], cwd=tmp_path, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while time.time() < deadline and proc.poll() is None:  # until the temporary video is being written
+        if out.is_dir() and any(out.iterdir()):
+            break
+        time.sleep(0.05)
+    time.sleep(0.5)
+    if proc.poll() is not None:
+        pytest.skip("the render finished before it could be interrupted")
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    assert "Traceback" not in err
+    assert not list(out.iterdir())  # neither a half-encoded video nor its temporary
+    assert (run / "results.npz").is_file()  # the run itself is untouched
