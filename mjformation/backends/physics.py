@@ -63,6 +63,7 @@ from mjformation.world import WorldIndex, build_world, robot_physics_of
 
 from .. import _kernels
 from .base import Backend, Diverged, FleetState
+from .kinematic import arc_step
 
 TIP_ANGLE = math.radians(60.0)  # chassis tilt that counts as tipped over
 HEIGHT_TOL = 0.5  # × r: allowed change of the axle height
@@ -91,16 +92,6 @@ def steps_per_tick(control_dt: float, timestep: float) -> int:
             f"(ratio {q:.12g})"
         )
     return int(n)
-
-
-def _arc_in_place(pose: np.ndarray, ds: np.ndarray, dth: np.ndarray) -> None:
-    """Move `pose` (N, 3) along arcs of length Δs turning Δθ (SPEC §3 with Δs = v dt, Δθ = w dt):
-    x += Δs sinc(Δθ/2) cos(θ + Δθ/2), y += Δs sinc(Δθ/2) sin(θ + Δθ/2), θ += Δθ."""
-    chord = ds * np.sinc(dth / (2.0 * np.pi))
-    mid = pose[:, 2] + dth / 2.0
-    pose[:, 0] += chord * np.cos(mid)
-    pose[:, 1] += chord * np.sin(mid)
-    pose[:, 2] += dth
 
 
 def _view_or_none(arr: np.ndarray, idx: np.ndarray):
@@ -136,7 +127,6 @@ class PhysicsBackend(Backend):
         self.kv = ix.kv.copy()
         self._omega_max = m.actuator_ctrlrange[ix.actuator, 1].copy()  # (N, 2) motor speed limits
         self.e_max = WINDUP * ix.torque / ix.kp
-        self._neg_e_max = -self.e_max
         self.pose0 = np.array([r.pose for r in scenario.robots], dtype=float).reshape(n, 3)
         self.speed0 = np.array([r.speed for r in scenario.robots], dtype=float)
         self.z0 = self.r_real.copy()  # rest height of the axle midpoint
@@ -153,11 +143,7 @@ class PhysicsBackend(Backend):
         # index arrays, quantity-major: row j of Q is quantity j of every robot (one take each)
         self._q_idx = np.concatenate([ix.free_q, ix.wheel_q], axis=1).T.copy()  # (9, N)
         self._v_idx = np.concatenate([ix.free_v, ix.wheel_v], axis=1).T.copy()  # (8, N)
-        self._ctrl = _view_or_none(d.ctrl, ix.ctrl)  # (N, 2) views when the layout allows
-        self._act = _view_or_none(d.act, ix.act)
-        self._force = _view_or_none(d.actuator_force, ix.actuator)
-        ff = m.actuator_biasprm[:, 0]
-        self._ff = _view_or_none(ff, ix.actuator) if np.array_equal(ix.actuator.ravel(), np.arange(m.nu)) else None
+        self._force = _view_or_none(d.actuator_force, ix.actuator)  # (N, 2) view when the layout allows
         self._chassis_geom = np.zeros(m.ngeom, dtype=bool)
         self._chassis_geom[ix.chassis_geom] = True
 
@@ -166,9 +152,8 @@ class PhysicsBackend(Backend):
         # Q rows: x y z qw qx qy qz q_R q_L;  V rows: ẋ ẏ ż ωx ωy ωz (body frame) q̇_R q̇_L
         self._Q, self._V = Q, V = z((9, n)), z((8, n))
         self._H = z((2, n))  # health: tilt / bound, |Δz| / bound
-        self._tilt, self._a, self._b = z(n), z(n), z(n)
+        self._tilt = z(n)
         self._C, self._S = z(n), z(n)  # cos θ, sin θ
-        self._err, self._e2 = z((n, 2)), z((n, 2))
         self.true_pose, self.true_vel = z((n, 3)), z((n, 2))
         self._target = z((n, 2))  # wheel targets of the interval just integrated
         self._pending = z((max(self.latency, 1), n, 2))  # latency ring: the last L issued targets
@@ -198,11 +183,10 @@ class PhysicsBackend(Backend):
         d.qvel[self._v_idx[1]] = v0 * np.sin(theta0)
         d.qvel[self._v_idx[6:8].T] = omega0
         d.act[self.index.act] = d.qpos[self.index.wheel_q]  # θ* = q: no initial torque
-        np.clip(omega0, -self._omega_max, self._omega_max, out=omega0)
         self._target[:] = omega0
-        self._pending[:] = omega0
+        self._write_motors(d.qpos[self.index.wheel_q])  # clips the targets to ±ω_max in place
+        self._pending[:] = self._target
         self._ticks = 0
-        self._write_targets(omega0)
         mujoco.mj_forward(m, d)
         self.true_pose[:, 2] = theta0  # the unwrapping reference: θ continues from the given θ_0
         self._read_truth(0.0)
@@ -217,12 +201,7 @@ class PhysicsBackend(Backend):
             self._pending[slot] = omega
         else:
             self._target[:] = omega
-        # clip to the motors' own speed limit (ctrlrange ±ω_max, which also bounds the velocity
-        # reference term), write ctrl and kv·ω*, and keep θ* within ±e_max of q: one compiled pass
-        ix = self.index
-        _kernels.motor_targets(self._target, self._omega_max, self.kv, self.data.ctrl, ix.ctrl,
-                               self.model.actuator_biasprm, ix.actuator, self.data.act, ix.act,
-                               self._wheel_qT, self.e_max)
+        self._write_motors(self._wheel_qT)
         mujoco.mj_step(self.model, self.data, self.nstep)
         self._ticks += 1
         self._read_truth(self._ticks * self.dt)
@@ -263,28 +242,14 @@ class PhysicsBackend(Backend):
             out["true_vel"][k] = self.true_vel
 
     # --- internals --------------------------------------------------------------------------
-    def _write_targets(self, omega: np.ndarray) -> None:
-        """ctrl = ω* and the velocity reference term biasprm[0] = kv ω* of every wheel motor."""
-        if self._ctrl is not None:
-            self._ctrl[...] = omega
-        else:
-            self.data.ctrl[self.index.ctrl] = omega
-        if self._ff is not None:
-            np.multiply(omega, self.kv, out=self._ff)
-        else:
-            self.model.actuator_biasprm[self.index.actuator, 0] = omega * self.kv
-
-    def _anti_windup(self) -> None:
-        """Keep the integrated target θ* within ±e_max of the wheel angle q."""
-        q, e = self._wheel_qT, self._err
-        if self._act is not None:
-            np.subtract(self._act, q, out=e)
-            np.minimum(e, self.e_max, out=e)
-            np.maximum(e, self._neg_e_max, out=e)
-            np.add(q, e, out=self._act)
-        else:
-            act = self.data.act[self.index.act]
-            self.data.act[self.index.act] = q + np.clip(act - q, -self.e_max, self.e_max)
+    def _write_motors(self, wheel_q: np.ndarray) -> None:
+        """Clip self._target to the motors' own speed limit (ctrlrange ±ω_max, which also bounds the
+        velocity reference term), write ctrl = ω* and kv·ω*, and keep θ* within ±e_max of the wheel
+        angles `wheel_q`: one compiled pass (_kernels.motor_targets)."""
+        ix = self.index
+        _kernels.motor_targets(self._target, self._omega_max, self.kv, self.data.ctrl, ix.ctrl,
+                               self.model.actuator_biasprm, ix.actuator, self.data.act, ix.act,
+                               wheel_q, self.e_max)
 
     def _read_truth(self, t: float) -> None:
         """Read and check the true state of all robots: pose (θ unwrapped), v and w.
@@ -331,7 +296,7 @@ class PhysicsBackend(Backend):
                     dq += self._noise2 * (self.encoder_noise * self.dt)
                 ds = self.r * (dq[:, 0] + dq[:, 1]) / 2.0
                 dth = self.r * (dq[:, 0] - dq[:, 1]) / self.b
-                _arc_in_place(self._odom, ds, dth)
+                arc_step(self._odom, ds, dth, 1.0)  # SPEC §3's arc with Δs = v dt, Δθ = w dt
                 s.vel[:, 0] = ds / self.dt
                 s.vel[:, 1] = dth / self.dt
             else:
