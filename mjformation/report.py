@@ -561,19 +561,12 @@ def _html(sc, cmp, rows, dev, names, pngs, video_path, video_note, out) -> str:
 
 
 def main(argv=None) -> int:
-    import argparse
+    """`python -m mjformation.report` is `mjformation compare` (same arguments, errors and exit codes)."""
     import sys
 
-    from .schema import ScenarioError
+    from .cli import main as cli_main
 
-    p = argparse.ArgumentParser(prog="python -m mjformation.report", description="kinematic vs physics report")
-    add_arguments(p)
-    args = p.parse_args(argv)
-    try:
-        return run_cli(args)
-    except (ScenarioError, results.RunDirError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    return cli_main(["compare", *(sys.argv[1:] if argv is None else argv)])
 
 
 def add_arguments(sp) -> None:

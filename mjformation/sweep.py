@@ -769,16 +769,12 @@ def run_cli(args) -> int:
 
 
 def main(argv=None) -> int:
-    import argparse
+    """`python -m mjformation.sweep` is `mjformation sweep` (same arguments, errors and exit codes)."""
+    import sys
 
-    p = argparse.ArgumentParser(prog="python -m mjformation.sweep", description="Run a parameter sweep.")
-    add_arguments(p)
-    args = p.parse_args(argv)
-    try:
-        return run_cli(args)
-    except (SweepError, ScenarioError, results.RunDirError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    from .cli import main as cli_main
+
+    return cli_main(["sweep", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":

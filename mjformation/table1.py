@@ -442,20 +442,12 @@ def run_cli(args) -> int:
 
 
 def main(argv=None) -> int:
-    import argparse
+    """`python -m mjformation.table1` is `mjformation table1` (same arguments, errors and exit codes)."""
     import sys
 
-    from .results import RunDirError
-    from .schema import ScenarioError
-    from .sweep import SweepError
+    from .cli import main as cli_main
 
-    p = argparse.ArgumentParser(prog="python -m mjformation.table1", description="the paper's Table 1, measured")
-    add_arguments(p)
-    try:
-        return run_cli(p.parse_args(argv))
-    except (SweepError, ScenarioError, RunDirError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    return cli_main(["table1", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":
