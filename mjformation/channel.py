@@ -227,6 +227,13 @@ def make_channel(scenario) -> Channel:
                    ticks=scenario.ticks, seed=scenario.seed, names=scenario.names)
 
 
+def delivered_fraction(delivered: np.ndarray) -> float | None:
+    """Share of the messages due within the run (`link_delivered` ≥ 0) that arrived (== 1)."""
+    d = np.asarray(delivered)
+    due = d >= 0
+    return float(np.mean(d[due] == 1)) if due.any() else None
+
+
 def link_metrics(arrays: dict, names, src, dst) -> dict | None:
     """Per link: delivered fraction of the messages due within the run, mean and max age (s)."""
     if "link_age" not in arrays or len(arrays["link_age"]) == 0:
@@ -234,10 +241,8 @@ def link_metrics(arrays: dict, names, src, dst) -> dict | None:
     delivered, age = arrays["link_delivered"], arrays["link_age"]
     out = {}
     for e, (s, r) in enumerate(zip(src, dst)):
-        due = delivered[:, e] >= 0
-        frac = float(np.mean(delivered[due, e] == 1)) if due.any() else None
         out[f"{names[s]}->{names[r]}"] = {
-            "delivered_fraction": frac,
+            "delivered_fraction": delivered_fraction(delivered[:, e]),
             "mean_age": float(age[:, e].mean()),
             "max_age": float(age[:, e].max()),
         }

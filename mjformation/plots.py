@@ -32,6 +32,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
+from .channel import delivered_fraction
 from .geometry import pair_errors, pair_geometry, pair_indices
 
 FORMATS = ("png", "svg", "pdf")
@@ -344,10 +345,11 @@ def plot_angle_errors(runs) -> Figure:
 # ------------------------------------------------------------------------------- physics plots
 
 
-def _physics_traces(runs) -> list[_Trace]:
-    traces = [tr for tr in _traces(runs) if "wheel_speed" in tr.run.arrays]
+def _traces_with(runs, key: str, needs: str) -> list[_Trace]:
+    """The traces whose run recorded `key`; a ValueError saying what the figure `needs` if none."""
+    traces = [tr for tr in _traces(runs) if key in tr.run.arrays]
     if not traces:
-        raise ValueError("wheel and slip figures need a physics run (results with `wheel_speed`)")
+        raise ValueError(f"{needs} (results with `{key}`)")
     return traces
 
 
@@ -358,7 +360,7 @@ def plot_wheel_speeds(runs) -> Figure:
     `wheel_target` (SPEC §2 wheel mapping ω_R = (v + w b/2)/r, ω_L = (v − w b/2)/r, after limits).
     Measured: robot colour, ω_R solid and ω_L dashed; targets: black, ω_R dotted and ω_L dash-dot.
     """
-    traces = _physics_traces(runs)
+    traces = _traces_with(runs, "wheel_speed", "wheel and slip figures need a physics run")
     names = traces[0].names
     n = len(names)
     ncols = 1 if n <= 3 else 2
@@ -394,7 +396,7 @@ def plot_slip(runs) -> Figure:
     Top: v_lat = −ẋ sin θ + ẏ cos θ, the violation of the nonholonomic constraint (paper eq. 2).
     Bottom: longitudinal slip r ω − v_contact per wheel (right solid, left dashed).
     """
-    traces = _physics_traces(runs)
+    traces = _traces_with(runs, "wheel_speed", "wheel and slip figures need a physics run")
     names = traces[0].names
     fig = Figure(figsize=(8.0, 6.5), layout="constrained")
     fig.set_label("slip")
@@ -436,18 +438,6 @@ def _link_names(run, E: int) -> list[str]:
     return keys if len(keys) == E else [f"link {e}" for e in range(E)]
 
 
-def delivered_fraction(delivered: np.ndarray) -> float | None:
-    """Share of the messages due within the run (`link_delivered` ≥ 0) that arrived (== 1)."""
-    d = np.asarray(delivered)
-    due = d >= 0
-    return float(np.mean(d[due] == 1)) if due.any() else None
-
-
-def _comm_traces(runs) -> list[_Trace]:
-    traces = [tr for tr in _traces(runs) if "link_age" in tr.run.arrays]
-    if not traces:
-        raise ValueError("the link-age figure needs a run with a communication channel (results with `link_age`)")
-    return traces
 
 
 def plot_link_ages(runs) -> Figure:
@@ -460,7 +450,7 @@ def plot_link_ages(runs) -> Figure:
     the age of a link that delivers every message. No counterpart in the paper (its network is
     perfect).
     """
-    traces = _comm_traces(runs)
+    traces = _traces_with(runs, "link_age", "the link-age figure needs a run with a communication channel")
     fig = Figure(figsize=TIME_FIGSIZE, layout="constrained")
     fig.set_label("link_ages")
     ax = fig.add_subplot()
