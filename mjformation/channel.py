@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .schema import ScenarioError, convert, join, option, parse_number
+from .ticks import whole_ratio
 
 RNG_STREAM = 0xC0FFEE  # seed stream of the channel: np.random.default_rng([seed, RNG_STREAM])
 
@@ -102,10 +103,10 @@ def ticks_of(seconds: float, dt: float, path: str) -> int:
     q = seconds / dt
     if not np.isfinite(q) or q > 1e8:
         raise ScenarioError(path, f"{seconds:g} s is more than 10^8 control ticks")
-    n = round(q)
-    if abs(q - n) > 1e-9 * max(1.0, abs(q)):
+    n = whole_ratio(seconds, dt, allow_zero=True)
+    if n is None:
         raise ScenarioError(path, f"{seconds:g} s is not a whole number of control ticks of {dt:g} s")
-    return int(n)
+    return n
 
 
 # --- the channel ----------------------------------------------------------------------------------

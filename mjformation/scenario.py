@@ -8,7 +8,6 @@ can trust a `Scenario`.
 from __future__ import annotations
 
 import dataclasses
-import math
 import re
 from contextvars import ContextVar
 from dataclasses import dataclass
@@ -25,12 +24,12 @@ from .controllers.user import FreeConfig, build_free_config, find_entry_point, i
 from .geometry import footprints_overlap
 from .graph import Graph, GraphError, validate as validate_graph
 from .robot import DEFAULT_PRESET, PRESETS, FleetLimits, Preset
+from .ticks import whole_ratio
 from .schema import ScenarioError, build, convert, join, option, parse_number, suggest, to_plain
 
 SCHEMA_VERSION = 1
 NAME_RE = re.compile(r"[A-Za-z0-9_-]+")
 ROBOT_NAME_RE = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
-TICK_TOL = 1e-9
 
 
 def _positive(obj, path: str, *keys: str) -> None:
@@ -51,13 +50,6 @@ MAX_ROBOTS = 10_000
 MAX_STEPS_PER_TICK = 100_000
 
 
-def whole_ratio(a: float, b: float) -> int | None:
-    """a / b as an integer if it is one within a relative TICK_TOL, else None."""
-    q = a / b
-    if not math.isfinite(q) or q > 2.0**53:
-        return None
-    n = round(q)
-    return int(n) if n >= 1 and abs(q - n) <= TICK_TOL * max(1.0, abs(q)) else None
 
 
 # --- the parts of a scenario ----------------------------------------------------------------------

@@ -64,12 +64,12 @@ from mjformation.world import WorldIndex, build_world, robot_physics_of
 from .. import _kernels
 from .base import Backend, Diverged, FleetState
 from .kinematic import arc_step
+from ..ticks import whole_ratio
 
 TIP_ANGLE = math.radians(60.0)  # chassis tilt that counts as tipped over
 HEIGHT_TOL = 0.5  # × r: allowed change of the axle height
 HEIGHT_TOL_MIN = 0.02  # m
 WINDUP = 2.0  # anti-windup bound e_max = WINDUP · τ_max / kp on |θ* − q|
-TICK_TOL = 1e-9
 _BAD_WARNINGS = {
     int(mujoco.mjtWarning.mjWARN_BADQACC): "bad acceleration (NaN/inf/huge qacc)",
     int(mujoco.mjtWarning.mjWARN_BADQPOS): "bad position (NaN/inf/huge qpos)",
@@ -84,14 +84,13 @@ def steps_per_tick(control_dt: float, timestep: float) -> int:
     """nstep = control_dt / timestep, which must be a whole number within a relative 1e-9."""
     if not (timestep > 0 and control_dt > 0):
         raise ValueError(f"physics timestep {timestep!r} and control_dt {control_dt!r} must be positive")
-    q = control_dt / timestep
-    n = round(q)
-    if n < 1 or abs(q - n) > TICK_TOL * max(1.0, q):
+    n = whole_ratio(control_dt, timestep)
+    if n is None:
         raise ValueError(
             f"control_dt {control_dt:g} s is not a whole number of physics timesteps {timestep:g} s "
-            f"(ratio {q:.12g})"
+            f"(ratio {control_dt / timestep:.12g})"
         )
-    return int(n)
+    return n
 
 
 def _view_or_none(arr: np.ndarray, idx: np.ndarray):
