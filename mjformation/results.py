@@ -138,8 +138,6 @@ def write(result, target: Target) -> Path:
     m = metrics_of(result)
     (tmp / "metrics.json").write_text(json.dumps(m, indent=2, allow_nan=False) + "\n")
     (tmp / "scenario.yaml").write_text(result.scenario.to_yaml())
-    for name, data in result.extra.items():  # e.g. communication logs added by later stages
-        (tmp / name).write_bytes(data)
     _fsync_dir(tmp)
     if final.exists():
         if not target.overwrite:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import os
 import signal
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -42,7 +42,6 @@ class Result:
     wall_time: float = 0.0
     error: str | None = None
     signum: int | None = None
-    extra: dict = field(default_factory=dict)
 
     @property
     def t(self) -> np.ndarray:
@@ -95,20 +94,14 @@ class Loop:
         T, n = scenario.ticks, len(scenario.robots)
         limits = scenario.fleet_limits
         self.limiter = Limiter(limits, scenario.control_dt)
-        _check_memory(scenario, {}, {"pose": ((n, 3), np.float64), "cmd": ((n, 2), np.float64),
-                                     "applied": ((n, 2), np.float64), "vel": ((n, 2), np.float64)})
-        self.arrays = arrays = {
-            "t": scenario.times.copy(),
-            "names": np.array(scenario.names),
-            "pose": np.zeros((T + 1, n, 3)),
-            "cmd": np.zeros((T + 1, n, 2)),
-            "applied": np.zeros((T + 1, n, 2)),
-            "vel": np.zeros((T + 1, n, 2)),
-            "saturated": np.zeros((T + 1, n), dtype=bool),
+        f8 = np.dtype(np.float64)
+        series = {  # per-tick arrays (shape of one tick, dtype): SPEC §8.3, then the backend's and channel's
+            "pose": ((n, 3), f8), "cmd": ((n, 2), f8), "applied": ((n, 2), f8), "vel": ((n, 2), f8),
+            "saturated": ((n,), np.dtype(bool)), **self.sim.series(), **self.channel.series(),
         }
-        extra = {**self.sim.series(), **self.channel.series()}
-        _check_memory(scenario, arrays, extra)
-        for name, (shape, dtype) in extra.items():
+        _check_memory(scenario, series)
+        self.arrays = arrays = {"t": scenario.times.copy(), "names": np.array(scenario.names)}
+        for name, (shape, dtype) in series.items():
             arrays[name] = np.zeros((T + 1, *shape), dtype=dtype)
         speed0 = np.array([r.speed for r in scenario.robots], dtype=float)
         self.omega_prev = wheel_speeds(speed0, np.zeros(n), limits.r, limits.b)
@@ -162,11 +155,10 @@ class Loop:
         return result
 
 
-def _check_memory(scenario, arrays: dict, extra: dict) -> None:
+def _check_memory(scenario, series: dict) -> None:
     """Refuse a run whose result arrays cannot fit in memory (invalid input, before allocating)."""
     T = scenario.ticks
-    need = sum(a.nbytes for a in arrays.values())
-    need += sum((T + 1) * int(np.prod(shape, dtype=np.int64)) * np.dtype(dt).itemsize for shape, dt in extra.values())
+    need = sum((T + 1) * int(np.prod(shape, dtype=np.int64)) * np.dtype(dt).itemsize for shape, dt in series.values())
     try:
         have = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
     except (ValueError, OSError, AttributeError):
