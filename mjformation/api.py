@@ -84,17 +84,9 @@ def render_run(run_dir, out=None, progress: bool = False, copy_to_renders: bool 
 
 def frames(run_dir, *, width: int = 640, height: int = 480, fps: float = 30, **options):
     """The video frames of a run as one uint8 array (F, H, W, 3), for `mediapy.show_video`."""
-    import numpy as np
+    from .render import frames as _frames
 
-    from .render import FrameRenderer, _ghost_source
-
-    run = results.load(run_dir)
-    ghosts = options.pop("ghosts", None)
-    ghost = _ghost_source(run, ghosts)
-    with FrameRenderer(run, width=width, height=height, fps=fps,
-                       ghost_pose=None if ghost is None else ghost[0],
-                       ghost_t=None if ghost is None else ghost[1], **options) as fr:
-        return np.stack(list(fr.frames(copy=True)))
+    return _frames(run_dir, width=width, height=height, fps=fps, **options)
 
 
 def view(run_dir, speed: float = 1.0) -> None:

@@ -908,6 +908,17 @@ def _ghost_source(run: results.Run, ghosts):
     return other.arrays["pose"], other.arrays["t"]
 
 
+def frames(run_dir, *, width: int = 640, height: int = 480, fps: float = 30, ghosts=None, **options) -> np.ndarray:
+    """Every frame of a run's video as one uint8 array (F, H, W, 3), without encoding (notebooks:
+    `mediapy.show_video(frames(run_dir), fps=fps)`). Options as for render_run's frames."""
+    run = results.load(run_dir)
+    ghost = _ghost_source(run, ghosts)
+    with FrameRenderer(run, width=width, height=height, fps=fps,
+                       ghost_pose=None if ghost is None else ghost[0],
+                       ghost_t=None if ghost is None else ghost[1], **options) as fr:
+        return np.stack(list(fr.frames(copy=True)))
+
+
 def copy_to_renders_dir(video: Path, name: str, backend: str, root: Path | None = None) -> Path:
     """Copy a video to <root or ./renders>/<name>-<backend>-<YYYYmmdd-HHMMSS>.mp4, never overwriting
     (-1, -2, ... appended); returns the copy's path. `renders/` is relative to the working directory."""
