@@ -1,10 +1,11 @@
-"""Compiled per-tick kernels for the two shared mechanisms of every run: the wheel limits (SPEC §2)
-and the exact arc step (SPEC §3).
+"""Compiled per-tick kernels: the wheel limits (SPEC §2), the exact arc step (SPEC §3), the
+consensus law (SPEC §5.1), and the physics backend's reads, writes and records of MuJoCo state.
 
-NumPy costs 1–2 µs a call on these machines, so at small N a tick is bounded by the number of
-array calls, not by arithmetic. These kernels do each mechanism in one call, robot by robot, in
-SPEC's order of operations written out as scalar code (so the order is explicit, not hidden in
-broadcasting). Controllers stay plain vectorised NumPy. Compiled once per machine (numba's cache).
+NumPy costs 1–2 µs a call on these machines (and twice that right after an mj_step has flushed the
+caches), so at small N a tick is bounded by the number of array calls, not by arithmetic. These
+kernels do each mechanism in one call, robot by robot, in SPEC's order of operations written out
+as scalar code (so the order is explicit, not hidden in broadcasting). Numba's own cost is about
+0.4 µs a call plus 0.1 µs per array argument. Compiled once per machine (numba's cache).
 """
 
 from __future__ import annotations
@@ -90,18 +91,47 @@ def consensus_sums(received, x, dst, weight, w, u):
 
 
 @numba.njit(cache=True, nogil=True)
-def chassis_truth(qpos, qvel, q_idx, v_idx, z0, tip_inv, ztol_inv, Q, V, H, tilt, C, S, theta, xy, v, w):
+def consensus_step(received, x, dst, weight, k_heading, k_speed, dt, leader, w, u, cmd):
+    """One tick of first-order consensus for the followers (SPEC §5.1 steps 2–4), x = (θ_i, s_i):
+
+        w_i = k_heading Σ_j A_ij wrap(θ_j − θ_i),  u_i = k_speed Σ_j A_ij (s_j − s_i)
+        cmd_i = (s_i, w_i),  then  s_i ← s_i + dt · u_i          (every i ≠ leader; u_leader = 0)
+
+    The leader's row of cmd is left for its own law; its s is not touched.
+    """
+    consensus_sums(received, x, dst, weight, w, u)
+    for i in range(x.shape[0]):
+        w[i] *= k_heading
+        cmd[i, 0] = x[i, 1]
+        cmd[i, 1] = w[i]
+        if i == leader:
+            u[i] = 0.0
+        else:
+            u[i] *= k_speed
+            x[i, 1] += u[i] * dt
+
+
+HEALTHY, WARNED, UNHEALTHY = 0, 1, 2  # chassis_truth's verdicts
+
+
+@numba.njit(cache=True, nogil=True)
+def chassis_truth(warnings, qpos, qvel, q_idx, v_idx, z0, tip_inv, ztol_inv, Q, V, H, tilt, C, S, pose, vel):
     """The true planar state of every chassis from MuJoCo's qpos/qvel, and its health.
 
-    Q (9, N) gets x y z q_w q_x q_y q_z q_R q_L; V (8, N) ẋ ẏ ż ω_x ω_y ω_z (body) q̇_R q̇_L. With the
-    products P_ij = q_i q_j of the chassis quaternion:
+    First the warning counters: any nonzero → WARNED, nothing read. Then per robot, Q (9, N) gets
+    x y z q_w q_x q_y q_z q_R q_L and V (8, N) ẋ ẏ ż ω_x ω_y ω_z (body) q̇_R q̇_L. With the products
+    P_ij = q_i q_j of the chassis quaternion:
       tilt s = q_x² + q_y²    (up_z = 1 − 2s);  H = (s / s_max, |z − z0| / z_tol): healthy while ≤ 1
       yaw   = atan2(P_wz + P_xy, 1/2 − P_yy − P_zz),  θ ← θ + wrap(yaw − θ)   (θ stays unwrapped)
       v     = ẋ cos(yaw) + ẏ sin(yaw)
       w     = ω_z + 2[(P_xz − P_wy) ω_x + (P_yz + P_wx) ω_y − s ω_z]   (world-z yaw rate)
-    Returns True when every robot is healthy (NaN counts as unhealthy).
+    pose (N, 3) gets (x, y, θ), vel (N, 2) gets (v, w), C and S cos and sin of the yaw.
+    Returns HEALTHY, or UNHEALTHY when a robot is tipped, off the floor or NaN.
     """
-    healthy = True
+    for x in warnings:
+        if x != 0:
+            return WARNED
+    verdict = HEALTHY
     two_pi = 2.0 * math.pi
     for i in range(Q.shape[1]):
         for j in range(9):
@@ -114,30 +144,32 @@ def chassis_truth(qpos, qvel, q_idx, v_idx, z0, tip_inv, ztol_inv, Q, V, H, tilt
         H[0, i] = s * tip_inv
         H[1, i] = abs(Q[2, i] - z0[i]) * ztol_inv[i]
         if not (H[0, i] <= 1.0 and H[1, i] <= 1.0):
-            healthy = False
+            verdict = UNHEALTHY
         yaw = math.atan2(qw * qz + qx * qy, 0.5 - (qy * qy + qz * qz))
-        theta[i] += ((yaw - theta[i]) + math.pi) % two_pi - math.pi
-        xy[i, 0], xy[i, 1] = Q[0, i], Q[1, i]
+        pose[i, 2] += ((yaw - pose[i, 2]) + math.pi) % two_pi - math.pi
+        pose[i, 0], pose[i, 1] = Q[0, i], Q[1, i]
         c, sn = math.cos(yaw), math.sin(yaw)
         C[i], S[i] = c, sn
-        v[i] = V[0, i] * c + V[1, i] * sn
+        vel[i, 0] = V[0, i] * c + V[1, i] * sn
         wz = V[5, i]
         a = (qx * qz - qw * qy) * V[3, i] + (qy * qz + qw * qx) * V[4, i]
-        w[i] = (a - s * wz) * 2.0 + wz
-    return healthy
+        vel[i, 1] = (a - s * wz) * 2.0 + wz
+    return verdict
 
 
 @numba.njit(cache=True, nogil=True)
-def motor_targets(target, omega_max, kv, ctrl, ctrl_idx, biasprm, actuator, act, act_idx, wheel_q, e_max):
+def motor_targets(omega, target, omega_max, kv, ctrl, ctrl_idx, biasprm, actuator, act, act_idx, wheel_q, e_max):
     """Write the wheel motors' inputs for the next interval (physics backend), for every wheel:
 
-      ω* ← clip(ω*, −ω_max, ω_max)              (the motor's own speed limit, ctrlrange)
+      ω* = clip(ω, −ω_max, ω_max)              (the motor's own speed limit, ctrlrange) → target
       ctrl = ω*,  biasprm[·, 0] = kv ω*          (the PI's velocity reference: τ = kp(θ* − q) + kv(ω* − q̇))
       θ* ← q + clip(θ* − q, −e_max, e_max)       (anti-windup of the integrated target angle)
+
+    `omega` and `target` may be the same array.
     """
     for i in range(target.shape[0]):
         for j in range(2):
-            t = min(max(target[i, j], -omega_max[i, j]), omega_max[i, j])
+            t = min(max(omega[i, j], -omega_max[i, j]), omega_max[i, j])
             target[i, j] = t
             ctrl[ctrl_idx[i, j]] = t
             biasprm[actuator[i, j], 0] = t * kv[i, j]
@@ -147,13 +179,48 @@ def motor_targets(target, omega_max, kv, ctrl, ctrl_idx, biasprm, actuator, act,
 
 
 @numba.njit(cache=True, nogil=True)
-def slips(V, C, S, wheel_v, r_real, vel, half_b, slip_lat, slip_long):
-    """Lateral slip v_lat = −ẋ sin θ + ẏ cos θ, and per wheel r ω − v_contact with
-    v_contact = v + w·(+b/2, −b/2) (right wheel at −b/2), for every robot."""
+def record_wheels(k, target, V, C, S, r_real, vel, half_b, force, actuator, qpos,
+                  wheel_target, wheel_speed, wheel_torque, slip_lat, slip_long, qpos_log):
+    """Row k of the physics backend's per-tick records, for every robot i and wheel j:
+
+      wheel_target = the motor targets, wheel_speed = q̇ (V rows 6, 7), wheel_torque = actuator force
+      slip_lat  = −ẋ sin θ + ẏ cos θ                 (lateral slip velocity at the axle midpoint)
+      slip_long = r ω − v_contact, v_contact = v + w·(+b/2, −b/2)   (right wheel at −b/2)
+      qpos_log  = the full MuJoCo qpos
+    """
     for i in range(C.shape[0]):
-        slip_lat[i] = V[1, i] * C[i] - V[0, i] * S[i]
+        slip_lat[k, i] = V[1, i] * C[i] - V[0, i] * S[i]
         for j in range(2):
-            slip_long[i, j] = wheel_v[i, j] * r_real[i] - (vel[i, 1] * half_b[i, j] + vel[i, 0])
+            q_dot = V[6 + j, i]
+            wheel_target[k, i, j] = target[i, j]
+            wheel_speed[k, i, j] = q_dot
+            wheel_torque[k, i, j] = force[actuator[i, j]]
+            slip_long[k, i, j] = q_dot * r_real[i] - (vel[i, 1] * half_b[i, j] + vel[i, 0])
+    for j in range(qpos.shape[0]):
+        qpos_log[k, j] = qpos[j]
+
+
+@numba.njit(cache=True, nogil=True)
+def log_tick(k, pose, vel, cmd, applied, saturated, pose_log, vel_log, cmd_log, applied_log, saturated_log):
+    """Row k of the run loop's SPEC §8.3 arrays: copies of this tick's pose, vel, cmd, applied, saturated."""
+    for i in range(pose.shape[0]):
+        for j in range(3):
+            pose_log[k, i, j] = pose[i, j]
+        for j in range(2):
+            vel_log[k, i, j] = vel[i, j]
+            cmd_log[k, i, j] = cmd[i, j]
+            applied_log[k, i, j] = applied[i, j]
+        saturated_log[k, i] = saturated[i]
+
+
+@numba.njit(cache=True, nogil=True)
+def all_finite(a):
+    """True when every entry of the 2-D float array `a` is finite: np.isfinite(a).all() in one call."""
+    for i in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            if not math.isfinite(a[i, j]):
+                return False
+    return True
 
 
 @numba.njit(cache=True, nogil=True)
@@ -161,13 +228,5 @@ def any_marked(mask, idx):
     """True if any entry of the int array `idx` (any shape) indexes a True of `mask`."""
     for k in idx.ravel():
         if mask[k]:
-            return True
-    return False
-
-
-@numba.njit(cache=True, nogil=True)
-def any_nonzero(a):
-    for x in a:
-        if x != 0:
             return True
     return False

@@ -252,7 +252,8 @@ class FormationTask(control.Task):
         """The physics backend's motor interface, the same compiled pass: clip to ctrlrange,
         ctrl = ω*, biasprm[0] = kv ω*, anti-windup of the integrated target angle."""
         ix, m, d = self.index(physics), physics.model.ptr, physics.data.ptr
-        _kernels.motor_targets(np.array(omega, dtype=float), m.actuator_ctrlrange[ix.actuator, 1], ix.kv,
+        target = np.array(omega, dtype=float)
+        _kernels.motor_targets(target, target, m.actuator_ctrlrange[ix.actuator, 1], ix.kv,
                                d.ctrl, ix.ctrl, m.actuator_biasprm, ix.actuator, d.act, ix.act,
                                d.qpos[ix.wheel_q], self._e_max)
 

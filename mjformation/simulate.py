@@ -19,7 +19,10 @@ from .backends import Diverged, make_backend
 from .channel import make_channel
 from .controllers import make_controller
 from .robot import Limiter, wheel_speeds
+from ._kernels import all_finite, log_tick
 from .schema import ScenarioError
+
+_F8 = np.dtype(np.float64)
 
 
 class Interrupted(Exception):
@@ -119,14 +122,9 @@ class Loop:
         stop = min(k + count, T + 1)
         try:
             while k < stop:
-                raw = controller(state, k)
-                _check_command(raw, n, k, sc)
+                raw = _check_command(controller(state, k), n, k, sc)
                 applied, omega, sat = limiter(raw, omega_prev)
-                pose[k] = state.pose
-                vel_log[k] = state.vel
-                cmd_log[k] = raw
-                applied_log[k] = applied
-                sat_log[k] = sat
+                log_tick(k, state.pose, state.vel, raw, applied, sat, pose, vel_log, cmd_log, applied_log, sat_log)
                 sim.record(k, a)
                 channel.record(k, a)
                 if k < T:
@@ -170,11 +168,15 @@ def _check_memory(scenario, series: dict) -> None:
         )
 
 
-def _check_command(raw, n: int, k: int, scenario) -> None:
-    """A wrong shape at the first tick is invalid input (nothing is written, exit 2); a wrong shape
-    later, or a non-finite command, stops the run as diverged with its partial results."""
-    if type(raw) is np.ndarray and raw.shape == (n, 2) and np.isfinite(raw).all():
-        return
+def _check_command(raw, n: int, k: int, scenario) -> np.ndarray:
+    """The controller's command as a float64 (N, 2) array, checked.
+
+    A wrong shape at the first tick is invalid input (nothing is written, exit 2); a wrong shape
+    later, or a non-finite command, stops the run as diverged with its partial results.
+    """
+    if (type(raw) is np.ndarray and raw.dtype is _F8 and raw.shape == (n, 2) and raw.flags.c_contiguous
+            and all_finite(raw)):
+        return raw  # the per-tick path: cheap tests and one compiled call, no copy
     if not isinstance(raw, np.ndarray) or raw.shape != (n, 2) or raw.dtype.kind not in "fiu":
         shape = getattr(raw, "shape", None)
         got = f"an array of shape {shape} ({raw.dtype})" if shape is not None else type(raw).__name__
@@ -187,6 +189,7 @@ def _check_command(raw, n: int, k: int, scenario) -> None:
         raise ControllerError(
             f"controller {scenario.controller.type!r} returned a non-finite command for {bad} at t={k * scenario.control_dt:.3f} s"
         )
+    return np.ascontiguousarray(raw, dtype=_F8)
 
 
 class _quiet_mujoco_warnings:

@@ -125,6 +125,34 @@ def test_a_controller_returning_nan_mid_run_stops_with_partial_results(tmp_path)
         assert z["pose"].shape == (50, 5, 3) and np.isfinite(z["pose"]).all()
 
 
+@pytest.mark.parametrize("make", [
+    lambda: np.array([[1, 0], [2, -1], [0, 3]]),                       # ints
+    lambda: np.array([[1, 0], [2, -1], [0, 3]], dtype=np.float32),     # single precision
+    lambda: np.array([[1, 2, 0], [0, -1, 3]], dtype=float).T,           # a transposed view
+])
+def test_any_numeric_command_array_is_taken_as_float64(make):
+    from mjformation.simulate import _check_command
+
+    sc = api.load(EX1)
+    raw = make()
+    out = _check_command(raw, 3, 7, sc)
+    assert out.dtype == np.float64 and out.flags.c_contiguous and np.array_equal(out, raw)
+    exact = np.zeros((3, 2))
+    assert _check_command(exact, 3, 7, sc) is exact  # the per-tick path copies nothing
+
+
+@pytest.mark.parametrize("bad", [np.inf, -np.inf, np.nan])
+def test_a_non_finite_command_of_any_float_type_is_refused(bad):
+    from mjformation.simulate import ControllerError, _check_command
+
+    sc = api.load(EX1)
+    for dtype in (np.float64, np.float32):
+        raw = np.zeros((5, 2), dtype=dtype)
+        raw[3, 0] = bad
+        with pytest.raises(ControllerError, match=f"non-finite command for {sc.names[3]}"):
+            _check_command(raw, 5, 9, sc)
+
+
 def test_an_unknown_controller_names_the_plugins_key(tmp_path):
     rc, _, err = cli("validate", EX1, "--set", "controller.type=consenssus", cwd=tmp_path)
     assert rc == 2 and "did you mean 'consensus'" in err and "plugins" in err

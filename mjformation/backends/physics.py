@@ -46,10 +46,11 @@ Divergence (`Diverged`): non-finite qpos/qvel, a MuJoCo warning (bad qacc, qpos,
 contact or constraint buffer full), a chassis tilted more than TIP_ANGLE, or an axle midpoint more
 than max(0.5 r, 2 cm) off its rest height (a robot leaving the floor or sinking through it).
 
-Cost per tick: a fixed number of numpy and MuJoCo calls, independent of N (fancy indexing with
-the index arrays of `mjformation.world.WorldIndex` into preallocated buffers, one mj_step call).
-The returned FleetState holds the backend's own buffers: valid until the next reset/advance
-(the run loop copies it into the result arrays).
+Cost per tick: a fixed number of calls, independent of N — one mj_step, and one compiled kernel
+each (mjformation._kernels) to write the motors, to read and check the chassis state and to
+record the wheels, with the index arrays of `mjformation.world.WorldIndex` into preallocated
+buffers. The returned FleetState holds the backend's own buffers: valid until the next
+reset/advance (the run loop copies it into the result arrays).
 """
 
 from __future__ import annotations
@@ -93,16 +94,6 @@ def steps_per_tick(control_dt: float, timestep: float) -> int:
     return n
 
 
-def _view_or_none(arr: np.ndarray, idx: np.ndarray):
-    """`arr[idx]` as a view when idx is 0..K−1 in order (then writes need no fancy indexing)."""
-    flat = idx.ravel()
-    if len(flat) == len(arr) and np.array_equal(flat, np.arange(len(arr))):
-        view = arr.reshape(idx.shape)
-        if np.shares_memory(view, arr):
-            return view
-    return None
-
-
 class PhysicsBackend(Backend):
     """The fleet in MuJoCo: compose the world once, then one mj_step(m, d, nstep) call per tick."""
 
@@ -142,7 +133,6 @@ class PhysicsBackend(Backend):
         # index arrays, quantity-major: row j of Q is quantity j of every robot (one take each)
         self._q_idx = np.concatenate([ix.free_q, ix.wheel_q], axis=1).T.copy()  # (9, N)
         self._v_idx = np.concatenate([ix.free_v, ix.wheel_v], axis=1).T.copy()  # (8, N)
-        self._force = _view_or_none(d.actuator_force, ix.actuator)  # (N, 2) view when the layout allows
         self._chassis_geom = np.zeros(m.ngeom, dtype=bool)
         self._chassis_geom[ix.chassis_geom] = True
 
@@ -166,9 +156,10 @@ class PhysicsBackend(Backend):
         self._wheel_vT = V[6:8].T  # (N, 2)
         # live views into MjData (persistent buffers), cached to save attribute lookups per tick
         self._qpos, self._qvel, self._warnings = d.qpos, d.qvel, d.warning.number
-        self._theta, self._pose_xy = self.true_pose[:, 2], self.true_pose[:, 0:2]
-        self._v, self._w = self.true_vel[:, 0], self.true_vel[:, 1]
+        self._ctrl, self._act, self._force = d.ctrl, d.act, d.actuator_force
+        self._biasprm = m.actuator_biasprm
         self._tip_inv = 1.0 / self._tip
+        self._out = None  # the result arrays record() writes into, and their rows of this backend
 
     # --- Backend interface ----------------------------------------------------------------
     def reset(self) -> FleetState:
@@ -198,9 +189,8 @@ class PhysicsBackend(Backend):
             slot = self._ticks % self.latency
             self._target[:] = self._pending[slot]  # issued L ticks ago (or the initial speeds)
             self._pending[slot] = omega
-        else:
-            self._target[:] = omega
-        self._write_motors(self._wheel_qT)
+            omega = self._target
+        self._write_motors(self._wheel_qT, omega)
         mujoco.mj_step(self.model, self.data, self.nstep)
         self._ticks += 1
         self._read_truth(self._ticks * self.dt)
@@ -224,30 +214,30 @@ class PhysicsBackend(Backend):
         return out
 
     def record(self, k: int, out: dict[str, np.ndarray]) -> None:
-        d, V = self.data, self._V
-        out["wheel_target"][k] = self._target
-        out["wheel_speed"][k] = self._wheel_vT
-        if self._force is not None:
-            out["wheel_torque"][k] = self._force
-        else:
-            np.take(d.actuator_force, self.index.actuator, out=out["wheel_torque"][k])
+        if self._out is not out:  # the first tick of a run: look the arrays up once
+            self._out = out
+            self._rows = tuple(out[key] for key in (
+                "wheel_target", "wheel_speed", "wheel_torque", "slip_lat", "slip_long", "qpos"))
+            self._contacts, self._contact_with = out["contacts"], out["contact_with"]
+            self._contact_with.fill(-1)  # no partner, until _robot_contacts writes one
+            self._true_rows = (out["true_pose"], out["true_vel"]) if self.measured else None
         # v_lat = −ẋ sin θ + ẏ cos θ; r_real ω − v_contact, v_contact = v + w·(+b/2, −b/2)
-        _kernels.slips(V, self._C, self._S, self._wheel_vT, self.r_real, self.true_vel, self.half_b,
-                       out["slip_lat"][k], out["slip_long"][k])
-        out["qpos"][k] = self._qpos
-        out["contacts"][k] = self._robot_contacts(out["contact_with"][k])
-        if self.measured:
-            out["true_pose"][k] = self.true_pose
-            out["true_vel"][k] = self.true_vel
+        _kernels.record_wheels(k, self._target, self._V, self._C, self._S, self.r_real, self.true_vel,
+                               self.half_b, self._force, self.index.actuator, self._qpos, *self._rows)
+        self._contacts[k] = self._robot_contacts(k)
+        if self._true_rows is not None:
+            self._true_rows[0][k] = self.true_pose
+            self._true_rows[1][k] = self.true_vel
 
     # --- internals --------------------------------------------------------------------------
-    def _write_motors(self, wheel_q: np.ndarray) -> None:
-        """Clip self._target to the motors' own speed limit (ctrlrange ±ω_max, which also bounds the
-        velocity reference term), write ctrl = ω* and kv·ω*, and keep θ* within ±e_max of the wheel
-        angles `wheel_q`: one compiled pass (_kernels.motor_targets)."""
+    def _write_motors(self, wheel_q: np.ndarray, omega: np.ndarray | None = None) -> None:
+        """Clip the targets `omega` (default: self._target) to the motors' own speed limit (ctrlrange
+        ±ω_max, which also bounds the velocity reference term) into self._target, write ctrl = ω*
+        and kv·ω*, and keep θ* within ±e_max of the wheel angles `wheel_q`: one compiled pass
+        (_kernels.motor_targets)."""
         ix = self.index
-        _kernels.motor_targets(self._target, self._omega_max, self.kv, self.data.ctrl, ix.ctrl,
-                               self.model.actuator_biasprm, ix.actuator, self.data.act, ix.act,
+        _kernels.motor_targets(self._target if omega is None else omega, self._target, self._omega_max,
+                               self.kv, self._ctrl, ix.ctrl, self._biasprm, ix.actuator, self._act, ix.act,
                                wheel_q, self.e_max)
 
     def _read_truth(self, t: float) -> None:
@@ -258,12 +248,14 @@ class PhysicsBackend(Backend):
           yaw   atan2(q_w q_z + q_x q_y, 1/2 − q_y² − q_z²)   (heading of the chassis x axis)
           w     = ẑ_world · ω_body = ω_z + 2[(q_x q_z − q_w q_y) ω_x + (q_y q_z + q_w q_x) ω_y − s ω_z]
           v     = ẋ cos θ + ẏ sin θ
+        MuJoCo's warning counters are checked first.
         """
-        if _kernels.any_nonzero(self._warnings):
+        verdict = _kernels.chassis_truth(self._warnings, self._qpos, self._qvel, self._q_idx, self._v_idx, self.z0,
+                                         self._tip_inv, self._ztol_inv, self._Q, self._V, self._H, self._tilt,
+                                         self._C, self._S, self.true_pose, self.true_vel)
+        if verdict == _kernels.WARNED:
             raise Diverged(t, self._warning_reason())
-        if not _kernels.chassis_truth(self._qpos, self._qvel, self._q_idx, self._v_idx, self.z0, self._tip_inv,
-                                      self._ztol_inv, self._Q, self._V, self._H, self._tilt, self._C, self._S,
-                                      self._theta, self._pose_xy, self._v, self._w):
+        if verdict != _kernels.HEALTHY:
             raise Diverged(t, self._health_reason())
 
     def _warning_reason(self) -> str:
@@ -310,13 +302,13 @@ class PhysicsBackend(Backend):
             s.pose += self._noise3 * self.pose_noise
         return s
 
-    def _robot_contacts(self, partner: np.ndarray) -> int:
-        """Count distinct robot–robot contact pairs; write each robot's lowest-index partner (−1: none).
+    def _robot_contacts(self, k: int) -> int:
+        """Count distinct robot–robot contact pairs; write each robot's lowest-index partner into
+        row k of contact_with (filled with −1 beforehand: −1 means none).
 
         Fast path: a robot–robot contact involves a chassis box (the only geoms robots touch each
         other with), so a tick without chassis contacts costs three calls.
         """
-        partner[...] = -1
         d = self.data
         if d.ncon == 0:
             return 0
@@ -331,7 +323,7 @@ class PhysicsBackend(Backend):
         both = np.concatenate([pairs, pairs[:, ::-1]])  # (i, j) and (j, i)
         both = both[np.lexsort((both[:, 1], both[:, 0]))]  # by robot, then partner
         first = np.unique(both[:, 0], return_index=True)[1]  # each robot's lowest-index partner
-        partner[both[first, 0]] = both[first, 1]
+        self._contact_with[k, both[first, 0]] = both[first, 1]
         return len(pairs)
 
     # --- accessors ---------------------------------------------------------------------------

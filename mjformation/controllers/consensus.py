@@ -54,22 +54,16 @@ class Consensus:
         self.cmd = np.zeros((n, 2))
 
     def __call__(self, state, k: int) -> np.ndarray:
-        lead, x, s, w, u = self.leader, self.x, self.s, self.w, self.u
+        lead, x, cmd, li = self.leader, self.x, self.cmd, self.leader.index
         lead.begin(k)
-        s[lead.index] = lead.s
+        x[li, 1] = lead.s
         self.theta[:] = state.pose[:, 2]
         received = self.channel.exchange(k, x)  # (θ_j, s_j) as receiver i has them, per edge j → i
-        # Σ_j A_ij wrap(θ_j − θ_i) and Σ_j A_ij (s_j − s_i), with i's own θ_i, s_i (local, never delayed)
-        _kernels.consensus_sums(received, x, self.dst, self.weight, w, u)
-        w *= self.kh  # w_i = k_heading Σ_j A_ij wrap(θ_j − θ_i)
-        u *= self.ks  # u_i = k_speed Σ_j A_ij (s_j − s_i)
-        cmd = self.cmd
-        cmd[:, 0] = s  # v_i = s_i
-        cmd[:, 1] = w
-        cmd[lead.index] = lead.command(self.theta[lead.index], k)
-        u[lead.index] = 0.0
-        u *= self.dt
-        s += u  # s ← s + dt · u, after the command was issued
+        # followers: w_i = k_heading Σ_j A_ij wrap(θ_j − θ_i), u_i = k_speed Σ_j A_ij (s_j − s_i) with
+        # i's own θ_i, s_i (local, never delayed); cmd_i = (s_i, w_i); then s_i ← s_i + dt · u_i
+        _kernels.consensus_step(received, x, self.dst, self.weight, self.kh, self.ks, self.dt, li,
+                                self.w, self.u, cmd)
+        cmd[li, 0], cmd[li, 1] = lead.command(x[li, 0], k)
         lead.end()
-        s[lead.index] = lead.s
+        x[li, 1] = lead.s
         return cmd
