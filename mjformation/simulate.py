@@ -127,10 +127,10 @@ class Loop:
                 log_tick(k, state.pose, state.vel, raw, applied, sat, pose, vel_log, cmd_log, applied_log, sat_log)
                 sim.record(k, a)
                 channel.record(k, a)
-                if k < T:
+                k += 1  # tick k − 1 is complete: kept even if the backend diverges integrating past it
+                if k <= T:
                     state = sim.advance(applied, omega)
                     omega_prev = omega  # the limiter's own buffer: it reads it before overwriting
-                k += 1
         finally:
             self.k, self.state, self.omega_prev = k, state, omega_prev
         return k <= T

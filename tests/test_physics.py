@@ -6,6 +6,7 @@ compares with the exact arc integration (SPEC §3) of the same applied commands.
 
 from __future__ import annotations
 
+import json
 import math
 
 import mujoco
@@ -18,6 +19,8 @@ from mjformation.backends.base import Diverged
 from mjformation.backends.physics import PhysicsBackend, steps_per_tick
 from mjformation.calibration import drive
 from mjformation.robot import PRESETS
+
+from conftest import SCENARIOS
 
 G = 9.81
 
@@ -234,6 +237,50 @@ def test_nan_command_diverges():
     scn = make_scenario(duration=1.0)
     with pytest.raises(Diverged, match="MuJoCo warning"):
         drive(scn, lambda k, s: [[np.nan, 0.0]] if k == 10 else [[0.5, 0.0]])
+
+
+def test_a_diverging_scenario_exits_3_with_one_line_and_readable_partial_results(tmp_path, run_cli):
+    """SPEC §8.2: a 0.1 s physics timestep cannot hold the robots on the floor. The run stops with
+    `error: physics diverged at t=… (…)`, exit 3, and the ticks up to the failure written."""
+    out = tmp_path / "run"
+    rc, _, err = run_cli(["run", SCENARIOS / "paper_example1_consensus.yaml", "--backend", "physics", "--quiet",
+                          "--set", "control_dt=0.1", "--set", "physics.timestep=0.1", "--out", out], cwd=tmp_path)
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert rc == 3 and len(lines) == 1 and "Traceback" not in err, err
+    assert lines[0].startswith("error: physics diverged at t=0.100 s (") and "left the floor" in lines[0]
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["status"] == "diverged" and m["ticks_completed"] == 1  # t_0 was complete when t_1 failed
+    with np.load(out / "results.npz", allow_pickle=False) as z:
+        assert z["t"].tolist() == [0.0] and z["qpos"].shape[0] == 1
+        for key in z.files:
+            if z[key].dtype.kind == "f":
+                assert np.isfinite(z[key]).all(), key
+
+
+def test_divergence_mid_run_keeps_every_tick_before_it(monkeypatch):
+    """The ticks recorded before the backend failed are in the result, and nothing after them."""
+    from mjformation.simulate import simulate
+
+    sc = scenario_mod.from_dict(dict(
+        name="mid-run", duration=1.0, control_dt=0.01,
+        robots=[dict(name="A", pose=[0, 0, 0]), dict(name="B", pose=[0, 1.5, 0.3])],
+        leader=dict(robot="A", inputs=[[0, 0.5, 0.2]]), graph=dict(edges=[["A", "B"]]),
+        controller=dict(type="consensus")))
+    full = simulate(sc, "physics").arrays
+    advance = PhysicsBackend.advance
+
+    def failing(self, applied, omega):
+        if self._ticks == 30:
+            raise Diverged(0.31, "injected")
+        return advance(self, applied, omega)
+
+    monkeypatch.setattr(PhysicsBackend, "advance", failing)
+    res = simulate(sc, "physics")
+    assert res.status == "diverged" and res.ticks_completed == 31 and "injected" in res.error
+    for key, value in res.arrays.items():
+        if key != "names":
+            assert len(value) == 31, key
+            np.testing.assert_array_equal(value, full[key][:31], err_msg=key)
 
 
 def test_state_read_is_exact_for_a_tilted_chassis():
