@@ -49,7 +49,8 @@ def profile(n: int, seconds: float, timestep: float) -> tuple[dict[str, float], 
                               a["pose"], a["vel"], a["cmd"], a["applied"], a["saturated"])
             t4 = clock()
             _kernels.record_wheels(k, sim._target, sim._V, sim._C, sim._S, sim.r_real, sim.true_vel, sim.half_b,
-                                   sim._force, sim.index.actuator, sim._qpos, *sim._rows)
+                                   sim._force, sim.index.actuator, sim._qpos, sim._history, sim.index.torque_history,
+                                   sim.index.speed_history, sim.nstep, sim._h, *sim._rows)
             t5 = clock()
             sim._contacts[k] = sim._robot_contacts(k)
             t6 = clock()

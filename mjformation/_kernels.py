@@ -179,14 +179,21 @@ def motor_targets(omega, target, omega_max, kv, ctrl, ctrl_idx, biasprm, actuato
 
 
 @numba.njit(cache=True, nogil=True)
-def record_wheels(k, target, V, C, S, r_real, vel, half_b, force, actuator, qpos,
-                  wheel_target, wheel_speed, wheel_torque, slip_lat, slip_long, qpos_log):
+def record_wheels(k, target, V, C, S, r_real, vel, half_b, force, actuator, qpos, history, torque_hist, speed_hist,
+                  n, h, wheel_target, wheel_speed, wheel_torque, wheel_energy, slip_lat, slip_long, qpos_log):
     """Row k of the physics backend's per-tick records, for every robot i and wheel j:
 
       wheel_target = the motor targets, wheel_speed = q̇ (V rows 6, 7), wheel_torque = actuator force
+      wheel_energy = Σ_s |τ_s q̇_{s+1}| h over the tick's physics steps s (0 at k = 0)
       slip_lat  = −ẋ sin θ + ẏ cos θ                 (lateral slip velocity at the axle midpoint)
       slip_long = r ω − v_contact, v_contact = v + w·(+b/2, −b/2)   (right wheel at −b/2)
       qpos_log  = the full MuJoCo qpos
+
+    The energy reads MuJoCo's sensor history (mjData.history) of the wheel torque and speed
+    sensors, which sample at the start of every physics step and keep the last n = nstep samples;
+    each buffer at address a is [·, cursor, times (n), values (n)], the newest sample at `cursor`,
+    logical sample s (0 = oldest) at (cursor + 1 + s) mod n. Step s moves the wheel by h q̇_{s+1} (semi-implicit Euler), so its
+    work is τ_s q̇_{s+1} h, with q̇_n the speed now.
     """
     for i in range(C.shape[0]):
         slip_lat[k, i] = V[1, i] * C[i] - V[0, i] * S[i]
@@ -196,6 +203,16 @@ def record_wheels(k, target, V, C, S, r_real, vel, half_b, force, actuator, qpos
             wheel_speed[k, i, j] = q_dot
             wheel_torque[k, i, j] = force[actuator[i, j]]
             slip_long[k, i, j] = q_dot * r_real[i] - (vel[i, 1] * half_b[i, j] + vel[i, 0])
+            energy = 0.0
+            if k > 0:
+                at, av = torque_hist[i, j], speed_hist[i, j]
+                ct, cv = int(history[at + 1]), int(history[av + 1])
+                for s in range(n):
+                    tau = history[at + 2 + n + (ct + 1 + s) % n]
+                    q_next = history[av + 2 + n + (cv + 2 + s) % n] if s + 1 < n else q_dot
+                    energy += abs(tau * q_next)
+                energy *= h
+            wheel_energy[k, i, j] = energy
     for j in range(qpos.shape[0]):
         qpos_log[k, j] = qpos[j]
 

@@ -8,8 +8,8 @@ the recorded float64 values exactly (``nan`` where a partial run has no data):
   ``t, tick, robot, x, y, theta, v, w, v_cmd, w_cmd, v_applied, w_applied`` (pose, measured
   velocity, raw command, applied command), then ``saturated`` (``True``/``False``: a limit changed
   the command) when recorded; physics runs add ``wheel_target_R, wheel_target_L,
-  wheel_speed_R, wheel_speed_L, wheel_torque_R, wheel_torque_L, slip_lat, slip_long_R,
-  slip_long_L``. Any other per-robot array of results.npz, shape (T+1, N, ...), adds its columns
+  wheel_speed_R, wheel_speed_L, wheel_torque_R, wheel_torque_L, wheel_energy_R, wheel_energy_L,
+  slip_lat, slip_long_R, slip_long_L``. Any other per-robot array of results.npz, shape (T+1, N, ...), adds its columns
   (``<key>`` or ``<key>_0, <key>_1, ...``). Wheels are (R, L) as in `mjformation.robot`.
   In pandas: ``pd.read_csv("robots.csv").pivot(index="t", columns="robot", values="x")``.
 - ``ticks.csv`` — one row per tick for per-tick arrays of shape (T+1,) (physics: ``contacts``);
@@ -54,6 +54,7 @@ ROBOT_COLUMNS = {  # known per-robot arrays and their column names; wheels are (
     "wheel_target": ["wheel_target_R", "wheel_target_L"],
     "wheel_speed": ["wheel_speed_R", "wheel_speed_L"],
     "wheel_torque": ["wheel_torque_R", "wheel_torque_L"],
+    "wheel_energy": ["wheel_energy_R", "wheel_energy_L"],
     "slip_lat": ["slip_lat"],
     "slip_long": ["slip_long_R", "slip_long_L"],
 }

@@ -18,3 +18,16 @@ def whole_ratio(a: float, b: float, *, allow_zero: bool = False) -> int | None:
     if n < (0 if allow_zero else 1) or abs(q - n) > TICK_TOL * max(1.0, abs(q)):
         return None
     return int(n)
+
+
+def steps_per_tick(control_dt: float, timestep: float) -> int:
+    """nstep = control_dt / timestep, which must be a whole number within a relative 1e-9."""
+    if not (timestep > 0 and control_dt > 0):
+        raise ValueError(f"physics timestep {timestep!r} and control_dt {control_dt!r} must be positive")
+    n = whole_ratio(control_dt, timestep)
+    if n is None:
+        raise ValueError(
+            f"control_dt {control_dt:g} s is not a whole number of physics timesteps {timestep:g} s "
+            f"(ratio {control_dt / timestep:.12g})"
+        )
+    return n

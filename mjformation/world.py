@@ -33,6 +33,7 @@ import mujoco
 import numpy as np
 
 from mjformation.robot import Preset
+from mjformation.ticks import steps_per_tick
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 ROBOT_XML = MODELS_DIR / "robot.xml"
@@ -175,6 +176,14 @@ def _shape_robot(spec: mujoco.MjSpec, p: RobotPhysics, mu: float) -> None:
         act.forcerange = [-p.torque, p.torque]
 
 
+def _set_history(spec: mujoco.MjSpec, nstep: int) -> None:
+    """Keep the last `nstep` physics-step samples of the wheel torque and speed sensors: exactly
+    one control tick's worth, read by the backend after each mj_step(m, d, nstep)."""
+    for side in ("right", "left"):
+        for quantity in ("torque", "speed"):
+            spec.sensor(f"wheel_{side}_{quantity}").nsample = nstep
+
+
 def load_robot_spec() -> mujoco.MjSpec:
     """models/robot.xml as an MjSpec, without its standalone-viewing floor and light."""
     spec = mujoco.MjSpec.from_file(str(ROBOT_XML))
@@ -238,6 +247,7 @@ def build_world(scenario) -> mujoco.MjSpec:
     _add_patches(world, getattr(phys, "patches", ()) or ())
     robot = load_robot_spec()
     robot.option.timestep = timestep  # same options in parent and child: no attach conflict
+    _set_history(robot, steps_per_tick(float(scenario.control_dt), timestep))
     for rb in scenario.robots:
         p = robot_physics(rb.name, rb.preset, overrides.get(rb.name), timestep)
         _shape_robot(robot, p, mu)
@@ -324,6 +334,14 @@ class WorldIndex:
         self.kv = -model.actuator_biasprm[self.actuator, 2]  # (N, 2)
         self.kp = model.actuator_gainprm[self.actuator, 0]
         self.torque = model.actuator_forcerange[self.actuator, 1].copy()
+        # sensor histories of wheel torque and speed (models/robot.xml), one physics step a sample
+        torque_sensor = ids(OBJ.mjOBJ_SENSOR, "{n}/wheel_{s}_torque", ["right", "left"])
+        speed_sensor = ids(OBJ.mjOBJ_SENSOR, "{n}/wheel_{s}_speed", ["right", "left"])
+        if (torque_sensor < 0).any() or (speed_sensor < 0).any():
+            raise ValueError("world model lacks the wheel torque/speed sensors of models/robot.xml")
+        self.torque_history = model.sensor_historyadr[torque_sensor].astype(np.intp)
+        self.speed_history = model.sensor_historyadr[speed_sensor].astype(np.intp)
+        self.history_samples = int(model.sensor_history[torque_sensor[0, 0], 0]) if self.n else 0
 
     # --- named accessors (allocate; for tests, tools and one-off reads) ---------------------
     def robot(self, name: str) -> int:

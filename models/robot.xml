@@ -86,6 +86,16 @@
     </body>
   </worldbody>
 
+  <!-- Motor power at the physics rate: torque and speed of each wheel at every physics step, kept
+       in MuJoCo's sensor history (nsample = physics steps per control tick; world.py sets it per
+       scenario, 5 = 10 ms / 2 ms here), so the backend integrates Σ|τ q̇| h exactly each tick. -->
+  <sensor>
+    <actuatorfrc name="wheel_right_torque" actuator="wheel_right" nsample="5"/>
+    <jointvel name="wheel_right_speed" joint="wheel_right" nsample="5"/>
+    <actuatorfrc name="wheel_left_torque" actuator="wheel_left" nsample="5"/>
+    <jointvel name="wheel_left_speed" joint="wheel_left" nsample="5"/>
+  </sensor>
+
   <actuator>
     <!-- PI on wheel speed (see the header): act = θ*, τ = kp(θ* − q) + kv(ω* − q̇) -->
     <general name="wheel_right" joint="wheel_right" dyntype="integrator"

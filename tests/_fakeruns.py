@@ -55,6 +55,8 @@ def _physics_extras(arrays: dict, rng) -> None:
     arrays["wheel_target"] = target
     arrays["wheel_speed"] = target + rng.normal(0, 0.05, target.shape)
     arrays["wheel_torque"] = rng.normal(0, 0.5, target.shape)
+    arrays["wheel_energy"] = np.abs(arrays["wheel_torque"] * arrays["wheel_speed"]) * 0.01
+    arrays["wheel_energy"][0] = 0.0
     arrays["slip_lat"] = rng.normal(0, 1e-3, (T1, N))
     arrays["slip_long"] = rng.normal(0, 2e-3, (T1, N, 2))
     arrays["contacts"] = (rng.random(T1) < 0.05).astype(np.int64)

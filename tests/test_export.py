@@ -15,12 +15,12 @@ from mjformation.geometry import wrap
 
 BASE_COLUMNS = ["t", "tick", "robot", "x", "y", "theta", "v", "w", "v_cmd", "w_cmd", "v_applied", "w_applied"]
 PHYSICS_COLUMNS = ["wheel_target_R", "wheel_target_L", "wheel_speed_R", "wheel_speed_L", "wheel_torque_R",
-                   "wheel_torque_L", "slip_lat", "slip_long_R", "slip_long_L"]
+                   "wheel_torque_L", "wheel_energy_R", "wheel_energy_L", "slip_lat", "slip_long_R", "slip_long_L"]
 ROBOT_ARRAYS = {  # npz key -> its columns in robots.csv
     "pose": ["x", "y", "theta"], "vel": ["v", "w"], "cmd": ["v_cmd", "w_cmd"],
     "applied": ["v_applied", "w_applied"], "wheel_target": ["wheel_target_R", "wheel_target_L"],
     "wheel_speed": ["wheel_speed_R", "wheel_speed_L"], "wheel_torque": ["wheel_torque_R", "wheel_torque_L"],
-    "slip_lat": ["slip_lat"], "slip_long": ["slip_long_R", "slip_long_L"],
+    "wheel_energy": ["wheel_energy_R", "wheel_energy_L"], "slip_lat": ["slip_lat"], "slip_long": ["slip_long_R", "slip_long_L"],
 }
 
 

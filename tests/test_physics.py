@@ -18,7 +18,7 @@ from mjformation import world
 from mjformation.backends.base import Diverged
 from mjformation.backends.physics import PhysicsBackend, steps_per_tick
 from mjformation.calibration import drive
-from mjformation.robot import PRESETS
+from mjformation.robot import PRESETS, Limiter
 
 from conftest import SCENARIOS
 
@@ -125,6 +125,32 @@ def test_odometry_drift_grows_on_low_friction():
     assert drift[0.1] > 10 * drift[1.0]
 
 
+# --- the model files ------------------------------------------------------------------------------
+
+
+def test_model_files_load_on_their_own_as_the_viewer_would():
+    """`python -m mujoco.viewer --mjcf=models/robot.xml` (and arena.xml) compile the file as is."""
+    models = SCENARIOS.parent / "models"
+    robot = mujoco.MjModel.from_xml_path(str(models / "robot.xml"))
+    assert robot.nu == 2 and robot.actuator("wheel_right").id >= 0 and robot.actuator("wheel_left").id >= 0
+    kinds = sorted(mujoco.mjtJoint(t).name for t in robot.jnt_type)
+    assert kinds == ["mjJNT_FREE", "mjJNT_HINGE", "mjJNT_HINGE"]
+    for name in ("chassis", "caster", "heading", "standalone_floor"):
+        assert robot.geom(name).id >= 0
+    pre = PRESETS["p3dx"]
+    assert robot.body_subtreemass[robot.body("chassis").id] == pytest.approx(pre.mass)
+    assert robot.geom("wheel_right").size[0] == pytest.approx(pre.wheel_radius)
+    # standing on its own floor with the motors holding, it stays upright and in place
+    d = mujoco.MjData(robot)
+    mujoco.mj_step(robot, d, 500)
+    assert np.isfinite(d.qpos).all() and abs(d.qpos[2] - pre.wheel_radius) < 0.01
+    assert np.hypot(*d.qpos[:2]) < 0.01
+
+    arena = mujoco.MjModel.from_xml_path(str(models / "arena.xml"))
+    assert arena.vis.global_.offwidth >= 1280 and arena.vis.global_.offheight >= 720
+    assert arena.ncam == 2 and arena.nlight >= 1 and arena.geom("floor").id >= 0
+
+
 # --- world composition and export --------------------------------------------------------------------
 
 
@@ -205,6 +231,42 @@ def test_latency_delays_wheel_targets():
     target = series["wheel_target"][:, 0, 0]
     assert np.all(target[:4] == 0.0)
     assert target[4] == pytest.approx(0.01 / 0.0975)  # the first ramp step, issued at t_0, reaches the motors at t_3
+
+
+def test_wheel_energy_is_the_integral_of_motor_power_at_the_physics_rate():
+    """wheel_energy = Σ ∫ |τ q̇| dt over physics steps, not over control ticks: every tick starts
+    with a torque transient (the new speed target) that a tick-rate sum of τ·ω misses."""
+    scn = make_scenario(duration=3.0)  # from rest to 1 m/s (the 1 m/s² ramp), then cruise
+    command = np.array([[1.0, 0.0]])
+    _, _, series, be = drive(scn, lambda k, s: command)
+    recorded = series["wheel_energy"]
+    assert (recorded[0] == 0).all() and (recorded >= 0).all()
+
+    # reference: the same run stepped one physics step at a time, power summed after every step
+    ref = PhysicsBackend(scn)
+    ref.reset()
+    m, d, ix = ref.model, ref.data, ref.index
+    limiter = Limiter(scn.fleet_limits, scn.control_dt)
+    omega_prev, per_tick = np.zeros((1, 2)), np.zeros((scn.ticks + 1, 2))
+    for k in range(1, scn.ticks + 1):
+        _, omega, _ = limiter(command, omega_prev)
+        omega_prev = omega.copy()
+        ref._write_motors(ref._wheel_qT, omega)
+        for _ in range(ref.nstep):
+            mujoco.mj_step(m, d)  # d.actuator_force: the torque of this step; d.qvel: the speed after it
+            per_tick[k] += np.abs(d.actuator_force[ix.actuator[0]] * d.qvel[ix.wheel_v[0]]) * m.opt.timestep
+        ref._ticks += 1
+        ref._read_truth(k * scn.control_dt)
+    np.testing.assert_allclose(recorded[:, 0], per_tick, rtol=1e-9, atol=1e-15)
+
+    # and it pays for what the robot gained: ½ m v² plus the wheels' and motors' rotation
+    v = float(np.hypot(*d.qvel[ix.free_v[0, :2]]))
+    rotor = m.body_inertia[m.dof_bodyid[ix.wheel_v[0]], 1] + m.dof_armature[ix.wheel_v[0]]  # about the axle
+    kinetic = 0.5 * PRESETS["p3dx"].mass * v**2 + float(np.sum(0.5 * rotor * d.qvel[ix.wheel_v[0]] ** 2))
+    total = float(recorded.sum())
+    assert v == pytest.approx(1.0, abs=1e-3) and kinetic < total < 1.5 * kinetic  # measured 1.22
+    tick_rate = float(np.sum(np.abs(series["wheel_torque"][1:] * series["wheel_speed"][1:])) * scn.control_dt)
+    assert tick_rate < kinetic  # the tick-rate sum would claim less work than the energy gained
 
 
 def test_series_shapes():

@@ -29,6 +29,9 @@ interval [t_{k−1}, t_k):
                        delayed by the latency; within the motors' ctrlrange ±ω_max)
   wheel_speed (N, 2)   wheel joint speeds q̇ (rad/s) at t_k
   wheel_torque (N, 2)  motor torques (N·m, after the force limit) of the interval's last physics step
+  wheel_energy (N, 2)  energy each motor delivered over the interval, Σ |τ q̇| h over its physics
+                       steps (J; from MuJoCo's sensor history of wheel torque and speed, so the
+                       torque transient at the start of every tick is counted; 0 at k=0)
   slip_lat (N,)        lateral slip velocity v_lat = −ẋ sin θ + ẏ cos θ at the axle midpoint
   slip_long (N, 2)     longitudinal slip r_real ω − v_contact per wheel, v_contact = v ± w b/2 the
                        forward velocity of the wheel centre (right wheel at −b/2: v + w b/2)
@@ -65,7 +68,7 @@ from mjformation.world import WorldIndex, build_world, robot_physics_of
 from .. import _kernels
 from .base import Backend, Diverged, FleetState
 from .kinematic import arc_step
-from ..ticks import whole_ratio
+from ..ticks import steps_per_tick
 
 TIP_ANGLE = math.radians(60.0)  # chassis tilt that counts as tipped over
 HEIGHT_TOL = 0.5  # × r: allowed change of the axle height
@@ -79,19 +82,6 @@ _BAD_WARNINGS = {
     int(mujoco.mjtWarning.mjWARN_CONTACTFULL): "contact buffer full",
     int(mujoco.mjtWarning.mjWARN_CNSTRFULL): "constraint buffer full",
 }
-
-
-def steps_per_tick(control_dt: float, timestep: float) -> int:
-    """nstep = control_dt / timestep, which must be a whole number within a relative 1e-9."""
-    if not (timestep > 0 and control_dt > 0):
-        raise ValueError(f"physics timestep {timestep!r} and control_dt {control_dt!r} must be positive")
-    n = whole_ratio(control_dt, timestep)
-    if n is None:
-        raise ValueError(
-            f"control_dt {control_dt:g} s is not a whole number of physics timesteps {timestep:g} s "
-            f"(ratio {control_dt / timestep:.12g})"
-        )
-    return n
 
 
 class PhysicsBackend(Backend):
@@ -158,6 +148,9 @@ class PhysicsBackend(Backend):
         self._qpos, self._qvel, self._warnings = d.qpos, d.qvel, d.warning.number
         self._ctrl, self._act, self._force = d.ctrl, d.act, d.actuator_force
         self._biasprm = m.actuator_biasprm
+        self._history, self._h = d.history, float(m.opt.timestep)
+        if ix.history_samples != self.nstep:
+            raise ValueError(f"the world keeps {ix.history_samples} samples of wheel power, not one tick's {self.nstep}")
         self._tip_inv = 1.0 / self._tip
         self._out = None  # the result arrays record() writes into, and their rows of this backend
 
@@ -202,6 +195,7 @@ class PhysicsBackend(Backend):
             "wheel_target": ((n, 2), f8),
             "wheel_speed": ((n, 2), f8),
             "wheel_torque": ((n, 2), f8),
+            "wheel_energy": ((n, 2), f8),
             "slip_lat": ((n,), f8),
             "slip_long": ((n, 2), f8),
             "contacts": ((), i4),
@@ -217,13 +211,15 @@ class PhysicsBackend(Backend):
         if self._out is not out:  # the first tick of a run: look the arrays up once
             self._out = out
             self._rows = tuple(out[key] for key in (
-                "wheel_target", "wheel_speed", "wheel_torque", "slip_lat", "slip_long", "qpos"))
+                "wheel_target", "wheel_speed", "wheel_torque", "wheel_energy", "slip_lat", "slip_long", "qpos"))
             self._contacts, self._contact_with = out["contacts"], out["contact_with"]
             self._contact_with.fill(-1)  # no partner, until _robot_contacts writes one
             self._true_rows = (out["true_pose"], out["true_vel"]) if self.measured else None
         # v_lat = −ẋ sin θ + ẏ cos θ; r_real ω − v_contact, v_contact = v + w·(+b/2, −b/2)
-        _kernels.record_wheels(k, self._target, self._V, self._C, self._S, self.r_real, self.true_vel,
-                               self.half_b, self._force, self.index.actuator, self._qpos, *self._rows)
+        ix = self.index
+        _kernels.record_wheels(k, self._target, self._V, self._C, self._S, self.r_real, self.true_vel, self.half_b,
+                               self._force, ix.actuator, self._qpos, self._history, ix.torque_history,
+                               ix.speed_history, self.nstep, self._h, *self._rows)
         self._contacts[k] = self._robot_contacts(k)
         if self._true_rows is not None:
             self._true_rows[0][k] = self.true_pose
