@@ -192,8 +192,9 @@ def record_wheels(k, target, V, C, S, r_real, vel, half_b, force, actuator, qpos
     The energy reads MuJoCo's sensor history (mjData.history) of the wheel torque and speed
     sensors, which sample at the start of every physics step and keep the last n = nstep samples;
     each buffer at address a is [·, cursor, times (n), values (n)], the newest sample at `cursor`,
-    logical sample s (0 = oldest) at (cursor + 1 + s) mod n. Step s moves the wheel by h q̇_{s+1} (semi-implicit Euler), so its
-    work is τ_s q̇_{s+1} h, with q̇_n the speed now.
+    logical sample s (0 = oldest) at (cursor + 1 + s) mod n (tests/test_physics.py checks this
+    reading against a step-by-step integration). Step s moves the wheel by h q̇_{s+1}
+    (semi-implicit Euler), so its work is τ_s q̇_{s+1} h, with q̇_n the speed now.
     """
     for i in range(C.shape[0]):
         slip_lat[k, i] = V[1, i] * C[i] - V[0, i] * S[i]

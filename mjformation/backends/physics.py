@@ -215,8 +215,7 @@ class PhysicsBackend(Backend):
             self._contacts, self._contact_with = out["contacts"], out["contact_with"]
             self._contact_with.fill(-1)  # no partner, until _robot_contacts writes one
             self._true_rows = (out["true_pose"], out["true_vel"]) if self.measured else None
-        # v_lat = −ẋ sin θ + ẏ cos θ; r_real ω − v_contact, v_contact = v + w·(+b/2, −b/2)
-        ix = self.index
+        ix = self.index  # wheels, slips, energy and qpos in one pass (_kernels.record_wheels)
         _kernels.record_wheels(k, self._target, self._V, self._C, self._S, self.r_real, self.true_vel, self.half_b,
                                self._force, ix.actuator, self._qpos, self._history, ix.torque_history,
                                ix.speed_history, self.nstep, self._h, *self._rows)
