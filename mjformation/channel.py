@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._kernels import gather_rows
 from .schema import ScenarioError, convert, join, option, parse_number
 from .ticks import whole_ratio
 
@@ -117,7 +118,8 @@ class Channel:
 
     `exchange(k, payload)` is called by a controller once per tick with its per-robot payload
     (N, m) — e.g. (θ, s) for consensus — and returns the payload each link's receiver uses (E, m),
-    in link order (`src`, `dst`).
+    in link order (`src`, `dst`). The returned array is the channel's own buffer, overwritten by
+    the next exchange (copy it to keep it): nothing is allocated per tick.
     """
 
     def __init__(self, src: np.ndarray, dst: np.ndarray, spec: CommunicationSpec | None = None, *,
@@ -127,6 +129,7 @@ class Channel:
         self.E = len(self.src)
         self.ideal = spec is None
         self.k_last = -1
+        self._gathered, self._payload_shape = None, None  # ideal channel: the buffer of payload[src]
         if self.ideal:
             return
         self.delay = ticks_of(spec.delay, dt, "communication.delay")
@@ -163,7 +166,12 @@ class Channel:
         """Send this tick's messages, deliver what arrives now, return what each receiver uses."""
         if self.ideal:
             self.k_last = k
-            return payload[self.src]
+            out = self._gathered
+            if payload.shape != self._payload_shape or out.dtype != payload.dtype:
+                out = self._gathered = np.empty((self.E, *payload.shape[1:]), dtype=payload.dtype)
+                self._payload_shape = payload.shape
+            gather_rows(payload, self.src, out)
+            return out
         if self.held is None:  # t_0: receivers know their senders' initial states
             self.held = payload[self.src].copy()
             self.buf = np.zeros((self.size, self.E, payload.shape[1]))

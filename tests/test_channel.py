@@ -35,8 +35,12 @@ def one_link(spec, ticks, seed=0, names=("A", "B")):
 def test_without_communication_the_channel_is_the_identity():
     ch = Channel(np.array([0, 0, 1]), np.array([1, 2, 2]), None)
     payload = np.random.default_rng(1).normal(size=(3, 2))
-    np.testing.assert_array_equal(ch.exchange(0, payload), payload[[0, 0, 1]])
+    got = ch.exchange(0, payload)
+    np.testing.assert_array_equal(got, payload[[0, 0, 1]])
     assert ch.series() == {}
+    again = ch.exchange(1, payload * 2)  # the same buffer, refilled: no allocation per tick
+    assert again is got and np.array_equal(again, 2 * payload[[0, 0, 1]])
+    np.testing.assert_array_equal(ch.exchange(2, payload[:, :1]), payload[[0, 0, 1], :1])  # another width
 
 
 def test_delay_shifts_what_the_receiver_sees_by_exactly_the_delay():

@@ -86,7 +86,9 @@ class Context:
         return k * self.scenario.control_dt
 
     def receive(self, k: int, message: np.ndarray) -> np.ndarray:
-        """Send each robot's row of `message` (N, m); get what each link's receiver has (E, m)."""
+        """Send each robot's row of `message` (N, m); get what each link's receiver has (E, m).
+
+        The result is the channel's buffer, refilled by the next call: copy it to keep it."""
         return self.channel.exchange(k, message)
 
 
