@@ -64,11 +64,13 @@ def plan(name: str, backend: str, out: str | Path | None = None, overwrite: bool
         while path.exists() or _tmp_name(path).exists():
             path, n = base / f"{stamp}-{n}", n + 1
         target = Target(path, False, base / "latest")
-    _check_writable(target.path.parent)
+    _check_writable(target.path.parent, target.path.name)
     return target
 
 
-def _check_writable(parent: Path) -> None:
+def _check_writable(parent: Path, owner: str) -> None:
+    """Refuse an unwritable place before a run starts. The probe file is named after the run
+    (`.<owner>.probe-<pid>`), so every transient a run leaves beside itself starts `.<owner>.`."""
     probe_dir = parent
     while not probe_dir.exists():
         probe_dir = probe_dir.parent
@@ -77,7 +79,7 @@ def _check_writable(parent: Path) -> None:
     if not os.access(probe_dir, os.W_OK | os.X_OK):
         raise RunDirError(f"{probe_dir}: is not writable")
     try:  # access() trusts permission bits; a probe file also catches read-only mounts
-        probe = probe_dir / f".mjformation-probe-{os.getpid()}"
+        probe = probe_dir / f".{owner}.probe-{os.getpid()}"
         probe.write_bytes(b"")
         probe.unlink()
     except OSError as exc:

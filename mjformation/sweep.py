@@ -558,7 +558,7 @@ def sweep(scenario_path, params: list[str], out_dir, seeds: int = 1, backend: st
             raise SweepError(f"{out}: holds a sweep of another base scenario or backend; choose another --out")
     elif out.is_dir() and any(out.iterdir()):
         raise SweepError(f"{out}: is not empty and holds no sweep; choose another --out")
-    results._check_writable(out.parent if not out.exists() else out)
+    results._check_writable(out.parent if not out.exists() else out, out.name)
     (out / "runs").mkdir(parents=True, exist_ok=True)
     lock = _lock(out)
     try:

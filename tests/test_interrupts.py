@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -125,6 +126,26 @@ def test_run_is_written_under_a_dot_name_then_renamed(tmp_path, capsys, monkeypa
     assert sorted(p.name for p in out.parent.iterdir()) == ["run"]
 
 
+def test_the_writability_probe_is_named_after_the_run(tmp_path, capsys, monkeypatch):
+    """Deterministic: the probe file that checks the parent is writable is a transient of this
+    run (`.run.probe-<pid>`), created and removed before the run starts."""
+    scen = write_yaml(tmp_path / "s.yaml", small_consensus())
+    out = tmp_path / "parent" / "run"
+    out.parent.mkdir()
+    probes = []
+    real = Path.write_bytes
+
+    def spy(self, data):
+        if self.parent == out.parent:
+            probes.append(self.name)
+        return real(self, data)
+
+    monkeypatch.setattr(Path, "write_bytes", spy)
+    assert _main(["run", scen, "--out", out, "--quiet"], capsys)[0] == 0
+    assert probes == [f".run.probe-{os.getpid()}"]
+    assert sorted(p.name for p in out.parent.iterdir()) == ["run"]
+
+
 def test_reader_never_sees_a_half_written_run(tmp_path):
     """A real run in a subprocess; the parent of --out is watched: the final directory, from the
     moment its name appears, holds all three files."""
@@ -145,8 +166,11 @@ def test_reader_never_sees_a_half_written_run(tmp_path):
     assert not incomplete, incomplete
     assert names_seen <= {"run"} | {n for n in names_seen if n.startswith(".")}
     assert sorted(os.listdir(out.parent)) == ["run"]
-    if len(names_seen) > 1:  # usually caught: the temporary sibling, dot-prefixed
-        assert all(n.startswith(".run.") for n in names_seen - {"run"})
+    # Usually caught: the temporary sibling, and on a slow machine the writability probe. Every
+    # transient a run makes beside itself is dot-prefixed and named after it (CI once saw the probe
+    # under its old name `.mjformation-probe-<pid>`).
+    transient = re.compile(r"\.run\.(partial|probe)-\d+")
+    assert all(transient.fullmatch(n) for n in names_seen - {"run"}), names_seen
 
 
 # --- signals --------------------------------------------------------------------------------------
