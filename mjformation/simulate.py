@@ -58,26 +58,27 @@ class ControllerError(ValueError):
 def simulate(scenario, backend: str = "kinematic", progress: bool = False) -> Result:
     """Run `scenario` on `backend` and return its Result (never raises for divergence or signals)."""
     loop = Loop(scenario, backend)
-    bar = _progress(scenario.ticks, scenario.name, backend) if progress else None
+    bar = None
     start = time.perf_counter()
     # overflow to inf/NaN is detected and reported as divergence; numpy's own warnings would only
     # add noise to the one `error:` line
-    with _signals_as_exceptions(), np.errstate(all="ignore"), _quiet_mujoco_warnings():
-        try:
+    try:
+        with _signals_as_exceptions(), np.errstate(all="ignore"), _quiet_mujoco_warnings():
+            # the bar is drawn only once signals are handled: a signal from the moment it shows keeps
+            # the ticks computed (tests wait for it before they signal)
+            bar = _progress(scenario.ticks, scenario.name, backend) if progress else None
             while loop.run(100):
                 if bar is not None:
                     bar.update(100)
-        except Diverged as exc:
-            loop.result.status, loop.result.error = "diverged", str(exc)
-        except ControllerError as exc:
-            loop.result.status, loop.result.error = "diverged", str(exc)
-        except (Interrupted, KeyboardInterrupt) as exc:
-            loop.result.status = "interrupted"
-            loop.result.signum = getattr(exc, "signum", signal.SIGINT)
-        finally:
-            loop.close()
-            if bar is not None:
-                bar.close()
+    except (Diverged, ControllerError) as exc:
+        loop.result.status, loop.result.error = "diverged", str(exc)
+    except (Interrupted, KeyboardInterrupt) as exc:
+        loop.result.status = "interrupted"
+        loop.result.signum = getattr(exc, "signum", signal.SIGINT)
+    finally:
+        loop.close()
+        if bar is not None:
+            bar.close()
     return loop.finish(time.perf_counter() - start)
 
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import select
 import signal
 import subprocess
 import sys
@@ -45,6 +46,43 @@ def _env():
 def _popen(args, cwd, **kw):
     return subprocess.Popen([sys.executable, *args], cwd=str(cwd), env=_env(), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, **kw)
+
+
+def _popen_until_ticking(args, cwd, timeout: float = 60):
+    """Start a run with its stderr on a pseudo-terminal, so that it shows its progress bar, and
+    return once the bar counts some ticks done: the tick loop is running. (A fixed sleep raced both ways:
+    imports can outlast it on a loaded machine, and a short run can finish within it.)
+    Returns the process and a function that reads the rest of its stderr after it ends."""
+    import pty
+    import termios
+
+    master, slave = pty.openpty()
+    termios.tcsetwinsize(slave, (24, 100))  # a new pty is 0 columns wide, and tqdm draws nothing there
+    proc = subprocess.Popen([sys.executable, *args], cwd=str(cwd), env=_env(), stdout=subprocess.PIPE,
+                            stderr=slave, text=True)
+    os.close(slave)
+    ticking = re.compile(rb"\| *[1-9]\d*/\d+ ")  # "| 1200/200000 ": some ticks done
+    seen, deadline = b"", time.time() + timeout
+    while not ticking.search(seen) and proc.poll() is None and time.time() < deadline:
+        readable, _, _ = select.select([master], [], [], 0.1)
+        if readable:
+            seen += os.read(master, 4096)
+    assert ticking.search(seen) and proc.poll() is None, seen.decode(errors="replace")
+
+    def rest_of_stderr() -> str:
+        chunks = [seen]
+        while True:
+            try:
+                chunk = os.read(master, 4096)
+            except OSError:  # EIO: the child has closed the terminal
+                break
+            if not chunk:
+                break
+            chunks.append(chunk)
+        os.close(master)
+        return b"".join(chunks).decode(errors="replace")
+
+    return proc, rest_of_stderr
 
 
 def _main(argv, capsys):
@@ -183,14 +221,13 @@ def test_reader_never_sees_a_half_written_run(tmp_path):
     ("physics", signal.SIGINT, 130),
 ])
 def test_signal_during_run_writes_partial_results(tmp_path, backend, signum, code):
-    duration = 2000 if backend == "kinematic" else 120
+    duration = 2000 if backend == "kinematic" else 400  # long: the signal ends it, whatever the machine
     out = tmp_path / "run"
-    proc = _popen(["-m", "mjformation", "run", EXAMPLE1, "--backend", backend, "--out", out,
-                   "--set", f"duration={duration}"], tmp_path)
-    time.sleep(2.0 if backend == "kinematic" else 3.0)  # imports and world composition first
-    assert proc.poll() is None, proc.communicate()
+    proc, rest_of_stderr = _popen_until_ticking(["-m", "mjformation", "run", EXAMPLE1, "--backend", backend,
+                                                 "--out", out, "--set", f"duration={duration}"], tmp_path)
     proc.send_signal(signum)
-    stdout, stderr = proc.communicate(timeout=60)
+    stdout, _ = proc.communicate(timeout=60)
+    stderr = rest_of_stderr()
     assert proc.returncode == code, (proc.returncode, stderr)
     assert "Traceback" not in stderr
     assert "interrupted at t=" in stderr
