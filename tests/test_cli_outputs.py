@@ -104,8 +104,7 @@ def test_sigterm_during_render_exits_143_and_leaves_no_partial_video(tmp_path):
             break
         time.sleep(0.05)
     time.sleep(0.5)
-    if proc.poll() is not None:
-        pytest.skip("the render finished before it could be interrupted")
+    assert proc.poll() is None, "the render (1800 frames) finished within half a second of starting"
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 143, err

@@ -332,16 +332,6 @@ def test_read_only_directory_for_this_user(tmp_path, capsys):
 # --- render and sweep -----------------------------------------------------------------------------
 
 
-def _module_exposes(module: str, *names: str) -> bool:
-    try:
-        mod = __import__(f"mjformation.{module}", fromlist=list(names))
-    except Exception:  # noqa: BLE001 - being written by others, or missing a dependency
-        return False
-    return all(hasattr(mod, n) for n in names)
-
-
-@pytest.mark.skipif(not _module_exposes("sweep", "main", "SweepInterrupted"),
-                    reason="mjformation.sweep (main, SweepInterrupted) is not there yet")
 def test_sweep_interrupt_keeps_finished_rows_and_resumes(tmp_path):
     scen = write_yaml(tmp_path / "s.yaml", small_consensus())
     out = tmp_path / "sw"
@@ -384,19 +374,8 @@ render_run(sys.argv[1], out=sys.argv[2], width=320, height=240)
 """
 
 
-def _can_render() -> bool:
-    if not _module_exposes("render", "render_run"):
-        return False
-    probe = subprocess.run([sys.executable, "-c", "import mjformation.render as r, mujoco; "
-                            "m = mujoco.MjModel.from_xml_string('<mujoco/>'); r._make_renderer(m, 64, 64, 100, mujoco.mjtFontScale.mjFONTSCALE_100)"],
-                           env=_env(), capture_output=True, text=True, timeout=60)
-    return probe.returncode == 0
-
-
 @pytest.mark.slow
 def test_render_interrupt_leaves_no_partial_video(tmp_path):
-    if not _can_render():
-        pytest.skip("mjformation.render.render_run or an OpenGL context (EGL/OSMesa) is not available here")
     scen = write_yaml(tmp_path / "s.yaml", small_consensus())
     run_dir = tmp_path / "run"
     assert run_cli(["run", scen, "--out", run_dir, "--quiet", "--set", "duration=600"], cwd=tmp_path)[0] == 0
@@ -408,8 +387,7 @@ def test_render_interrupt_leaves_no_partial_video(tmp_path):
             break
         time.sleep(0.05)
     time.sleep(0.5)
-    if proc.poll() is not None:
-        pytest.skip(f"the render finished before it could be interrupted ({proc.communicate()[1][-300:]})")
+    assert proc.poll() is None, proc.communicate()[1][-300:]  # 18000 frames: far from done
     proc.send_signal(signal.SIGINT)
     proc.communicate(timeout=60)
     assert not video.exists()  # no half-encoded video under the final name

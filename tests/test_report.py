@@ -20,7 +20,6 @@ from mjformation.sweep import flatten
 
 ROOT = Path(__file__).resolve().parents[1]
 SCEN = ROOT / "scenarios"
-pytest.importorskip("mujoco")
 
 
 def _table(md: str, heading: str) -> list[list[str]]:

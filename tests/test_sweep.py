@@ -163,7 +163,6 @@ def test_sigkill_of_the_whole_group_then_resume(tmp_path):
 
 
 def test_dask_localcluster_gives_the_same_csv(tmp_path):
-    pytest.importorskip("distributed", reason="dask[distributed] is not installed (pip install 'dask[distributed]')")
     args = (EX1, ["controller.k_heading=0.5,1", "controller.k_speed=1,2"])
     kw = dict(backend="kinematic", workers=2, progress=False, overrides=["duration=2"])
     a = sw.sweep(*args, tmp_path / "pool", **kw)
@@ -181,7 +180,6 @@ def test_friction_sweep_deviation_and_slip_grow_as_friction_drops(tmp_path):
     lateral slip RMS must grow as μ drops. Stated tolerance: each value ≥ 0.8 × the one at the next
     higher μ, plus 1 mm (deviation) / 0.1 mm/s (slip) absolute, and ×10 overall — F2's deviation dips
     from 1.56 m at μ = 0.1 to 1.32 m at 0.05 (0.85×, within it); slip is strictly monotone."""
-    pytest.importorskip("mujoco")
     grid = [1.0, 0.5, 0.2, 0.1, 0.05, 0.02]
     out = sw.sweep(EX2_APART, ["physics.friction=" + ",".join(map(str, grid))], tmp_path / "mu", backend="physics",
                    workers=2, progress=False)
