@@ -24,8 +24,16 @@ class InputError(ValueError):
     """Invalid input found by the command line itself (not by a scenario)."""
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, with a usage error as the one `error:` line of SPEC §8.2 (exit 2) instead of
+    the usage text; its verbs' parsers are of this class too."""
+
+    def error(self, message: str):
+        self.exit(EXIT_INPUT, f"error: {self.prog}: {message} (see {self.prog} --help)\n")
+
+
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="mjformation",
         description="Formation controllers for differential-drive robots: exact kinematic unicycle vs MuJoCo physics.",
     )

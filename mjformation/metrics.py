@@ -15,6 +15,7 @@ from .geometry import pair_errors, pair_geometry, wrap
 FLOOR_DISTANCE = 1e-3  # m
 FLOOR_ANGLE = 1e-3  # rad
 FLOOR_SPEED = 1e-3  # m/s
+CONSENSUS_KEYS = ("heading_disagreement", "speed_disagreement", "convergence_time_heading", "convergence_time_speed")
 
 
 def convergence_time(t: np.ndarray, e: np.ndarray, floor: float) -> float | None:
@@ -75,7 +76,16 @@ def min_separation(t, pose, names) -> dict | None:
 
 
 def compute(result) -> dict:
-    """metrics.json content for a Result (status, provenance added by results.write_run)."""
+    """metrics.json content for a Result (status, provenance added by results.write_run).
+
+    A diverged run's last ticks may hold huge values: their overflow to inf is expected here and
+    becomes `null` (json_safe), so NumPy's warnings about it would only add noise to the one
+    `error:` line."""
+    with np.errstate(all="ignore"):
+        return _compute(result)
+
+
+def _compute(result) -> dict:
     sc, a = result.scenario, result.arrays
     t, pose, vel, applied = a["t"], a["pose"], a["vel"], a["applied"]
     names = list(sc.names)
@@ -119,6 +129,8 @@ def compute(result) -> dict:
             out["speed_disagreement"] = float(e_v[-1])
             out["convergence_time_heading"] = convergence_time(t, e_th, FLOOR_ANGLE)
             out["convergence_time_speed"] = convergence_time(t, e_v, FLOOR_SPEED)
+        else:  # a leader alone: nothing to agree with
+            out.update(dict.fromkeys(CONSENSUS_KEYS))
     links = link_metrics(a, names, sc.links.src, sc.links.dst)
     if links is not None:
         out["communication"] = links

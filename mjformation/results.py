@@ -8,13 +8,13 @@ unless `overwrite` is set; the check happens before the simulation starts.
 from __future__ import annotations
 
 import datetime as _dt
+import errno
 import json
 import os
 import platform
 import shutil
 import socket
 import subprocess
-
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,6 +43,7 @@ class Target:
     path: Path
     overwrite: bool = False
     latest: Path | None = None  # the `latest` link to update (default directories only)
+    stamp: str | None = None  # default directories: the time stamp that `-n` suffixes extend
 
 
 def plan(name: str, backend: str, out: str | Path | None = None, overwrite: bool = False,
@@ -60,10 +61,7 @@ def plan(name: str, backend: str, out: str | Path | None = None, overwrite: bool
     else:
         base = root / name / backend
         stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-        path, n = base / stamp, 1
-        while path.exists() or _tmp_name(path).exists():
-            path, n = base / f"{stamp}-{n}", n + 1
-        target = Target(path, False, base / "latest")
+        target = Target(_free_name(base, stamp), False, base / "latest", stamp)
     _check_writable(target.path.parent, target.path.name)
     return target
 
@@ -84,6 +82,14 @@ def _check_writable(parent: Path, owner: str) -> None:
         probe.unlink()
     except OSError as exc:
         raise RunDirError(f"{probe_dir}: cannot write results there ({exc.strerror or exc})") from None
+
+
+def _free_name(base: Path, stamp: str) -> Path:
+    """`base/<stamp>`, or the first `base/<stamp>-<n>` that neither exists nor is being written."""
+    path, n = base / stamp, 1
+    while path.exists() or _tmp_name(path).exists():
+        path, n = base / f"{stamp}-{n}", n + 1
+    return path
 
 
 def _tmp_name(path: Path) -> Path:
@@ -131,8 +137,7 @@ def metrics_of(result) -> dict:
 
 def write(result, target: Target) -> Path:
     """Write the run directory atomically; returns its final path."""
-    final = target.path
-    tmp = _tmp_name(final)
+    tmp = _tmp_name(target.path)
     if tmp.exists():
         shutil.rmtree(tmp)
     tmp.mkdir(parents=True)
@@ -141,18 +146,38 @@ def write(result, target: Target) -> Path:
     (tmp / "metrics.json").write_text(json.dumps(m, indent=2, allow_nan=False) + "\n")
     (tmp / "scenario.yaml").write_text(result.scenario.to_yaml())
     _fsync_dir(tmp)
-    if final.exists():
-        if not target.overwrite:
-            raise RunDirError(f"{final}: appeared while the run was going; results kept in {tmp}")
-        old = final.parent / f".{final.name}.old-{os.getpid()}"
-        final.rename(old)
-        tmp.rename(final)
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        tmp.rename(final)
+    final = _move_into_place(tmp, target)
     if target.latest is not None:
         _update_link(target.latest, final.name)
     return final
+
+
+def _move_into_place(tmp: Path, target: Target) -> Path:
+    """Rename the finished `tmp` to the target's name; returns the name it took.
+
+    rename(2) is atomic and replaces an empty directory (an empty `--out` made beforehand), but
+    fails on a non-empty one: another run that took the name while this one was going. A default
+    directory then takes the next free `-n` name (two runs started in the same second); an
+    explicit `--out` is replaced with `overwrite`, and refused otherwise.
+    """
+    final = target.path
+    while True:
+        try:
+            os.rename(tmp, final)
+            return final
+        except OSError as exc:
+            if not final.is_dir() or exc.errno not in (errno.ENOTEMPTY, errno.EEXIST):
+                raise
+        if target.stamp is not None:
+            final = _free_name(final.parent, target.stamp)
+        elif target.overwrite:
+            old = final.parent / f".{final.name}.old-{os.getpid()}"
+            final.rename(old)
+            tmp.rename(final)
+            shutil.rmtree(old, ignore_errors=True)
+            return final
+        else:
+            raise RunDirError(f"{final}: appeared while the run was going; results kept in {tmp}")
 
 
 def save_npz(path: Path, arrays: dict) -> None:

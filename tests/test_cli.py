@@ -7,6 +7,8 @@ fresh working directory, so that "no traceback" and "nothing written" are what a
 
 from __future__ import annotations
 
+import json
+
 import pytest
 import yaml
 
@@ -150,10 +152,35 @@ def test_run_writes_and_prints_the_directory(tmp_path, capsys):
     assert sorted(p.name for p in out_dir.iterdir()) >= ["metrics.json", "results.npz", "scenario.yaml"]
 
 
-def test_usage_errors_exit_2(capsys):
+@pytest.mark.parametrize("argv, says", [
+    (["run"], "mjformation run: the following arguments are required: SCENARIO"),
+    (["frobnicate"], "mjformation: argument VERB: invalid choice: 'frobnicate'"),
+    ([], "mjformation: the following arguments are required: VERB"),
+    (["run", "s.yaml", "--backend", "foo"], "mjformation run: argument --backend: invalid choice: 'foo'"),
+    (["run", "s.yaml", "--frobnicate"], "mjformation: unrecognized arguments: --frobnicate"),
+    (["export-mjcf", "s.yaml"], "mjformation export-mjcf: the following arguments are required: --out"),
+])
+def test_usage_errors_are_one_error_line_and_exit_2(capsys, argv, says):
+    """SPEC §8.2: invalid input is one `error:` line, exit 2; argparse's usage text is not printed."""
     with pytest.raises(SystemExit) as exc:
-        cli.main(["run"])
+        cli.main(argv)
     assert exc.value.code == 2
-    with pytest.raises(SystemExit) as exc:
-        cli.main(["frobnicate"])
-    assert exc.value.code == 2
+    cap = capsys.readouterr()
+    assert cap.out == ""
+    assert cap.err.count("\n") == 1 and cap.err.startswith(f"error: {says}"), cap.err
+    assert "--help)" in cap.err
+
+
+def test_a_diverged_run_says_one_line_even_when_its_numbers_overflow(tmp_path):
+    """Without limits and with a huge speed gain the command overflows to inf (tick 76): exit 3 with
+    the one `error:` line; the metrics of the partial run overflow too, silently, to `null`."""
+    from conftest import ROOT, run_cli
+
+    out = tmp_path / "dv"
+    rc, stdout, err = run_cli(["run", ROOT / "scenarios" / "paper_example1_consensus.yaml", "--out", out, "--quiet",
+                               "--set", "limits=none", "--set", "controller.k_speed=1e6"], cwd=tmp_path)
+    assert rc == 3
+    assert err.count("\n") == 1, err
+    assert err.startswith("error: controller 'consensus' returned a non-finite command for F3 at t=0.760 s")
+    m = json.loads((out / "metrics.json").read_text(), parse_constant=lambda c: pytest.fail(f"metrics hold {c}"))
+    assert m["status"] == "diverged" and m["ticks_completed"] == 76 and m["control_effort"] is None

@@ -80,6 +80,55 @@ def test_out_with_results_is_refused_unless_overwrite(tmp_path, capsys):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "small-consensus.yaml"]  # no temp dirs left
 
 
+def test_an_empty_out_directory_made_beforehand_is_used(tmp_path, capsys):
+    """`mkdir out && mjformation run S --out out`: an empty directory holds no results, so it is
+    the run's directory (it was once refused after the whole run, its results left in a hidden
+    sibling)."""
+    out_dir = tmp_path / "out"
+    out_dir.mkdir()
+    assert run_in(tmp_path, small_consensus(), "--out", str(out_dir)) == 0
+    cap = capsys.readouterr()
+    assert cap.out.strip() == str(out_dir) and cap.err == ""
+    assert sorted(p.name for p in out_dir.iterdir()) == sorted(results.RESULT_FILES)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "small-consensus.yaml"]
+
+
+def test_runs_planned_in_the_same_second_both_land(tmp_path, monkeypatch):
+    """Two runs started in one second both plan `<stamp>`; the one that finishes second takes the
+    next free `<stamp>-1` when it moves into place, instead of failing with its results hidden."""
+    import datetime as dt
+
+    class Frozen(dt.datetime):
+        @classmethod
+        def now(cls, tz=None):
+            return dt.datetime(2026, 12, 13, 18, 0, 0)
+
+    monkeypatch.setattr(results._dt, "datetime", Frozen)
+    sc = api.load(write_yaml(tmp_path / "s.yaml", small_consensus()))
+    first, second = (results.plan(sc.name, "kinematic", root=tmp_path / "runs") for _ in range(2))
+    assert first.path == second.path and first.path.name == "20261213-180000"
+    a = results.write(simulate(sc), first)
+    b = results.write(simulate(api.load(tmp_path / "s.yaml", ["seed=3"])), second)
+    assert (a.name, b.name) == ("20261213-180000", "20261213-180000-1")
+    assert results.load(a).scenario["seed"] == 0 and results.load(b).scenario["seed"] == 3
+    base = a.parent
+    assert sorted(p.name for p in base.iterdir()) == ["20261213-180000", "20261213-180000-1", "latest"]
+    assert (base / "latest").resolve() == b.resolve()
+
+
+def test_a_leader_alone_has_null_consensus_metrics(tmp_path):
+    """SPEC §7: the consensus keys are always there, `null` where undefined (no follower)."""
+    data = small_consensus()
+    data["robots"] = data["robots"][:1]
+    data["graph"] = {"edges": []}
+    out_dir = tmp_path / "alone"
+    assert run_in(tmp_path, data, "--out", str(out_dir)) == 0
+    m = no_nan_json((out_dir / "metrics.json").read_text())
+    for key in ("heading_disagreement", "speed_disagreement", "convergence_time_heading", "convergence_time_speed"):
+        assert key in m and m[key] is None, key
+    assert m["min_separation"] is None
+
+
 # --- file contents -----------------------------------------------------------------------------------
 
 
