@@ -76,7 +76,7 @@ def min_separation(t, pose, names) -> dict | None:
 
 
 def compute(result) -> dict:
-    """metrics.json content for a Result (status, provenance added by results.write_run).
+    """metrics.json content for a Result (status and provenance are added by results.metrics_of).
 
     A diverged run's last ticks may hold huge values: their overflow to inf is expected here and
     becomes `null` (json_safe), so NumPy's warnings about it would only add noise to the one
