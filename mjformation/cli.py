@@ -55,6 +55,9 @@ def _parser() -> argparse.ArgumentParser:
 
     v = sub.add_parser("validate", help="check a scenario file and print its resolved form")
     scenario_args(v)
+    v.add_argument("--backend", choices=("kinematic", "physics"),
+                   help="also apply that backend's own checks (physics: whole MuJoCo steps per tick, no robots "
+                        "starting inside each other); without it they are a note on stderr, not an error")
     v.add_argument("--quiet", action="store_true", help="print nothing on success")
 
     sub.add_parser("schema", help="print the reference of every scenario key")
@@ -149,6 +152,14 @@ def _dispatch(args) -> int:
         return EXIT_OK
     if verb == "validate":
         sc = api.load(args.scenario, args.sets)
+        try:
+            sc.check_for_physics()
+        except ScenarioError as exc:
+            exc = exc if exc.file else exc.in_file(args.scenario)
+            if args.backend == "physics":
+                raise exc from None
+            if args.backend is None:
+                print(f"note: valid for the kinematic backend; --backend physics would refuse it: {exc}", file=sys.stderr)
         if not args.quiet:
             sys.stdout.write(sc.to_yaml())
         return EXIT_OK

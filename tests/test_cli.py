@@ -134,6 +134,27 @@ def test_validate_prints_the_resolved_scenario(tmp_path, capsys):
     assert list(tmp_path.iterdir()) == [path]  # validate writes nothing
 
 
+@pytest.mark.parametrize("override, problem", [
+    ("physics.timestep=0.003", "physics.timestep: control_dt 0.05 s is not a whole number of timesteps 0.003 s"),
+    ("robots.F1.pose=[0.1,0,0]", "robots.1.pose: F1 starts overlapping L0 (their footprints intersect)"),
+])
+def test_validate_applies_the_physics_checks_with_backend_physics(tmp_path, capsys, override, problem):
+    """The physics-only checks (README: readings of SPEC) are an error with `--backend physics`, a
+    note on stderr without `--backend` (exit 0: the kinematic backend runs it), silent with
+    `--backend kinematic`."""
+    path = write_yaml(tmp_path / "s.yaml", small_consensus())
+    base = ["validate", str(path), "--quiet", "--set", override]
+    assert cli.main([*base, "--backend", "physics"]) == 2
+    err = capsys.readouterr().err
+    assert err == f"error: {path}: {problem}\n"
+    assert cli.main(base) == 0
+    assert capsys.readouterr().err == f"note: valid for the kinematic backend; --backend physics would refuse it: {path}: {problem}\n"
+    assert cli.main([*base, "--backend", "kinematic"]) == 0
+    assert capsys.readouterr().err == ""
+    assert cli.main(["validate", str(path), "--quiet", "--backend", "physics"]) == 0  # the scenario itself is fine
+    assert capsys.readouterr().err == ""
+
+
 def test_validate_bad_input_in_process(tmp_path, capsys):
     data = small_consensus()
     data["controller"]["k_heding"] = 1.0
