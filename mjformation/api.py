@@ -73,6 +73,7 @@ def export(run_dir, fmt: str, out=None) -> list[Path]:
 def export_mjcf(sc, path) -> Path:
     from .world import export_mjcf as _export, build_world
 
+    sc.check_for_physics()  # the world a physics run would build, refused where such a run is
     return Path(_export(build_world(sc), path))
 
 

@@ -75,9 +75,9 @@ def _parser() -> argparse.ArgumentParser:
     rd.add_argument("run", metavar="RUN_DIR")
     rd.add_argument("--out", metavar="FILE.mp4", help="default RUN_DIR/video.mp4")
     rd.add_argument("--size", default="640x480", metavar="WxH", help="frame size, e.g. 1280x720")
-    rd.add_argument("--fps", type=float, default=30.0)
+    rd.add_argument("--fps", type=float, default=30.0, help="frames per simulated second, at most 1000")
     rd.add_argument("--camera", default="follow", help="follow (top-down, zooms to the fleet), chase, top, perspective")
-    rd.add_argument("--ghosts", metavar="auto|RUN_DIR",
+    rd.add_argument("--ghosts", metavar="auto|KINEMATIC_RUN_DIR",
                     help="draw the kinematic run's robots as translucent ghosts (auto: simulate it)")
     rd.add_argument("--no-trails", dest="trails", action="store_false")
     rd.add_argument("--no-edges", dest="edges", action="store_false", help="no graph edges / l-phi pairs and slots")
@@ -85,7 +85,7 @@ def _parser() -> argparse.ArgumentParser:
     rd.add_argument("--no-text", dest="text", action="store_false", help="no time/scenario/backend stamp")
     rd.add_argument("--antialias", action="store_true", help="4x multisampling (slow on a CPU)")
     rd.add_argument("--shadows", action="store_true", help="shadows and reflections (slow on a CPU)")
-    rd.add_argument("--crf", type=float, default=23, help="x264 quality (lower is better)")
+    rd.add_argument("--crf", type=float, default=23, help="x264 quality, 0 (lossless) to 51 (lower is better)")
     rd.add_argument("--copy-to-renders", action="store_true", help="also copy the video into ./renders/")
     rd.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -118,7 +118,10 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if isinstance(getattr(args, "out", None), str) and not args.out.strip():
+        parser.error("argument --out: an empty path (it would mean the current directory)")
     from .render import RenderError
     from .sweep import SweepError
 
@@ -167,7 +170,10 @@ def _dispatch(args) -> int:
         return _run(args)
     if verb == "export-mjcf":
         sc = api.load(args.scenario, args.sets)
-        path = api.export_mjcf(sc, args.out)
+        try:
+            path = api.export_mjcf(sc, args.out)
+        except ScenarioError as exc:  # the physics-only checks
+            raise (exc if exc.file else exc.in_file(args.scenario)) from None
         print(path)
         return EXIT_OK
     if verb == "plot":

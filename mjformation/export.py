@@ -42,6 +42,7 @@ import scipy.io
 import yaml
 
 from .geometry import pair_errors, pair_geometry, pair_indices
+from .results import load, output_dir, write_file
 
 FORMATS = ("csv", "mat")
 
@@ -65,8 +66,6 @@ _IDENT = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
 
 def _load(run):
     if isinstance(run, (str, os.PathLike)):
-        from .results import load
-
         return load(run)
     return run
 
@@ -114,12 +113,13 @@ def _flat(a: np.ndarray) -> list:
 
 
 def _write_table(path: Path, header: list[str], columns: list[list]) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(header)
-        w.writerows(zip(*columns))
-    return path
+    def write(tmp: Path) -> None:
+        with open(tmp, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(header)
+            w.writerows(zip(*columns))
+
+    return write_file(path, write)
 
 
 def _classify(arrays: dict):
@@ -146,7 +146,10 @@ def _classify(arrays: dict):
 
 
 def write_csv(run, out_dir) -> list[Path]:
-    """The CSV tables described in the module docstring, in `out_dir`; returns their paths."""
+    """The CSV tables described in the module docstring, in `out_dir`; returns their paths.
+
+    Every table is computed before the first is written, and each is written atomically: an
+    export that fails (a run whose scenario does not match its arrays, say) writes nothing."""
     run = _load(run)
     out_dir = Path(out_dir)
     arrays = {k: np.asarray(v) for k, v in run.arrays.items()}
@@ -155,7 +158,7 @@ def write_csv(run, out_dir) -> list[Path]:
     T1, N = t.shape[0], len(names)
     ticks = np.arange(T1)
     robot_keys, tick_keys, wide_keys, other_keys = _classify(arrays)
-    paths = []
+    tables: list[tuple[str, list[str], list[list]]] = []  # (file name, header, columns)
 
     header, cols = ["t", "tick", "robot"], [np.repeat(t, N).tolist(), np.repeat(ticks, N).tolist(), names * T1]
     for key in robot_keys:
@@ -164,32 +167,36 @@ def write_csv(run, out_dir) -> list[Path]:
         flat = a.reshape(T1 * N, len(names_k))
         header += names_k
         cols += [flat[:, j].tolist() for j in range(len(names_k))]
-    paths.append(_write_table(out_dir / "robots.csv", header, cols))
+    tables.append(("robots.csv", header, cols))
 
     if tick_keys:
-        paths.append(_write_table(out_dir / "ticks.csv", ["t", "tick", *tick_keys],
-                                  [t.tolist(), ticks.tolist(), *[_flat(arrays[k]) for k in tick_keys]]))
+        tables.append(("ticks.csv", ["t", "tick", *tick_keys],
+                       [t.tolist(), ticks.tolist(), *[_flat(arrays[k]) for k in tick_keys]]))
     for key in wide_keys:
         a = arrays[key]
-        paths.append(_write_table(out_dir / f"{key}.csv", ["t", "tick", *[f"{key}_{j}" for j in range(a.shape[1])]],
-                                  [t.tolist(), ticks.tolist(), *[a[:, j].tolist() for j in range(a.shape[1])]]))
+        tables.append((f"{key}.csv", ["t", "tick", *[f"{key}_{j}" for j in range(a.shape[1])]],
+                       [t.tolist(), ticks.tolist(), *[a[:, j].tolist() for j in range(a.shape[1])]]))
     for key in other_keys:
         a = np.asarray(arrays[key])
         a2 = a.reshape(1, 1) if a.ndim == 0 else a.reshape(a.shape[0], -1)
         head = [key] if a2.shape[1] == 1 else [f"{key}_{j}" for j in range(a2.shape[1])]
-        paths.append(_write_table(out_dir / f"{key}.csv", head, [a2[:, j].tolist() for j in range(a2.shape[1])]))
+        tables.append((f"{key}.csv", head, [a2[:, j].tolist() for j in range(a2.shape[1])]))
 
     controller = (run.scenario or {}).get("controller") or {}
     if controller.get("type") == "lphi" and controller.get("pairs"):
-        paths.append(_write_pairs(out_dir / "pairs.csv", t, names, arrays["pose"], controller["pairs"]))
+        try:
+            tables.append(("pairs.csv", *_pairs_table(t, names, arrays["pose"], controller["pairs"])))
+        except ValueError as exc:  # the run's scenario.yaml does not describe its arrays
+            where = f"{Path(run.path) / 'scenario.yaml'}: " if run.path is not None else ""
+            raise ValueError(f"{where}{exc}") from None
 
     rows = list(_flatten_metrics(run.metrics or {}))
-    paths.append(_write_table(out_dir / "metrics.csv", ["key", "value"],
-                              [[k for k, _ in rows], [v for _, v in rows]]))
-    return paths
+    tables.append(("metrics.csv", ["key", "value"], [[k for k, _ in rows], [v for _, v in rows]]))
+    output_dir(out_dir)
+    return [_write_table(out_dir / name, header, columns) for name, header, columns in tables]
 
 
-def _write_pairs(path: Path, t, names, pose, pairs) -> Path:
+def _pairs_table(t, names, pose, pairs) -> tuple[list[str], list[list]]:
     f_idx, l_idx, D_d, a_d = pair_indices(names, pairs)
     D, phi, alpha, beta = pair_geometry(pose, f_idx, l_idx)
     e_D, e_a = pair_errors(D, alpha, D_d, a_d)
@@ -199,7 +206,7 @@ def _write_pairs(path: Path, t, names, pose, pairs) -> Path:
             tile([names[i] for i in f_idx]), tile([names[i] for i in l_idx]),
             _flat(D), _flat(phi), _flat(alpha), _flat(beta), tile(D_d), tile(a_d), _flat(e_D), _flat(e_a)]
     header = ["t", "tick", "follower", "leader", "D", "phi", "alpha", "beta", "D_d", "alpha_d", "e_D", "e_alpha"]
-    return _write_table(path, header, cols)
+    return header, cols
 
 
 def _flatten_metrics(m, prefix: str = ""):
@@ -261,7 +268,6 @@ def write_mat(run, path) -> Path:
     """The .mat file described in the module docstring at `path`; returns it."""
     run = _load(run)
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     taken = set(META_VARS)
     mdict, keys, vars_, shapes, dtypes = {}, [], [], [], []
     for key, a in run.arrays.items():
@@ -298,8 +304,9 @@ def write_mat(run, path) -> Path:
         mdict["scenario_yaml"] = yaml_file.read_text()
     else:
         mdict["scenario_yaml"] = yaml.safe_dump(run.scenario or {}, sort_keys=False)
-    scipy.io.savemat(path, mdict, do_compression=True, oned_as="column", long_field_names=True)
-    return path
+    output_dir(path.parent)
+    return write_file(path, lambda tmp: scipy.io.savemat(tmp, mdict, do_compression=True, oned_as="column",
+                                                         long_field_names=True))
 
 
 def _cell_str(x) -> str:

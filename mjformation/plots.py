@@ -34,6 +34,7 @@ from matplotlib.lines import Line2D
 
 from .channel import delivered_fraction
 from .geometry import pair_errors, pair_geometry, pair_indices
+from .results import output_dir, write_file
 
 FORMATS = ("png", "svg", "pdf")
 BACKEND_STYLES = {"kinematic": "-", "physics": "--"}
@@ -552,12 +553,10 @@ def write_plots(runs, out_dir, fmt: str = "png", dpi: int = 150, only: Iterable[
         if missing:
             raise ValueError(f"plot {missing[0]!r} does not apply to these runs (applicable: {', '.join(keys)})")
         keys = [k for k in keys if k in only]
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_dir(out_dir)
     paths = []
     for key in keys:
         fig = PLOTS[key](runs)
         path = out / f"{key}.{fmt}"
-        fig.savefig(path, format=fmt, dpi=dpi)
-        paths.append(path)
+        paths.append(write_file(path, lambda tmp: fig.savefig(tmp, format=fmt, dpi=dpi)))
     return paths

@@ -82,6 +82,7 @@ EDGE_RGBA = (0.15, 0.15, 0.15, 1.0)
 LINK_ALPHA_MIN = 0.15  # alpha of an arrow whose data is LINK_FADE or more older than fresh
 LINK_FADE = 0.5  # s: how much staleness (beyond fresh) fades an arrow from 1 to LINK_ALPHA_MIN
 MAX_SIZE = 4096
+MAX_FPS = 1000  # beyond it a video is only slower to make (an --fps of 1e6 ran 15 min in smoothing)
 # MuJoCo 4.0.1 draws an mjGEOM_ARROW of size[2] = L (as mjv_connector sets it) L/2 long (measured;
 # tests/test_render.py checks the tip): the length is scaled by this to reach the receiver.
 ARROW_LENGTH_SCALE = 2.0
@@ -450,8 +451,7 @@ class FrameRenderer:
             raise ValueError(f"video size {width}x{height} must lie within 16..{MAX_SIZE} pixels")
         if width % 2 or height % 2:
             raise ValueError(f"video size {width}x{height}: H.264 yuv420p needs even width and height")
-        if not fps > 0:
-            raise ValueError(f"fps must be positive, got {fps}")
+        _check_fps(fps)
         self.mj = mujoco
         self.run = run
         self.width, self.height, self.fps = width, height, float(fps)
@@ -891,6 +891,11 @@ def _at(xy, z: float) -> np.ndarray:
 # --- videos ---------------------------------------------------------------------------------------
 
 
+def _check_fps(fps: float) -> None:
+    if not 0 < fps <= MAX_FPS:
+        raise ValueError(f"fps {fps:g} must lie in (0, {MAX_FPS}] frames per simulated second")
+
+
 def _ghost_source(run: results.Run, ghosts):
     """(pose, t) of the kinematic run to draw as ghosts, or None."""
     if ghosts is None or ghosts is False:
@@ -903,6 +908,8 @@ def _ghost_source(run: results.Run, ghosts):
         sim = simulate(results.load_scenario(run), "kinematic")
         return sim.arrays["pose"], sim.arrays["t"]
     other = results.load(ghosts)
+    if other.backend != "kinematic":  # the video is stamped "ghosts: kinematic"
+        raise results.RunDirError(f"{other.path}: a {other.backend} run; ghosts are a kinematic run of the same robots")
     if [str(n) for n in other.arrays["names"]] != run.names:
         raise results.RunDirError(f"{other.path}: its robots {other.names} are not this run's {run.names}")
     return other.arrays["pose"], other.arrays["t"]
@@ -970,7 +977,10 @@ def render_run(run_dir, out=None, *, progress: bool = False, copy_to_renders: bo
     out = Path(out) if out is not None else Path(run.path) / "video.mp4"
     if out.suffix.lower() != ".mp4":
         raise ValueError(f"{out}: the video file must end in .mp4")
-    out.parent.mkdir(parents=True, exist_ok=True)
+    _check_fps(fps)
+    if not 0 <= crf <= 51:
+        raise ValueError(f"crf {crf:g}: x264's quality scale runs from 0 (lossless) to 51")
+    results.output_dir(out.parent)
     tmp = out.parent / f".{out.stem}.partial-{os.getpid()}.mp4"
     mediapy = _ffmpeg()
     with FrameRenderer(run, width=width, height=height, fps=fps, camera=camera, trails=trails,

@@ -35,6 +35,7 @@ import numpy as np
 
 from . import results
 from .geometry import wrap
+from .schema import ScenarioError
 from .sweep import flatten
 
 VIDEO_EMBED_MAX = 6 * 1024 * 1024  # bytes; larger videos are linked
@@ -407,6 +408,7 @@ def compare(scenario, out_dir, overrides=(), video: bool = True, overwrite: bool
         sc = api.load(scenario, list(overrides))
     else:
         sc = api.load(scenario.to_dict(), list(overrides)) if overrides else scenario
+    sc.check_for_physics()  # before either run: found after the kinematic one, it left half a comparison
     out = Path(out_dir)
     targets = {b: results.plan(sc.name, b, out / b, overwrite) for b in ("kinematic", "physics")}
     for f in ("report.md", "report.html", "comparison.json"):
@@ -588,6 +590,8 @@ def run_cli(args) -> int:
     try:
         path = compare(sc, out, video=not args.no_video, overwrite=args.overwrite,
                        progress=not args.quiet and sys.stderr.isatty())
+    except ScenarioError as exc:  # the physics-only checks, or a controller's first answer
+        raise (exc if exc.file else exc.in_file(args.scenario)) from None
     except CompareInterrupted as exc:
         print(str(exc), file=sys.stderr)
         return 128 + exc.signum

@@ -73,7 +73,7 @@ def _check_writable(parent: Path, owner: str) -> None:
     while not probe_dir.exists():
         probe_dir = probe_dir.parent
     if not probe_dir.is_dir():
-        raise RunDirError(f"{probe_dir}: is not a directory, cannot write results under it")
+        raise RunDirError(f"{probe_dir}: is not a directory, cannot write under it")
     if not os.access(probe_dir, os.W_OK | os.X_OK):
         raise RunDirError(f"{probe_dir}: is not writable")
     try:  # access() trusts permission bits; a probe file also catches read-only mounts
@@ -81,7 +81,35 @@ def _check_writable(parent: Path, owner: str) -> None:
         probe.write_bytes(b"")
         probe.unlink()
     except OSError as exc:
-        raise RunDirError(f"{probe_dir}: cannot write results there ({exc.strerror or exc})") from None
+        raise RunDirError(f"{probe_dir}: cannot write there ({exc.strerror or exc})") from None
+
+
+def output_dir(path) -> Path:
+    """Create the directory an output goes into (plots, exports, videos), or raise a RunDirError
+    that says in one line why it cannot be: a file in the way, no permission, a read-only place."""
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise RunDirError(f"{path}: exists and is not a directory") from None
+    except OSError as exc:
+        raise RunDirError(f"{path}: cannot be created ({exc.strerror or exc})") from None
+    _check_writable(path, "mjformation")
+    return path
+
+
+def write_file(path: Path, write) -> Path:
+    """`write(tmp)` writes the file under a hidden temporary name beside `path`, then it is renamed
+    into place: a failed or interrupted write leaves neither a partial file nor the temporary."""
+    path = Path(path)
+    tmp = path.parent / f".{path.stem}.partial-{os.getpid()}{path.suffix}"
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
 
 
 def _free_name(base: Path, stamp: str) -> Path:

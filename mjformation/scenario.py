@@ -48,6 +48,9 @@ def _non_negative(obj, path: str, *keys: str) -> None:
 MAX_TICKS = 100_000_000  # 10^8 ticks: 11.6 days at 100 Hz; result arrays ≈ 7 GB per robot-decade
 MAX_ROBOTS = 10_000
 MAX_STEPS_PER_TICK = 100_000
+# MuJoCo 4 composes (attach) and writes (to_xml) a world in time quadratic in the robots: ~3 s at
+# 400, ~30 s at 1,000, hours at 10,000, inside C code that no signal interrupts
+MAX_PHYSICS_ROBOTS = 1_000
 
 
 
@@ -202,6 +205,9 @@ class PhysicsSpec:
     def check(self, path: str) -> None:
         _positive(self, path, "timestep", "friction")
         _non_negative(self, path, "pose_noise", "encoder_noise", "latency_ticks")
+        if self.encoder_noise > 0 and self.sensing != "odometry":
+            raise ScenarioError(join(path, "encoder_noise"), "only odometry reads the wheel encoders: with sensing: "
+                                "truth it would have no effect (set physics.sensing: odometry)")
 
 
 _BASE_DIR: ContextVar[Path | None] = ContextVar("scenario_base_dir", default=None)
@@ -379,6 +385,12 @@ class Scenario:
         """What the physics backend needs beyond a valid scenario: whole MuJoCo steps per tick and
         robots that do not start inside each other (their footprints would explode apart)."""
         ph = self.physics
+        if len(self.robots) > MAX_PHYSICS_ROBOTS:
+            raise ScenarioError(
+                "robots", f"{len(self.robots):,} robots: the physics backend takes at most {MAX_PHYSICS_ROBOTS:,} (composing the "
+                "MuJoCo world grows quadratically with the fleet); the kinematic backend takes up to "
+                f"{MAX_ROBOTS:,}"
+            )
         if self.control_dt / ph.timestep > MAX_STEPS_PER_TICK:
             raise ScenarioError(
                 "physics.timestep", f"{ph.timestep:g} s gives more than {MAX_STEPS_PER_TICK:,} MuJoCo steps per control tick"
@@ -438,6 +450,8 @@ class Scenario:
         if self.controller.type == "lphi":
             edges = [(self.index(p.leader), self.index(p.follower), 1.0) for p in self.controller.pairs]
             return Graph.from_edges(len(self.robots), edges)
+        if self.graph is None:  # a user controller registered with uses_graph=False, given no graph
+            return Graph.from_edges(len(self.robots), [])
         return self._consensus_graph()
 
     def _consensus_graph(self) -> Graph:

@@ -18,6 +18,7 @@ import numpy as np
 from .backends import Diverged, make_backend
 from .channel import make_channel
 from .controllers import make_controller
+from .controllers.user import ControllerError
 from .robot import Limiter, wheel_speeds
 from ._kernels import all_finite, log_tick
 from .schema import ScenarioError
@@ -25,8 +26,10 @@ from .schema import ScenarioError
 _F8 = np.dtype(np.float64)
 
 
-class Interrupted(Exception):
-    """SIGINT or SIGTERM arrived during a run; `signum` says which."""
+class Interrupted(BaseException):
+    """SIGINT or SIGTERM arrived during a run; `signum` says which. Like KeyboardInterrupt it is
+    not an Exception, so that no `except Exception` (a user controller's guard, a failed-row
+    catch) mistakes a stop for a failure."""
 
     def __init__(self, signum: int):
         super().__init__(signal.Signals(signum).name)
@@ -51,13 +54,12 @@ class Result:
         return self.arrays["t"]
 
 
-class ControllerError(ValueError):
-    """A controller returned something the loop cannot use (wrong shape, NaN)."""
 
 
 def simulate(scenario, backend: str = "kinematic", progress: bool = False) -> Result:
     """Run `scenario` on `backend` and return its Result (never raises for divergence or signals)."""
-    loop = Loop(scenario, backend)
+    with np.errstate(all="ignore"):  # the initial measurement may overflow too (pose_noise=1e308)
+        loop = Loop(scenario, backend)
     bar = None
     start = time.perf_counter()
     # overflow to inf/NaN is detected and reported as divergence; numpy's own warnings would only

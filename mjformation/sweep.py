@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import difflib
 import hashlib
 import io
 import json
@@ -693,8 +694,13 @@ def plot_sweep(out: Path, rows: list[dict], params: list[str], metrics: list[str
     categories = list(dict.fromkeys(_canon(x) for x in xs_all))
     plots = out / "plots"
     plots.mkdir(exist_ok=True)
+    columns = {k for r in rows for k in r.get("metrics", {})}
+    for metric in (m for m in metrics if m not in columns):  # known only once the runs have given their metrics
+        like = difflib.get_close_matches(metric, sorted(columns), n=1)
+        hint = f" (did you mean {like[0]!r}?)" if like else ""
+        print(f"note: --metric {metric!r}: no such column in {out / 'sweep.csv'}, not plotted{hint}", file=sys.stderr)
     paths = []
-    for metric in metrics:
+    for metric in (m for m in metrics if m in columns):
         fig, ax = plt.subplots(figsize=(6, 4), layout="constrained")
         groups: dict[str, list] = {}
         for r in rows:

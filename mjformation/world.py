@@ -273,11 +273,13 @@ def robot_physics_of(scenario) -> list[RobotPhysics]:
 
 def export_mjcf(spec: mujoco.MjSpec, path) -> Path:
     """Write the composed world as one MJCF file (loadable with MjModel.from_xml_path)."""
+    from .results import output_dir, write_file
+
     path = Path(path)
     spec.compile()  # to_xml needs a compiled spec; raises on an invalid world
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(spec.to_xml())
-    return path
+    xml = spec.to_xml()
+    output_dir(path.parent)
+    return write_file(path, lambda tmp: tmp.write_text(xml))
 
 
 class WorldIndex:

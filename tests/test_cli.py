@@ -205,3 +205,15 @@ def test_a_diverged_run_says_one_line_even_when_its_numbers_overflow(tmp_path):
     assert err.startswith("error: controller 'consensus' returned a non-finite command for F3 at t=0.760 s")
     m = json.loads((out / "metrics.json").read_text(), parse_constant=lambda c: pytest.fail(f"metrics hold {c}"))
     assert m["status"] == "diverged" and m["ticks_completed"] == 76 and m["control_effort"] is None
+
+
+def test_absurd_pose_noise_overflows_silently_to_one_divergence_line(tmp_path):
+    """pose_noise = 1e308 overflows the first measurement, before the tick loop: still exactly one
+    line (NumPy's overflow warning came first), exit 3, and a readable partial run."""
+    from conftest import ROOT, run_cli
+
+    out = tmp_path / "pn"
+    rc, _, err = run_cli(["run", ROOT / "scenarios" / "paper_example1_consensus.yaml", "--backend", "physics",
+                          "--out", out, "--quiet", "--set", "physics.pose_noise=1e308", "--set", "duration=1"], cwd=tmp_path)
+    assert rc == 3 and err.count("\n") == 1 and err.startswith("error: controller 'consensus' returned a non-finite"), err
+    assert json.loads((out / "metrics.json").read_text())["status"] == "diverged"

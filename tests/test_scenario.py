@@ -17,7 +17,7 @@ from mjformation.controllers import REGISTRY
 from mjformation.schema import ScenarioError, parse_number
 from mjformation.simulate import simulate
 
-from conftest import SCENARIOS, write_yaml
+from conftest import SCENARIOS, small_consensus, write_yaml
 
 SHIPPED = sorted(p.stem for p in SCENARIOS.glob("*.yaml"))
 
@@ -243,3 +243,31 @@ def test_schema_lists_every_key_and_is_generated(capsys):
     # every top-level field of the Scenario dataclass appears: generated from the code
     for f in dataclasses.fields(scenario_mod.Scenario):
         assert f.name in listed
+
+
+def test_encoder_noise_needs_odometry():
+    """Only odometry reads the encoders: noise on them under `sensing: truth` would silently do
+    nothing (an audit found the run bit-identical to the noiseless one)."""
+    data = small_consensus()
+    data["physics"] = {"encoder_noise": 0.5}
+    with pytest.raises(ScenarioError, match=r"physics.encoder_noise: only odometry reads the wheel encoders"):
+        scenario_mod.from_dict(data)
+    data["physics"]["sensing"] = "odometry"
+    assert scenario_mod.from_dict(data).physics.encoder_noise == 0.5
+
+
+def test_the_physics_backend_takes_at_most_1000_robots():
+    """MuJoCo 4 composes the world in time quadratic in N (10,000 robots never started): physics
+    refuses more than 1,000 with one line; the kinematic backend still takes them."""
+    from mjformation.scenario import MAX_PHYSICS_ROBOTS
+
+    n = MAX_PHYSICS_ROBOTS + 1
+    data = small_consensus()
+    data["robots"] = [{"name": f"R{i}", "pose": [2.0 * (i % 40), 2.0 * (i // 40), 0]} for i in range(n)]
+    data["leader"]["robot"] = "R0"
+    data["graph"] = {"edges": [["R0", f"R{i}"] for i in range(1, n)]}
+    sc = scenario_mod.from_dict(data)
+    with pytest.raises(ScenarioError, match=r"1,001 robots: the physics backend takes at most 1,000"):
+        sc.check_for_physics()
+    data["robots"], data["graph"]["edges"] = data["robots"][:-1], data["graph"]["edges"][:-1]
+    scenario_mod.from_dict(data).check_for_physics()

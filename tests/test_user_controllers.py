@@ -180,3 +180,59 @@ def test_displacement_example_on_physics_stays_within_a_measured_bound():
     assert phys.status == "complete"
     err = formation_error(sc, phys.arrays["pose"])
     assert err[-1].max() < 5e-3  # measured 0.1 mm at t = 20 s at μ = 1; bound 5 mm
+
+
+# --- a user controller that fails: one line, never a traceback or a lost result ---------------------
+
+_FAILING = """
+    import numpy as np
+    from mjformation import register_controller
+
+    @register_controller("mine", uses_graph={uses_graph})
+    def mine(state, k, ctx):
+        n = len(state.pose)
+        {body}
+        return np.zeros((n, 2))
+"""
+
+
+@pytest.mark.parametrize("body, says", [
+    ('return np.full((n, 2), "a")', "returned an array of shape (5, 2) (<U1) at tick 0, expected a float array"),
+    ("return np.full((n, 2), 1 + 1j)", "returned an array of shape (5, 2) (complex128) at tick 0"),
+    ("return np.ones((n, 2), dtype=bool)", "returned an array of shape (5, 2) (bool) at tick 0"),
+    ('raise RuntimeError("boom")', "raised at t=0.000 s: RuntimeError: boom (my_plugin.py:8)"),
+    ("raise SystemExit(0)", "raised at t=0.000 s: SystemExit: 0 (my_plugin.py:8)"),
+])
+def test_a_bad_first_answer_or_exception_is_one_line_and_exit_2(tmp_path, body, says):
+    scenario = write_plugin(tmp_path, _FAILING.format(uses_graph=True, body=body))
+    rc, out, err = cli("run", scenario, "--out", tmp_path / "run", "--quiet", cwd=tmp_path)
+    assert rc == 2, err
+    assert err.count("\n") == 1 and err.startswith(f"error: {scenario}: controller.type: controller 'mine' {says}"), err
+    assert not (tmp_path / "run").exists()
+
+
+def test_an_exception_mid_run_keeps_the_ticks_before_it(tmp_path):
+    """Raising at tick 20 stops the run as diverged: exit 3, one line naming the exception and the
+    plugin's line, and ticks 0-19 written (a user's SystemExit or error never loses a run)."""
+    scenario = write_plugin(tmp_path, _FAILING.format(uses_graph=True, body="if k == 20:\n            1 / 0"))
+    rc, out, err = cli("run", scenario, "--out", tmp_path / "run", "--quiet", cwd=tmp_path)
+    assert rc == 3
+    assert err.count("\n") == 1 and err.startswith(
+        "error: controller 'mine' raised at t=0.200 s: ZeroDivisionError: division by zero (my_plugin.py:9)"), err
+    m = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert m["status"] == "diverged" and m["ticks_completed"] == 20
+    with np.load(tmp_path / "run" / "results.npz") as z:
+        assert len(z["t"]) == 20
+
+
+def test_a_controller_that_uses_no_graph_runs_without_one(tmp_path):
+    """uses_graph=False and no `graph:` key: the links are empty (it used to fail building them)."""
+    scenario = write_plugin(tmp_path, _FAILING.format(uses_graph=False, body="pass"))
+    text = scenario.read_text()
+    start = text.index("graph:")
+    end = text.index("\n", text.index("edges:", start))
+    scenario.write_text(text[:start] + text[end + 1:])
+    assert "graph" not in api.load(scenario).to_dict()
+    rc, out, err = cli("run", scenario, "--out", tmp_path / "run", "--quiet", cwd=tmp_path)
+    assert rc == 0, err
+    assert json.loads((tmp_path / "run" / "metrics.json").read_text())["status"] == "complete"

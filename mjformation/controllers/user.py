@@ -30,6 +30,7 @@ import importlib.metadata
 import importlib.util
 import inspect
 import sys
+import traceback
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -103,11 +104,50 @@ class FunctionController:
         lead = self.ctx.leader
         lead.begin(k)
         cmd = self.fn(state, k, self.ctx)
-        if isinstance(cmd, np.ndarray) and cmd.ndim == 2 and cmd.shape[1] == 2 and len(cmd) > lead.index:
+        if (isinstance(cmd, np.ndarray) and cmd.ndim == 2 and cmd.shape[1] == 2 and len(cmd) > lead.index
+                and cmd.dtype.kind in "fiu"):  # anything else is the loop's to refuse, with its message
             cmd = np.array(cmd, dtype=float)
             cmd[lead.index] = lead.command(state.pose[lead.index, 2], k)
         lead.end()
         return cmd
+
+
+class ControllerError(ValueError):
+    """A controller returned something the loop cannot use (wrong shape, NaN), or a user
+    controller raised: the run stops as diverged, with the ticks before it written."""
+
+
+class GuardedController:
+    """A user controller, its failures made into one clear line: an exception (or SystemExit)
+    while it is being built or at tick 0 is invalid input (exit 2, nothing written); later it
+    stops the run as diverged (exit 3, partial results), like a NaN command."""
+
+    def __init__(self, name: str, factory, scenario, channel):
+        self.name, self.dt = name, scenario.control_dt
+        try:
+            self.inner = factory(scenario, channel)
+        except (Exception, SystemExit) as exc:
+            raise ScenarioError("controller.type", f"controller {name!r} could not be built: {_describe(exc)}") from None
+
+    def __call__(self, state, k: int):
+        try:
+            return self.inner(state, k)
+        except (Exception, SystemExit) as exc:
+            message = f"controller {self.name!r} raised at t={k * self.dt:.3f} s: {_describe(exc)}"
+            if k == 0:
+                raise ScenarioError("controller.type", message) from None
+            raise ControllerError(message) from None
+
+
+def _describe(exc: BaseException) -> str:
+    """`ZeroDivisionError: division by zero (my_controllers.py:12)`: the type, the message and
+    the innermost line of user code, so the one error line still says where to look."""
+    text = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+    frames = traceback.extract_tb(exc.__traceback__)
+    if frames:
+        last = frames[-1]
+        text += f" ({Path(last.filename).name}:{last.lineno})"
+    return text
 
 
 def register_controller(name: str, *, config: type | None = None, uses_graph: bool = True):
@@ -123,12 +163,15 @@ def register_controller(name: str, *, config: type | None = None, uses_graph: bo
     def decorate(obj):
         cfg = config if config is not None else FreeConfig
         if inspect.isclass(obj):
-            factory = obj
+            build = obj
         else:
-            def factory(scenario, channel, _fn=obj):
+            def build(scenario, channel, _fn=obj):
                 return FunctionController(_fn, scenario, channel)
 
-            factory.__doc__ = obj.__doc__
+        def factory(scenario, channel):
+            return GuardedController(name, build, scenario, channel)
+
+        factory.__doc__ = obj.__doc__
         register(name, cfg, uses_graph=uses_graph)(factory)
         return obj
 
