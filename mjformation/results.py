@@ -270,6 +270,8 @@ def load(path: str | Path) -> Run:
     for f in RESULT_FILES:
         if not (path / f).is_file():
             raise RunDirError(f"{path}: missing {f} (not a complete mjformation run)")
+    if not zipfile.is_zipfile(path / "results.npz"):  # np.load would guess a pickle, and say so
+        raise RunDirError(f"{path / 'results.npz'}: corrupt (not a NumPy .npz archive)")
     try:
         with np.load(path / "results.npz", allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
@@ -286,8 +288,10 @@ def load(path: str | Path) -> Run:
         sc = yaml.safe_load((path / "scenario.yaml").read_text())
     except (OSError, yaml.YAMLError) as exc:
         raise RunDirError(f"{path / 'scenario.yaml'}: corrupt ({str(exc).splitlines()[0]})") from None
-    if not isinstance(m, dict) or not isinstance(sc, dict):
-        raise RunDirError(f"{path}: metrics.json or scenario.yaml is not a mapping")
+    for name, content in (("metrics.json", m), ("scenario.yaml", sc)):
+        if not isinstance(content, dict):
+            what = "empty" if content is None else f"a {type(content).__name__}"
+            raise RunDirError(f"{path / name}: corrupt ({what}, not a mapping)")
     n = len(arrays["names"])
     if arrays["pose"].ndim != 3 or arrays["pose"].shape[1:] != (n, 3) or len(arrays["t"]) != len(arrays["pose"]):
         raise RunDirError(f"{path / 'results.npz'}: arrays have inconsistent shapes")

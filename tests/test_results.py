@@ -129,6 +129,22 @@ def test_a_leader_alone_has_null_consensus_metrics(tmp_path):
     assert m["min_separation"] is None
 
 
+@pytest.mark.parametrize("damage, says", [
+    (("results.npz", "not an archive\n"), "results.npz: corrupt (not a NumPy .npz archive)"),
+    (("scenario.yaml", ""), "scenario.yaml: corrupt (empty, not a mapping)"),
+    (("metrics.json", "[1, 2]"), "metrics.json: corrupt (a list, not a mapping)"),
+])
+def test_a_damaged_run_directory_names_the_file_and_what_is_wrong(tmp_path, capsys, damage, says):
+    out_dir = tmp_path / "run"
+    assert run_in(tmp_path, small_consensus(), "--out", str(out_dir)) == 0
+    name, text = damage
+    (out_dir / name).write_text(text)
+    capsys.readouterr()
+    with pytest.raises(results.RunDirError) as exc:
+        results.load(out_dir)
+    assert str(exc.value) == f"{out_dir / says}"
+
+
 # --- file contents -----------------------------------------------------------------------------------
 
 
