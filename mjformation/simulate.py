@@ -94,17 +94,20 @@ class Loop:
 
     def __init__(self, scenario, backend: str = "kinematic"):
         self.scenario = scenario
-        self.sim = make_backend(backend, scenario)
-        self.channel = make_channel(scenario)
-        self.controller = make_controller(scenario, self.channel)
         T, n = scenario.ticks, len(scenario.robots)
-        limits = scenario.fleet_limits
-        self.limiter = Limiter(limits, scenario.control_dt)
         f8 = np.dtype(np.float64)
         series = {  # per-tick arrays (shape of one tick, dtype): SPEC §8.3, then the backend's and channel's
             "pose": ((n, 3), f8), "cmd": ((n, 2), f8), "applied": ((n, 2), f8), "vel": ((n, 2), f8),
-            "saturated": ((n,), np.dtype(bool)), **self.sim.series(), **self.channel.series(),
+            "saturated": ((n,), np.dtype(bool)),
         }
+        _check_memory(scenario, series)  # a lower bound, before a physics world takes a minute to build
+        self.sim = make_backend(backend, scenario)
+        self.channel = make_channel(scenario)
+        self.controller = make_controller(scenario, self.channel)
+        limits = scenario.fleet_limits
+        self.limiter = Limiter(limits, scenario.control_dt)
+        series.update(self.sim.series())
+        series.update(self.channel.series())
         _check_memory(scenario, series)
         self.arrays = arrays = {"t": scenario.times.copy(), "names": np.array(scenario.names)}
         for name, (shape, dtype) in series.items():

@@ -334,3 +334,22 @@ def test_metrics_are_null_not_nan_when_undefined(tmp_path, capsys):
     m = no_nan_json((out_dir / "metrics.json").read_text())
     assert m["convergence_time_heading"] is None and m["convergence_time_speed"] is None
     assert os.path.getsize(out_dir / "results.npz") > 0
+
+
+def test_a_run_too_big_for_memory_is_refused_before_anything_is_built(tmp_path, capsys, monkeypatch):
+    """README: a run whose arrays would need more than 80 % of physical memory is refused before
+    it starts — on physics before its world is composed (a minute at 1,000 robots)."""
+    from mjformation import simulate as simulate_mod
+
+    page, pages = 4096, 2**30 // 4096  # pretend the machine has 1 GiB
+    monkeypatch.setattr(simulate_mod.os, "sysconf",
+                        lambda name: {"SC_PAGE_SIZE": page, "SC_PHYS_PAGES": pages}[name])
+    monkeypatch.setattr(simulate_mod, "make_backend", lambda *a: pytest.fail("the backend was built"))
+    data = small_consensus()
+    data["duration"] = 500_000.0  # 10⁷ ticks × 3 robots × 49 B ≈ 1.4 GiB of pose/cmd/applied/vel/saturated
+    for backend in ("kinematic", "physics"):
+        assert run_in(tmp_path, data, "--out", str(tmp_path / backend), "--backend", backend) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "duration: the result arrays of 10,000,001 ticks × 3 robots would need" in err
+        assert "more than 80 % of this machine's 1.0 GiB" in err, err
+        assert not (tmp_path / backend).exists()
