@@ -51,7 +51,6 @@ created raises `RenderError` saying how to render later (`mjformation render RUN
 
 from __future__ import annotations
 
-import contextlib
 import datetime as _dt
 import math
 import os
@@ -981,7 +980,6 @@ def render_run(run_dir, out=None, *, progress: bool = False, copy_to_renders: bo
     if not 0 <= crf <= 51:
         raise ValueError(f"crf {crf:g}: x264's quality scale runs from 0 (lossless) to 51")
     results.output_dir(out.parent)
-    tmp = out.parent / f".{out.stem}.partial-{os.getpid()}.mp4"
     mediapy = _ffmpeg()
     with FrameRenderer(run, width=width, height=height, fps=fps, camera=camera, trails=trails,
                        edges=edges, labels=labels, ghost_pose=None if ghost is None else ghost[0],
@@ -1004,13 +1002,10 @@ def render_run(run_dir, out=None, *, progress: bool = False, copy_to_renders: bo
         try:
             kw = dict(fps=fr.fps, codec="h264", crf=crf, encoded_format="yuv420p",
                       ffmpeg_args=["-preset", preset, "-movflags", "+faststart"])
-            mediapy.write_video(tmp, frames, **kw)
-            os.replace(tmp, out)
+            results.write_file(out, lambda tmp: mediapy.write_video(tmp, frames, **kw))
         finally:
             if bar is not None:
                 bar.close()
-            with contextlib.suppress(FileNotFoundError):
-                tmp.unlink()
         if copy_to_renders:
             copy_to_renders_dir(out, fr.scenario.name, fr.backend, renders_dir)
     return out
