@@ -131,6 +131,8 @@ def main(argv: list[str] | None = None) -> int:
         with _signals_as_exceptions():  # SIGTERM, like Ctrl-C, unwinds cleanly (no partial video left)
             return _dispatch(args)
     except (ScenarioError, RunDirError, InputError, RenderError, SweepError) as exc:
+        if isinstance(exc, ScenarioError) and not exc.file and getattr(args, "scenario", None):
+            exc = exc.in_file(args.scenario)  # found after loading (physics-only checks, a controller's first answer)
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_INPUT
     except ValueError as exc:  # invalid options found by the API (render sizes, plot runs, ...)
@@ -158,11 +160,11 @@ def _dispatch(args) -> int:
         try:
             sc.check_for_physics()
         except ScenarioError as exc:
-            exc = exc if exc.file else exc.in_file(args.scenario)
             if args.backend == "physics":
-                raise exc from None
+                raise
             if args.backend is None:
-                print(f"note: valid for the kinematic backend; --backend physics would refuse it: {exc}", file=sys.stderr)
+                print(f"note: valid for the kinematic backend; --backend physics would refuse it: "
+                      f"{exc.in_file(args.scenario)}", file=sys.stderr)
         if not args.quiet:
             sys.stdout.write(sc.to_yaml())
         return EXIT_OK
@@ -170,11 +172,7 @@ def _dispatch(args) -> int:
         return _run(args)
     if verb == "export-mjcf":
         sc = api.load(args.scenario, args.sets)
-        try:
-            path = api.export_mjcf(sc, args.out)
-        except ScenarioError as exc:  # the physics-only checks
-            raise (exc if exc.file else exc.in_file(args.scenario)) from None
-        print(path)
+        print(api.export_mjcf(sc, args.out))
         return EXIT_OK
     if verb == "plot":
         for path in api.plot(args.runs, args.out, fmt=args.format):
@@ -206,11 +204,8 @@ def _dispatch(args) -> int:
 
 def _run(args) -> int:
     sc = api.load(args.scenario, args.sets)
-    try:
-        outcome = api.run(sc, backend=args.backend, out=args.out, overwrite=args.overwrite,
-                          progress=not args.quiet and sys.stderr.isatty())
-    except ScenarioError as exc:  # found when the run starts (a controller's first answer, say)
-        raise exc.in_file(args.scenario) if not exc.file else exc from None
+    outcome = api.run(sc, backend=args.backend, out=args.out, overwrite=args.overwrite,
+                      progress=not args.quiet and sys.stderr.isatty())
     print(outcome.path)
     if outcome.result.status == "diverged":
         print(f"error: {outcome.result.error}; partial results in {outcome.path}", file=sys.stderr)

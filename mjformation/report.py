@@ -35,7 +35,6 @@ import numpy as np
 
 from . import results
 from .geometry import wrap
-from .schema import ScenarioError
 from .sweep import flatten
 
 VIDEO_EMBED_MAX = 6 * 1024 * 1024  # bytes; larger videos are linked
@@ -590,8 +589,6 @@ def run_cli(args) -> int:
     try:
         path = compare(sc, out, video=not args.no_video, overwrite=args.overwrite,
                        progress=not args.quiet and sys.stderr.isatty())
-    except ScenarioError as exc:  # the physics-only checks, or a controller's first answer
-        raise (exc if exc.file else exc.in_file(args.scenario)) from None
     except CompareInterrupted as exc:
         print(str(exc), file=sys.stderr)
         return 128 + exc.signum

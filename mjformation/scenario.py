@@ -53,8 +53,6 @@ MAX_STEPS_PER_TICK = 100_000
 MAX_PHYSICS_ROBOTS = 1_000
 
 
-
-
 # --- the parts of a scenario ----------------------------------------------------------------------
 
 

@@ -54,8 +54,6 @@ class Result:
         return self.arrays["t"]
 
 
-
-
 def simulate(scenario, backend: str = "kinematic", progress: bool = False) -> Result:
     """Run `scenario` on `backend` and return its Result (never raises for divergence or signals)."""
     with np.errstate(all="ignore"):  # the initial measurement may overflow too (pose_noise=1e308)
