@@ -31,16 +31,18 @@ Action: BoundedArray (F, 2), float64, row f = raw (v, w) of follower f; bounds �
   control_dt / timestep MuJoCo steps (`mj_step(m, d, nstep)`).
 
 Observation: OrderedDict of float64 arrays, one row per follower; the "reference robot" of a
-  follower is its pair leader (lphi) or the fleet leader (consensus and other graph controllers):
+  follower and its formation error are what the controller type's `tracking` gives: its pair
+  leader (lphi) or the fleet leader (consensus, and the default for other controllers):
     relative_pose   (F, 3)  (dx, dy, dθ): the follower's pose in its reference robot's frame,
                             (dx, dy) = R(−θ_l)(p_f − p_l), dθ = wrap(θ_f − θ_l)
     formation_error (F, 2)  lphi: (e_D, e_α) = (D_d − D, wrap(α_d − α)) of SPEC §5.2 (true distance,
-                            no d_min guard);  consensus: (e_θ, e_v) = (wrap(θ_L − θ_f), v_L − v_f),
+                            no d_min guard);  default: (e_θ, e_v) = (wrap(θ_L − θ_f), v_L − v_f),
                             the signed heading and speed disagreement with the fleet leader (the
                             quantities of the consensus metrics, SPEC §7)
     velocity        (F, 2)  the follower's own measured (v, w) (chassis velocity, SPEC §6 "truth")
     leader_velocity (F, 2)  its reference robot's measured (v, w) (what the l–φ law feeds forward)
-  The l–φ law is a function of these observations alone (`lphi_policy`): the law depends only on
+  The l–φ law is a function of these observations alone (`controllers.lphi.lphi_policy`, what
+  `expert_policy` gives for an lphi scenario; others get `agreement_policy`): the law depends only on
   relative geometry, so the follower's pose in the leader's frame is enough.
 
 Reward (per step, after the tick, float64):
@@ -103,13 +105,12 @@ from .backends.base import FleetState
 from . import _kernels
 from .backends.physics import HEIGHT_TOL, HEIGHT_TOL_MIN, TIP_ANGLE, WINDUP, steps_per_tick
 from .controllers.leader import Leader
-from .controllers.lphi import lphi_pairs
 from .geometry import wrap
 from .robot import Limiter, wheel_speeds
 from .schema import ScenarioError
 from .world import WorldIndex, build_world
 
-__all__ = ["FormationTask", "make_env", "lphi_policy", "consensus_policy", "expert_policy", "main"]
+__all__ = ["FormationTask", "make_env", "agreement_policy", "expert_policy", "main"]
 
 TIP_UP_Z = math.cos(TIP_ANGLE)  # chassis up-axis z below this: tipped over (the backend's Diverged rule)
 MAX_PLACEMENT_TRIES = 100
@@ -168,16 +169,10 @@ class FormationTask(control.Task):
         if nf == 0:
             raise ValueError("the scenario has no follower: the agent would command nothing")
         self.kind = sc.controller.type
-        if self.kind == "lphi":
-            pair_of = {p.follower: p for p in sc.controller.pairs}
-            pairs = [pair_of[name] for name in self.follower_names]
-            self.ref = np.array([sc.index(p.leader) for p in pairs], dtype=np.intp)
-            self.D_d = np.array([p.distance for p in pairs], dtype=float)
-            self.alpha_d = np.array([p.angle for p in pairs], dtype=float)
-        else:
-            self.ref = np.full(nf, self.leader_index, dtype=np.intp)
-        cfg = sc.controller
-        self.leader_gains = (float(getattr(cfg, "k_heading", 1.0)), float(getattr(cfg, "k_speed", 1.0)))
+        # what each follower tracks, as the controller type says (l–φ: its pair leader, else the leader)
+        self.tracking = sc.controller_type.tracking(sc, self.followers)
+        self.ref = self.tracking.reference
+        self.leader_gains = tuple(float(g) for g in self.tracking.gains)
         self.limits = lim = sc.fleet_limits
         presets = [r.preset for r in sc.robots]
         v_max = np.array([presets[i].max_speed for i in self.followers])
@@ -343,15 +338,7 @@ class FormationTask(control.Task):
         self.tick += 1
 
     def _errors(self, state: FleetState):
-        f, ref = self.followers, self.ref
-        if self.kind == "lphi":
-            pf, pl = state.pose[f], state.pose[ref]
-            D = np.hypot(pl[:, 0] - pf[:, 0], pl[:, 1] - pf[:, 1])
-            phi = np.arctan2(pl[:, 1] - pf[:, 1], pl[:, 0] - pf[:, 0])
-            alpha = wrap(pf[:, 2] - phi)
-            return np.column_stack([self.D_d - D, wrap(self.alpha_d - alpha)])
-        return np.column_stack([wrap(state.pose[ref, 2] - state.pose[f, 2]),
-                                state.vel[ref, 0] - state.vel[f, 0]])
+        return self.tracking.error(state)
 
     def get_observation(self, physics):
         state = self._state(physics)
@@ -408,31 +395,12 @@ def make_env(scenario_or_path, *, seed=None, randomize: bool = True, time_limit=
 
 
 # --- reference policies (from observations only) -----------------------------------------------
-def lphi_policy(task: FormationTask):
-    """The l–φ law (SPEC §5.2, the scenario's gains and guards) as a policy on observations.
-
-    In the pair leader's frame the leader is at (0, 0, 0) and the follower at `relative_pose`;
-    the law depends only on relative geometry, so this is the law on the true poses.
-    """
-    if task.kind != "lphi":
-        raise ValueError(f"lphi_policy needs an lphi scenario, this one is {task.kind!r}")
-    cfg = task.scenario.controller
-    p_l = np.zeros((task.nf, 3))
-
-    def policy(time_step):
-        obs = time_step.observation
-        v, w, _, _ = lphi_pairs(obs["relative_pose"], p_l, obs["leader_velocity"][:, 0], task.D_d,
-                                task.alpha_d, cfg.k_v, cfg.k_w, cfg.cos_eps, cfg.d_min)
-        return np.column_stack([v, w])
-
-    return policy
-
-
-def consensus_policy(task: FormationTask):
-    """Heading and speed agreement with the fleet leader from observations:
-    w = k_heading e_θ, v = v_f + control_dt · k_speed e_v (a first-order speed update)."""
-    cfg = task.scenario.controller
-    k_h, k_s = float(getattr(cfg, "k_heading", 1.0)), float(getattr(cfg, "k_speed", 1.0))
+def agreement_policy(task: FormationTask):
+    """Heading and speed agreement with the fleet leader, from the default `(e_θ, e_v)`
+    observations: w = k_heading e_θ, v = v_f + control_dt · k_speed e_v (a first-order speed
+    update), with the gains of `task.tracking`. Not the consensus law, which averages over each
+    follower's neighbours in the graph: here every follower listens to the fleet leader alone."""
+    k_h, k_s = task.leader_gains
 
     def policy(time_step):
         obs = time_step.observation
@@ -443,9 +411,10 @@ def consensus_policy(task: FormationTask):
 
 
 def expert_policy(env):
-    """The scenario's own kind of law as a policy: l–φ for lphi scenarios, else consensus."""
+    """The scenario's own law as a policy on observations, as its controller type gives it (l–φ:
+    `controllers.lphi.lphi_policy`); `agreement_policy` for a type that gives none."""
     task = env.task
-    return lphi_policy(task) if task.kind == "lphi" else consensus_policy(task)
+    return (task.tracking.policy or agreement_policy)(task)
 
 
 # --- viewer ----------------------------------------------------------------------------------

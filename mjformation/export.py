@@ -16,8 +16,9 @@ the recorded float64 values exactly (``nan`` where a partial run has no data):
   only written when there is one.
 - ``qpos.csv`` — wide: ``t, tick, qpos_0 .. qpos_{nq-1}`` (physics); likewise ``<key>.csv`` for any
   other (T+1, m) array.
-- ``pairs.csv`` — l–φ runs: one row per (tick, pair): ``t, tick, follower, leader, D, phi, alpha,
-  beta, D_d, alpha_d, e_D, e_alpha`` (SPEC §5.2; paper eqs. 9–12, Figs. 16–19).
+- the tables of the run's controller type (`ControllerType.tables`): ``pairs.csv`` for l–φ runs,
+  one row per (tick, pair): ``t, tick, follower, leader, D, phi, alpha, beta, D_d, alpha_d, e_D,
+  e_alpha`` (SPEC §5.2; paper eqs. 9–12, Figs. 16–19).
 - ``metrics.csv`` — metrics.json flattened: ``key, value`` with dotted keys
   (``followers.F1.distance_error``); lists as JSON text, null as an empty field.
 
@@ -35,14 +36,14 @@ import csv
 import json
 import os
 import re
+import sys
 from pathlib import Path
 
 import numpy as np
 import scipy.io
 import yaml
 
-from .geometry import pair_errors, pair_geometry, pair_indices
-from .results import load, output_dir, write_file
+from .results import controller_of, load, output_dir, write_file
 
 FORMATS = ("csv", "mat")
 
@@ -182,31 +183,19 @@ def write_csv(run, out_dir) -> list[Path]:
         head = [key] if a2.shape[1] == 1 else [f"{key}_{j}" for j in range(a2.shape[1])]
         tables.append((f"{key}.csv", head, [a2[:, j].tolist() for j in range(a2.shape[1])]))
 
-    controller = (run.scenario or {}).get("controller") or {}
-    if controller.get("type") == "lphi" and controller.get("pairs"):
-        try:
-            tables.append(("pairs.csv", *_pairs_table(t, names, arrays["pose"], controller["pairs"])))
-        except ValueError as exc:  # the run's scenario.yaml does not describe its arrays
-            where = f"{Path(run.path) / 'scenario.yaml'}: " if run.path is not None else ""
-            raise ValueError(f"{where}{exc}") from None
+    kind, scenario, note = controller_of(run)  # the controller type's own tables (l–φ: pairs.csv)
+    if note:
+        print(note, file=sys.stderr)
+    own = kind.tables(scenario, arrays) if scenario is not None else []
+    if own and list(scenario.names) != names:  # the run's scenario.yaml does not describe its arrays
+        where = f"{Path(run.path) / 'scenario.yaml'}: " if run.path is not None else ""
+        raise ValueError(f"{where}robots {list(scenario.names)} do not match results.npz names {names}")
+    tables += own
 
     rows = list(_flatten_metrics(run.metrics or {}))
     tables.append(("metrics.csv", ["key", "value"], [[k for k, _ in rows], [v for _, v in rows]]))
     output_dir(out_dir)
     return [_write_table(out_dir / name, header, columns) for name, header, columns in tables]
-
-
-def _pairs_table(t, names, pose, pairs) -> tuple[list[str], list[list]]:
-    f_idx, l_idx, D_d, a_d = pair_indices(names, pairs)
-    D, phi, alpha, beta = pair_geometry(pose, f_idx, l_idx)
-    e_D, e_a = pair_errors(D, alpha, D_d, a_d)
-    T1, P = D.shape
-    tile = lambda v: np.tile(np.asarray(v), T1).tolist()  # noqa: E731
-    cols = [np.repeat(t, P).tolist(), np.repeat(np.arange(T1), P).tolist(),
-            tile([names[i] for i in f_idx]), tile([names[i] for i in l_idx]),
-            _flat(D), _flat(phi), _flat(alpha), _flat(beta), tile(D_d), tile(a_d), _flat(e_D), _flat(e_a)]
-    header = ["t", "tick", "follower", "leader", "D", "phi", "alpha", "beta", "D_d", "alpha_d", "e_D", "e_alpha"]
-    return header, cols
 
 
 def _flatten_metrics(m, prefix: str = ""):

@@ -60,6 +60,19 @@ def pair_errors(D, alpha, D_d, alpha_d):
     return e_D, e_alpha
 
 
+def pair_slots(pose, follower, leader, distance, angle) -> np.ndarray:
+    """Desired position of each l–φ follower (P, 2) given the poses (N, 3).
+
+    The slot is where α = wrap(θ_f − φ) = α_d and |p_l − p_f| = D_d with φ the bearing from follower
+    to leader: φ = θ_f − α_d and p_f = p_l − D_d (cos(θ_f − α_d), sin(θ_f − α_d)).
+    """
+    pose = np.asarray(pose, dtype=float)
+    f, l = np.asarray(follower, dtype=np.intp), np.asarray(leader, dtype=np.intp)
+    phi = pose[f, 2] - np.asarray(angle, dtype=float)
+    d = np.asarray(distance, dtype=float)
+    return pose[l, :2] - d[:, None] * np.column_stack([np.cos(phi), np.sin(phi)])
+
+
 def pair_indices(names: Sequence[str], pairs: Sequence[Mapping]):
     """Index arrays of the `controller.pairs` of an lphi scenario (SPEC §5.2, §8.1).
 

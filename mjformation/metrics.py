@@ -10,12 +10,12 @@ import math
 import numpy as np
 
 from .channel import link_metrics
-from .geometry import pair_errors, pair_geometry, wrap
+from .geometry import wrap
 
 FLOOR_DISTANCE = 1e-3  # m
 FLOOR_ANGLE = 1e-3  # rad
 FLOOR_SPEED = 1e-3  # m/s
-CONSENSUS_KEYS = ("heading_disagreement", "speed_disagreement", "convergence_time_heading", "convergence_time_speed")
+AGREEMENT_KEYS = ("heading_disagreement", "speed_disagreement", "convergence_time_heading", "convergence_time_speed")
 
 
 def convergence_time(t: np.ndarray, e: np.ndarray, floor: float) -> float | None:
@@ -87,9 +87,8 @@ def compute(result) -> dict:
 
 def _compute(result) -> dict:
     sc, a = result.scenario, result.arrays
-    t, pose, vel, applied = a["t"], a["pose"], a["vel"], a["applied"]
+    t, pose, applied = a["t"], a["pose"], a["applied"]
     names = list(sc.names)
-    lead = sc.index(sc.leader.robot)
     out: dict = {}
     if len(t) == 0:
         return out
@@ -104,33 +103,7 @@ def _compute(result) -> dict:
     out["control_effort"] = float(np.sum(held**2) * dt)
     out["min_separation"] = min_separation(t, pose, names)
 
-    kind = sc.controller.type
-    if kind == "lphi":
-        pairs = sc.controller.pairs
-        f = np.array([sc.index(p.follower) for p in pairs])
-        l = np.array([sc.index(p.leader) for p in pairs])
-        D, _, alpha, _ = pair_geometry(pose, f, l)
-        e_D, e_a = pair_errors(D, alpha, [p.distance for p in pairs], [p.angle for p in pairs])
-        out["followers"] = {
-            p.follower: {
-                "distance_error": float(abs(e_D[-1, i])),
-                "angle_error": float(abs(e_a[-1, i])),
-                "convergence_time_distance": convergence_time(t, e_D[:, i], FLOOR_DISTANCE),
-                "convergence_time_angle": convergence_time(t, e_a[:, i], FLOOR_ANGLE),
-            }
-            for i, p in enumerate(pairs)
-        }
-    else:
-        others = [i for i in range(len(names)) if i != lead]
-        if others:
-            e_th = np.max(np.abs(wrap(pose[:, others, 2] - pose[:, [lead], 2])), axis=1)
-            e_v = np.max(np.abs(vel[:, others, 0] - vel[:, [lead], 0]), axis=1)
-            out["heading_disagreement"] = float(e_th[-1])
-            out["speed_disagreement"] = float(e_v[-1])
-            out["convergence_time_heading"] = convergence_time(t, e_th, FLOOR_ANGLE)
-            out["convergence_time_speed"] = convergence_time(t, e_v, FLOOR_SPEED)
-        else:  # a leader alone: nothing to agree with
-            out.update(dict.fromkeys(CONSENSUS_KEYS))
+    out.update(sc.controller_type.metrics(sc, a))  # what the controller type measures (SPEC §7)
     links = link_metrics(a, names, sc.links.src, sc.links.dst)
     if links is not None:
         out["communication"] = links
@@ -140,6 +113,25 @@ def _compute(result) -> dict:
         out["odometry_drift"] = {"final": {n: float(drift[-1, i]) for i, n in enumerate(names)},
                                  "max": float(drift.max())}
     return out
+
+
+def agreement(scenario, arrays) -> dict:
+    """How far the followers are from the leader's heading and speed (SPEC §7, the consensus
+    metrics): the largest |wrap(θ_f − θ_L)| and |v_f − v_L| over the followers at the end, and when
+    each settled. The default metrics of a controller type."""
+    t, pose, vel = arrays["t"], arrays["pose"], arrays["vel"]
+    lead = scenario.index(scenario.leader.robot)
+    others = [i for i in range(len(scenario.robots)) if i != lead]
+    if not others:  # a leader alone: nothing to agree with
+        return dict.fromkeys(AGREEMENT_KEYS)
+    e_th = np.max(np.abs(wrap(pose[:, others, 2] - pose[:, [lead], 2])), axis=1)
+    e_v = np.max(np.abs(vel[:, others, 0] - vel[:, [lead], 0]), axis=1)
+    return {
+        "heading_disagreement": float(e_th[-1]),
+        "speed_disagreement": float(e_v[-1]),
+        "convergence_time_heading": convergence_time(t, e_th, FLOOR_ANGLE),
+        "convergence_time_speed": convergence_time(t, e_v, FLOOR_SPEED),
+    }
 
 
 def physics_metrics(result) -> dict:

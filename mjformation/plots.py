@@ -21,9 +21,11 @@ Data is plotted as recorded (SPEC §8.3): headings are the unwrapped θ of ``pos
 
 from __future__ import annotations
 
+import functools
 import math
 import os
-from collections.abc import Callable, Iterable
+import sys
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -33,8 +35,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from .channel import delivered_fraction
-from .geometry import pair_errors, pair_geometry, pair_indices
-from .results import output_dir, write_file
+from .results import controller_of, output_dir, write_file
 
 FORMATS = ("png", "svg", "pdf")
 BACKEND_STYLES = {"kinematic": "-", "physics": "--"}
@@ -110,10 +111,6 @@ def _leader(traces: list[_Trace]) -> tuple[int | None, dict]:
     name = leader.get("robot")
     idx = traces[0].names.index(name) if name in traces[0].names else None
     return idx, leader
-
-
-def _is_lphi(traces: list[_Trace]) -> bool:
-    return (_scenario(traces).get("controller") or {}).get("type") == "lphi"
 
 
 def _colour(i: int) -> str:
@@ -286,61 +283,29 @@ def plot_trajectories(runs) -> Figure:
     return fig
 
 
-# ----------------------------------------------------------------------------------- l–φ plots
+# ------------------------------------------------------------------- the controller type's plots
 
 
-def _pairs(traces: list[_Trace]):
-    if not _is_lphi(traces):
-        raise ValueError("l–φ figures need a run with `controller.type: lphi`")
-    pairs = _scenario(traces)["controller"]["pairs"]
-    f_idx, l_idx, D_d, a_d = pair_indices(traces[0].names, pairs)
-    return pairs, f_idx, l_idx, D_d, a_d
+def plot_controller_figure(runs, key: str) -> Figure:
+    """Figure `key` of the runs' controller type (`ControllerType.figures`, e.g. the l–φ distances
+    and angles of paper Figs. 16–19): one line per series and run, its reference lines dotted."""
+    from .controllers import REGISTRY
 
-
-def _lphi_figure(runs, quantity: str) -> Figure:
     traces = _traces(runs)
-    pairs, f_idx, l_idx, D_d, a_d = _pairs(traces)
-    followers = [traces[0].names[i] for i in f_idx]
+    kind, scenario, note = controller_of(traces[0].run)
+    if key not in kind.figures:
+        owners = [name for name, k in REGISTRY.items() if key in k.figures]
+        needs = " or ".join(f"`controller.type: {n}`" for n in owners) or "a controller type that draws it"
+        raise ValueError(f"the {key!r} figure needs a run with {needs}, this one is {kind.name!r}"
+                         + (f" ({note})" if note else ""))
+    fig = kind.figures[key](scenario)
+    labels = [traces[0].names[i] for i in fig.robots]
 
     def series(tr: _Trace):
-        D, _, alpha, _ = pair_geometry(tr.run.arrays["pose"], f_idx, l_idx)
-        e_D, e_a = pair_errors(D, alpha, D_d, a_d)
-        Y = {"distances": D, "distance_errors": e_D, "angles": alpha, "angle_errors": e_a}[quantity]
-        return followers, list(f_idx), Y
+        return labels, list(fig.robots), np.asarray(fig.values(tr.run.arrays), dtype=float)
 
-    desired = {"distances": ("D_d", D_d), "angles": ("α_d", a_d)}
-    refs = []
-    if quantity in desired:
-        sym, vals = desired[quantity]
-        refs = [(float(v), f"{sym} {f}", _colour(c)) for v, f, c in zip(vals, followers, f_idx)]
-    what, paper, ylabel = {
-        "distances": ("distances D to the pair leader and desired D_d", "cf. paper Fig. 16", "D (m)"),
-        "distance_errors": ("distance errors e_D = D_d − D", "cf. paper Fig. 17", "e_D (m)"),
-        "angles": ("deviation angles α and desired α_d", "cf. paper Fig. 18", "α (rad)"),
-        "angle_errors": ("angle errors e_α = wrap(α_d − α)", "cf. paper Fig. 19", "e_α (rad)"),
-    }[quantity]
-    title = "follower [backend]; pairs " + ", ".join(f"{p['follower']}←{p['leader']}" for p in pairs)
-    return _time_figure(traces, series, refs, what, paper, ylabel, quantity, title)
-
-
-def plot_distances(runs) -> Figure:
-    """l–φ distances D(t) = |p_l − p_f| per pair, with the desired D_d (paper Fig. 16; eq. 9)."""
-    return _lphi_figure(runs, "distances")
-
-
-def plot_distance_errors(runs) -> Figure:
-    """l–φ distance errors e_D(t) = D_d − D per pair (paper Fig. 17; eq. 12, SPEC §5.2)."""
-    return _lphi_figure(runs, "distance_errors")
-
-
-def plot_angles(runs) -> Figure:
-    """l–φ deviation angles α(t) = wrap(θ_f − φ) per pair, with α_d (paper Fig. 18; eqs. 10–11)."""
-    return _lphi_figure(runs, "angles")
-
-
-def plot_angle_errors(runs) -> Figure:
-    """l–φ angle errors e_α(t) = wrap(α_d − α) per pair (paper Fig. 19; eq. 12, SPEC §5.2)."""
-    return _lphi_figure(runs, "angle_errors")
+    refs = [(value, label, _colour(i)) for value, label, i in fig.refs]
+    return _time_figure(traces, series, refs, fig.what, fig.paper, fig.ylabel, key, fig.legend_title)
 
 
 # ------------------------------------------------------------------------------- physics plots
@@ -493,30 +458,64 @@ def plot_link_ages(runs) -> Figure:
 
 # ----------------------------------------------------------------------------------- all at once
 
-PLOTS: dict[str, Callable[[Any], Figure]] = {
+GENERIC_PLOTS: dict[str, Callable[[Any], Figure]] = {
     "headings": plot_headings,
     "speeds": plot_speeds,
     "angular_velocities": plot_angular_velocities,
     "trajectories": plot_trajectories,
-    "distances": plot_distances,
-    "distance_errors": plot_distance_errors,
-    "angles": plot_angles,
-    "angle_errors": plot_angle_errors,
     "wheel_speeds": plot_wheel_speeds,
     "slip": plot_slip,
     "link_ages": plot_link_ages,
 }
-"""Every figure by the file stem `write_plots` gives it."""
+"""The figures of every run, by the file stem `write_plots` gives them."""
+
+
+class _Plots(Mapping):
+    """Every figure by its key: the generic ones, then those of every registered controller type
+    (read from the registry each time, so a user type registered later is in it too)."""
+
+    def _all(self) -> dict[str, Callable[[Any], Figure]]:
+        from .controllers import REGISTRY
+
+        out = dict(GENERIC_PLOTS)
+        for kind in REGISTRY.values():
+            for key in kind.figures:
+                out.setdefault(key, functools.partial(plot_controller_figure, key=key))
+        return out
+
+    def __getitem__(self, key: str):
+        return self._all()[key]
+
+    def __iter__(self):
+        return iter(self._all())
+
+    def __len__(self) -> int:
+        return len(self._all())
+
+
+PLOTS: Mapping[str, Callable[[Any], Figure]] = _Plots()
+"""Every figure by the file stem `write_plots` gives it; `PLOTS[key](runs)` draws it."""
+
+
+def __getattr__(name: str):
+    """`plot_<key>` for a controller type's figure (`plots.plot_distances(run)`, l–φ)."""
+    key = name.removeprefix("plot_")
+    if name.startswith("plot_") and key in PLOTS:
+        return PLOTS[key]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def applicable(runs) -> list[str]:
-    """The `PLOTS` keys that apply to these runs: always the four of both controllers, the l–φ
-    figures for an lphi scenario, wheel and slip figures when one of the runs is a physics run, the
-    link-age figure when one of the runs has a communication channel (`link_age`)."""
+    """The `PLOTS` keys that apply to these runs: always the four of every controller, then the
+    figures of the runs' controller type (l–φ: distances and angles), wheel and slip figures when
+    one of the runs is a physics run, the link-age figure when one of the runs has a communication
+    channel (`link_age`)."""
     traces = _traces(runs)
     keys = ["headings", "speeds", "angular_velocities", "trajectories"]
-    if _is_lphi(traces):
-        keys += ["distances", "distance_errors", "angles", "angle_errors"]
+    kind, _, note = controller_of(traces[0].run)
+    if note:
+        print(note, file=sys.stderr)
+    keys += list(kind.figures)
     if any("wheel_speed" in tr.run.arrays for tr in traces):
         keys += ["wheel_speeds", "slip"]
     if any("link_age" in tr.run.arrays for tr in traces):

@@ -10,8 +10,8 @@ What a video shows
   kinematic runs set each chassis freejoint from `pose` (x, y, θ; z from the model's initial qpos)
   and turn the wheels by the integral of the applied command, so both backends look alike.
 - Overlays, added to the scene after every `update_scene` (SPEC §6): trails (LINE geoms), the
-  communication edges sender → receiver as arrows (consensus) or the leader → follower pairs with each
-  follower's desired slot (l–φ), robot labels, translucent ghosts of a kinematic run
+  links sender → receiver as arrows (`Scenario.links`: the consensus graph, the l–φ leader → follower
+  pairs), the desired slots of the controller type's `overlay` (l–φ: each follower's), robot labels, translucent ghosts of a kinematic run
   (`ghosts="auto"` simulates one; or give a kinematic run directory), and a text line with time,
   scenario name and backend stamped into each frame.
 
@@ -56,6 +56,7 @@ import math
 import os
 import platform
 import shutil
+import sys
 import threading
 from dataclasses import dataclass
 from pathlib import Path
@@ -66,7 +67,7 @@ from . import results
 
 __all__ = [
     "RenderError", "render_run", "FrameRenderer", "CameraPath", "frame_ticks", "follow_camera",
-    "chase_camera", "project", "lphi_slots", "simplify_path", "copy_to_renders_dir", "PALETTE",
+    "chase_camera", "project", "simplify_path", "copy_to_renders_dir", "PALETTE",
     "link_alpha",
 ]
 
@@ -293,19 +294,6 @@ def project(points, lookat, distance: float, azimuth: float, elevation: float, *
     uv = np.stack([width / 2.0 * (1.0 + x), height / 2.0 * (1.0 - y)], axis=-1)
     uv[z <= 0] = np.nan
     return uv
-
-
-def lphi_slots(pose, follower, leader, distance, angle) -> np.ndarray:
-    """Desired position of each l–φ follower (P, 2) given the poses (N, 3).
-
-    The slot is where α = wrap(θ_f − φ) = α_d and |p_l − p_f| = D_d with φ the bearing from follower
-    to leader: φ = θ_f − α_d and p_f = p_l − D_d (cos(θ_f − α_d), sin(θ_f − α_d)).
-    """
-    pose = np.asarray(pose, dtype=float)
-    f, l = np.asarray(follower, dtype=np.intp), np.asarray(leader, dtype=np.intp)
-    phi = pose[f, 2] - np.asarray(angle, dtype=float)
-    d = np.asarray(distance, dtype=float)
-    return pose[l, :2] - d[:, None] * np.column_stack([np.cos(phi), np.sin(phi)])
 
 
 def link_alpha(age, fresh: float, fade: float = LINK_FADE, floor: float = LINK_ALPHA_MIN) -> np.ndarray:
@@ -581,13 +569,11 @@ class FrameRenderer:
             comm = sc.communication
             fresh = (float(comm.delay) + float(comm.jitter) if comm is not None else 0.0) + float(sc.control_dt)
             self.edge_alpha = link_alpha(np.asarray(age, dtype=float)[:T][self.ticks], fresh)
-        self.slots = None
-        if sc.controller.type == "lphi":
-            pairs = sc.controller.pairs
-            self.slots = (np.array([sc.index(p.follower) for p in pairs], dtype=np.intp),
-                          np.array([sc.index(p.leader) for p in pairs], dtype=np.intp),
-                          np.array([float(p.distance) for p in pairs]),
-                          np.array([float(p.angle) for p in pairs]))
+        kind = sc.controller_type
+        if not kind.registered:
+            print(f"note: controller {kind.name!r} is not registered here (its plugin is not loaded): "
+                  "the video shows its links, no desired slots", file=sys.stderr)
+        self.slots = kind.overlay(sc)  # desired positions of some robots (l–φ: each follower's slot)
         self._segments = self._trail_segments(trail_tolerance_px, max_trail_segments) if trails else None
         n_dyn = self._count_dynamic()
         n_trail = 0 if self._segments is None else len(self._segments[0])
@@ -671,7 +657,7 @@ class FrameRenderer:
         if self.edges:
             n += len(self.edge_src)
             if self.slots is not None:
-                n += 2 * len(self.slots[0])  # slot disc + line to it
+                n += 2 * len(self.slots.robots)  # slot disc + line to it
         if self.ghost is not None:
             n += N
         if self.labels:
@@ -766,8 +752,8 @@ class FrameRenderer:
                                  _at(b - u * self.radius[r] * 0.9, z))
                 g.size[2] *= ARROW_LENGTH_SCALE
             if self.slots is not None:
-                f, l, dist, ang = self.slots
-                goal = lphi_slots(pose, f, l, dist, ang)
+                f = self.slots.robots
+                goal = self.slots.slots(pose)
                 for k in range(len(f)):
                     col = _rgba(self.colours[f[k]], 0.45)
                     g = self._init(slot, G.mjGEOM_CYLINDER, col)

@@ -305,4 +305,25 @@ def load_scenario(run: Run):
     return from_dict(run.scenario)
 
 
-__all__ = ["Run", "RunDirError", "Target", "plan", "write", "load", "load_scenario"]
+def controller_of(run: Run):
+    """The controller type of a run and its validated Scenario, for the type's hooks (figures,
+    tables): found by the run's `controller.type` in the registry (built-ins always, a user
+    controller once its plugin is imported). Returns (type, scenario, note): when the scenario no
+    longer loads or its type is not registered here, a stand-in with the generic hooks, None, and
+    a line saying so (readers then use only the generic figures and tables)."""
+    from .controllers import type_of
+
+    name = ((run.scenario or {}).get("controller") or {}).get("type")
+    if name is None:  # no controller named: nothing specific to show
+        return type_of(None), None, None
+    try:
+        scenario = load_scenario(run)  # imports the plugins it names, where they can be found
+    except ValueError as exc:
+        return type_of(None), None, f"note: {run.path}: controller {name!r}: generic figures and tables only ({exc})"
+    kind = scenario.controller_type
+    if not kind.registered:
+        return kind, None, f"note: controller {name!r} is not registered here: generic figures and tables only"
+    return kind, scenario, None
+
+
+__all__ = ["Run", "RunDirError", "Target", "plan", "write", "load", "load_scenario", "controller_of"]

@@ -312,15 +312,14 @@ class Scenario:
             for i, row in enumerate(self.leader.inputs):  # rows after the end are allowed, unused
                 if i and whole_ratio(row[0], self.control_dt) is None:
                     raise ScenarioError(f"leader.inputs.{i}", f"t_start {row[0]:g} s is not on a control tick")
-        kind = controllers.REGISTRY[self.controller.type]
+        kind = self.controller_type
         if kind.uses_graph:
             if self.graph is None:
                 raise ScenarioError("graph", f"is required by the {kind.name} controller")
             _ = self.links
         elif self.graph is not None:
             raise ScenarioError("graph", f"is not used with the {kind.name} controller (its pairs are the graph)")
-        if self.controller.type == "lphi":
-            self._check_pairs()
+        kind.check(self)
         self._check_physics()
         self._check_communication()
 
@@ -339,6 +338,10 @@ class Scenario:
                     f"communication.failures.{i}", f"{f.sender} -> {f.receiver} is not a link of the communication graph"
                 )
 
+    def check_robot(self, path: str, name: str) -> int:
+        """The index of robot `name`; a ScenarioError at `path` (with "did you mean") if there is none."""
+        return self._check_name(path, name)
+
     def _check_name(self, path: str, name: str) -> int:
         i = self._index.get(name) if isinstance(name, str) else None
         if i is None:
@@ -350,28 +353,6 @@ class Scenario:
         if isinstance(self.limits, Limits):
             preset = preset.with_limits(self.limits.max_speed, self.limits.max_accel)
         return preset
-
-    def _check_pairs(self) -> None:
-        lead = self.index(self.leader.robot)
-        parent: dict[int, int] = {}
-        for i, p in enumerate(self.controller.pairs):
-            f = self._check_name(f"controller.pairs.{i}.follower", p.follower)
-            l = self._check_name(f"controller.pairs.{i}.leader", p.leader)
-            if f == lead:
-                raise ScenarioError(f"controller.pairs.{i}.follower", f"{p.follower} is the fleet leader")
-            if f in parent:
-                raise ScenarioError(f"controller.pairs.{i}.follower", f"{p.follower} is the follower of two pairs")
-            parent[f] = l
-        for i, r in enumerate(self.robots):
-            if i != lead and i not in parent:
-                raise ScenarioError("controller.pairs", f"robot {r.name} is in no pair (every follower needs one)")
-        for start in parent:
-            node, steps = start, 0
-            while node != lead:
-                node = parent[node]
-                steps += 1
-                if steps > len(self.robots):
-                    raise ScenarioError("controller.pairs", f"the pairs through {self.names[start]} form a cycle")
 
     def _check_physics(self) -> None:
         for name in self.physics.overrides:
@@ -442,12 +423,19 @@ class Scenario:
             return FleetLimits(r, b, inf, inf.copy())
         return FleetLimits(r, b, np.array([p.omega_max for p in presets]), np.array([p.alpha_wheel for p in presets]))
 
+    @property
+    def controller_type(self) -> controllers.ControllerType:
+        """The registered type of `controller.type`: its law and what is specific to it."""
+        return controllers.type_of(self.controller.type)
+
     @cached_property
     def links(self) -> Graph:
-        """Who receives whose state: the consensus graph, or the l–φ pairs (leader → follower)."""
-        if self.controller.type == "lphi":
-            edges = [(self.index(p.leader), self.index(p.follower), 1.0) for p in self.controller.pairs]
-            return Graph.from_edges(len(self.robots), edges)
+        """Who receives whose state: the links the controller type names (by default the `graph:`)."""
+        return self.controller_type.links(self)
+
+    @cached_property
+    def graph_links(self) -> Graph:
+        """The `graph:` as links, checked; no links when the scenario has no graph."""
         if self.graph is None:  # a user controller registered with uses_graph=False, given no graph
             return Graph.from_edges(len(self.robots), [])
         return self._consensus_graph()

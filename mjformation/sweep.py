@@ -655,14 +655,14 @@ def _clean_partials(runs: Path) -> None:
 
 
 def default_metrics(base: dict, rows: list[dict]) -> list[str]:
+    """The metric columns a sweep plots by default: generic ones and those of its controller type."""
+    from .controllers import type_of
+
     cols = set()
     for r in rows:
         cols.update(r.get("metrics", {}))
     want = ["control_effort", "saturation_fraction.total", "min_separation.distance"]
-    if (base.get("controller") or {}).get("type") == "lphi":
-        want += sorted(c for c in cols if c.startswith("followers.") and c.endswith((".distance_error", ".angle_error")))
-    else:
-        want += ["heading_disagreement", "speed_disagreement", "convergence_time_heading"]
+    want += type_of((base.get("controller") or {}).get("type")).sweep_metrics(cols)  # l–φ: the followers' errors
     want += ["wheel_energy", "slip_lateral_rms", "slip_longitudinal_rms", "robot_contacts.ticks",
              "deviation.position_deviation_rms_max"]
     return [c for c in want if c in cols]

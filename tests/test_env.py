@@ -15,7 +15,8 @@ from absl.testing import absltest
 from dm_env import test_utils
 
 import mjformation.api as api
-from mjformation.env import FormationTask, expert_policy, lphi_policy, make_env
+from mjformation.controllers.lphi import lphi_policy
+from mjformation.env import FormationTask, expert_policy, make_env
 from mjformation.geometry import wrap
 from mjformation.simulate import simulate
 
@@ -206,7 +207,7 @@ def test_observation_and_reward_definitions():
         ts = env.step(_random_policy(env, 0)(ts))
         obs = ts.observation
         dx, dy = obs["relative_pose"][:, 0], obs["relative_pose"][:, 1]
-        np.testing.assert_allclose(obs["formation_error"][:, 0], task.D_d - np.hypot(dx, dy), atol=1e-12)
+        np.testing.assert_allclose(obs["formation_error"][:, 0], task.tracking.D_d - np.hypot(dx, dy), atol=1e-12)
         e = obs["formation_error"]
         u = task.applied[task.followers]
         expected = -np.mean(2.0 * e[:, 0] ** 2 + 0.5 * e[:, 1] ** 2) - 0.05 * np.mean((u ** 2).sum(axis=1))

@@ -18,6 +18,7 @@ import pytest
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from mjformation import api, render  # noqa: E402
+from mjformation.geometry import pair_slots  # noqa: E402
 from mjformation.render import RenderError  # noqa: E402
 from mjformation.results import RunDirError, load  # noqa: E402
 
@@ -85,7 +86,7 @@ def test_lphi_slot_is_where_the_errors_vanish():
         pose = rng.uniform(-3, 3, (3, 3))
         D = rng.uniform(0.5, 2.0, 2)
         alpha = rng.uniform(-math.pi, math.pi, 2)
-        slots = render.lphi_slots(pose, [1, 2], [0, 0], D, alpha)
+        slots = pair_slots(pose, [1, 2], [0, 0], D, alpha)
         for k, f in enumerate((1, 2)):
             pf, pl, th = slots[k], pose[0, :2], pose[f, 2]
             phi = math.atan2(pl[1] - pf[1], pl[0] - pf[0])
@@ -242,7 +243,7 @@ def test_lphi_overlays_and_physics_ghost_video(tmp_path_factory):
     with render.FrameRenderer(load(run_dir), width=W, height=H, trails=False, labels=False,
                               text=False) as fr:
         fr.render(5)
-        n_pairs = len(fr.slots[0])
+        n_pairs = len(fr.slots.robots)
         assert n_pairs == 2 and fr._n_dyn == 2 + 2 * n_pairs  # arrows, slot discs, lines to slots
 
 

@@ -8,14 +8,15 @@ The leader follows its reference or schedule (SPEC §5.0) and its s_0 is what fo
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
 from .. import _kernels
 from ..schema import option
-from . import register
 from .leader import Leader
+from .registry import ControllerType, leader_tracking, register
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -32,7 +33,6 @@ class ConsensusConfig:
                 raise ScenarioError(f"{path}.{key}", "must be positive")
 
 
-@register("consensus", ConsensusConfig, uses_graph=True)
 class Consensus:
     """First-order consensus of headings and speeds over a directed graph (paper §III)."""
 
@@ -67,3 +67,13 @@ class Consensus:
         lead.end()
         x[li, 1] = lead.s
         return cmd
+
+
+def tracking(scenario, followers):
+    """Every follower against the fleet leader, with the law's gains for the leader's reference."""
+    cfg = scenario.controller
+    return dataclasses.replace(leader_tracking(scenario, followers), gains=(cfg.k_heading, cfg.k_speed))
+
+
+# Its metrics are the default ones (heading and speed agreement), its links the `graph:`.
+CONSENSUS = register(ControllerType("consensus", ConsensusConfig, Consensus, uses_graph=True, tracking=tracking))

@@ -17,10 +17,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..geometry import wrap
+from ..geometry import pair_errors, pair_geometry, pair_slots, wrap
+from ..graph import Graph
+from ..metrics import FLOOR_ANGLE, FLOOR_DISTANCE, convergence_time
 from ..schema import ScenarioError, option
-from . import register
 from .leader import Leader
+from .registry import ControllerType, Overlay, TimeSeries, Tracking, register
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -81,7 +83,6 @@ def lphi_pairs(p_f, p_l, v_l, D_d, alpha_d, k_v, k_w, cos_eps, d_min):
     return v_f, w_f, e_D, e_alpha
 
 
-@register("lphi", LphiConfig, uses_graph=False)
 class Lphi:
     """Distance–angle leader–follower formation (paper §IV), pairs may chain."""
 
@@ -113,3 +114,169 @@ class Lphi:
         cmd[lead.index] = lead.command(state.pose[lead.index, 2], k)
         lead.end()
         return cmd
+
+
+# --- what the l–φ type adds to a scenario and its runs ---------------------------------------------
+
+
+def check_pairs(scenario) -> None:
+    """The pairs form a tree rooted at the fleet leader: every follower in exactly one pair."""
+    lead = scenario.index(scenario.leader.robot)
+    parent: dict[int, int] = {}
+    for i, p in enumerate(scenario.controller.pairs):
+        f = scenario.check_robot(f"controller.pairs.{i}.follower", p.follower)
+        l = scenario.check_robot(f"controller.pairs.{i}.leader", p.leader)
+        if f == lead:
+            raise ScenarioError(f"controller.pairs.{i}.follower", f"{p.follower} is the fleet leader")
+        if f in parent:
+            raise ScenarioError(f"controller.pairs.{i}.follower", f"{p.follower} is the follower of two pairs")
+        parent[f] = l
+    for i, r in enumerate(scenario.robots):
+        if i != lead and i not in parent:
+            raise ScenarioError("controller.pairs", f"robot {r.name} is in no pair (every follower needs one)")
+    for start in parent:
+        node, steps = start, 0
+        while node != lead:
+            node = parent[node]
+            steps += 1
+            if steps > len(scenario.robots):
+                raise ScenarioError("controller.pairs", f"the pairs through {scenario.names[start]} form a cycle")
+
+
+def pair_links(scenario) -> Graph:
+    """The pairs are the links: each pair leader sends its state to its follower."""
+    edges = [(scenario.index(p.leader), scenario.index(p.follower), 1.0) for p in scenario.controller.pairs]
+    return Graph.from_edges(len(scenario.robots), edges)
+
+
+def _pairs(scenario):
+    """(f, l, D_d, α_d) of the scenario's pairs, in pair order: two (P,) int and two (P,) float arrays."""
+    pairs = scenario.controller.pairs
+    return (np.array([scenario.index(p.follower) for p in pairs], dtype=np.intp),
+            np.array([scenario.index(p.leader) for p in pairs], dtype=np.intp),
+            np.array([float(p.distance) for p in pairs]), np.array([float(p.angle) for p in pairs]))
+
+
+def follower_metrics(scenario, arrays) -> dict:
+    """Per follower (SPEC §7): the final |e_D| and |e_α| and when each settled."""
+    t = arrays["t"]
+    f, l, D_d, alpha_d = _pairs(scenario)
+    D, _, alpha, _ = pair_geometry(arrays["pose"], f, l)
+    e_D, e_a = pair_errors(D, alpha, D_d, alpha_d)
+    return {"followers": {
+        p.follower: {
+            "distance_error": float(abs(e_D[-1, i])),
+            "angle_error": float(abs(e_a[-1, i])),
+            "convergence_time_distance": convergence_time(t, e_D[:, i], FLOOR_DISTANCE),
+            "convergence_time_angle": convergence_time(t, e_a[:, i], FLOOR_ANGLE),
+        }
+        for i, p in enumerate(scenario.controller.pairs)
+    }}
+
+
+_FIGURES = {  # key: (quantity, what, paper figure, y label, desired-value symbol)
+    "distances": ("D", "distances D to the pair leader and desired D_d", "cf. paper Fig. 16", "D (m)", "D_d"),
+    "distance_errors": ("e_D", "distance errors e_D = D_d − D", "cf. paper Fig. 17", "e_D (m)", None),
+    "angles": ("alpha", "deviation angles α and desired α_d", "cf. paper Fig. 18", "α (rad)", "α_d"),
+    "angle_errors": ("e_alpha", "angle errors e_α = wrap(α_d − α)", "cf. paper Fig. 19", "e_α (rad)", None),
+}
+
+
+def _pair_figure(key: str):
+    quantity, what, paper, ylabel, symbol = _FIGURES[key]
+
+    def build(scenario) -> TimeSeries:
+        """Figure `key` of the pairs (paper Figs. 16–19): D, e_D, α or e_α of every pair over time,
+        computed from the recorded pose (D without the controller's d_min guard)."""
+        f, l, D_d, alpha_d = _pairs(scenario)
+
+        def values(arrays):
+            D, _, alpha, _ = pair_geometry(arrays["pose"], f, l)
+            e_D, e_a = pair_errors(D, alpha, D_d, alpha_d)
+            return {"D": D, "e_D": e_D, "alpha": alpha, "e_alpha": e_a}[quantity]
+
+        desired = {"D_d": D_d, "α_d": alpha_d}.get(symbol, ())
+        refs = tuple((float(v), f"{symbol} {scenario.names[i]}", int(i)) for v, i in zip(desired, f))
+        pairs = ", ".join(f"{p.follower}←{p.leader}" for p in scenario.controller.pairs)
+        return TimeSeries(what, ylabel, tuple(int(i) for i in f), values, refs, paper,
+                          legend_title=f"follower [backend]; pairs {pairs}")
+
+    return build
+
+
+def slots_overlay(scenario) -> Overlay:
+    """Each follower's desired slot relative to its pair leader (`geometry.pair_slots`)."""
+    f, l, D_d, alpha_d = _pairs(scenario)
+    return Overlay(f, lambda pose: pair_slots(pose, f, l, D_d, alpha_d))
+
+
+def pairs_table(scenario, arrays) -> list:
+    """pairs.csv: one row per (tick, pair), `t, tick, follower, leader, D, phi, alpha, beta, D_d,
+    alpha_d, e_D, e_alpha` (SPEC §5.2; paper eqs. 9–12)."""
+    t, names = np.asarray(arrays["t"], dtype=float), scenario.names
+    f_idx, l_idx, D_d, a_d = _pairs(scenario)
+    D, phi, alpha, beta = pair_geometry(arrays["pose"], f_idx, l_idx)
+    e_D, e_a = pair_errors(D, alpha, D_d, a_d)
+    T1, P = D.shape
+    flat = lambda a: np.asarray(a).reshape(-1).tolist()  # noqa: E731
+    tile = lambda v: np.tile(np.asarray(v), T1).tolist()  # noqa: E731
+    cols = [np.repeat(t, P).tolist(), np.repeat(np.arange(T1), P).tolist(),
+            tile([names[i] for i in f_idx]), tile([names[i] for i in l_idx]),
+            flat(D), flat(phi), flat(alpha), flat(beta), tile(D_d), tile(a_d), flat(e_D), flat(e_a)]
+    header = ["t", "tick", "follower", "leader", "D", "phi", "alpha", "beta", "D_d", "alpha_d", "e_D", "e_alpha"]
+    return [("pairs.csv", header, cols)]
+
+
+def follower_columns(columns) -> list[str]:
+    """Every follower's final distance and angle error."""
+    return sorted(c for c in columns if c.startswith("followers.") and c.endswith((".distance_error", ".angle_error")))
+
+
+@dataclass(frozen=True)
+class PairTracking(Tracking):
+    """`Tracking` of the followers against their pair leaders, with the pairs' D_d and α_d."""
+
+    D_d: np.ndarray | None = None
+    alpha_d: np.ndarray | None = None
+
+
+def pair_tracking(scenario, followers) -> PairTracking:
+    """Each follower against its pair leader; the error is (e_D, e_α) of SPEC §5.2 (true distance)."""
+    pair_of = {p.follower: p for p in scenario.controller.pairs}
+    pairs = [pair_of[scenario.names[i]] for i in followers]
+    ref = np.array([scenario.index(p.leader) for p in pairs], dtype=np.intp)
+    D_d = np.array([p.distance for p in pairs], dtype=float)
+    alpha_d = np.array([p.angle for p in pairs], dtype=float)
+
+    def error(state) -> np.ndarray:
+        D, _, alpha, _ = pair_geometry(state.pose, followers, ref)
+        return np.column_stack(pair_errors(D, alpha, D_d, alpha_d))
+
+    return PairTracking(ref, error, policy=lphi_policy, D_d=D_d, alpha_d=alpha_d)
+
+
+def lphi_policy(task):
+    """The l–φ law (the scenario's gains and guards) as a policy on `mjformation.env` observations.
+
+    In the pair leader's frame the leader is at (0, 0, 0) and the follower at `relative_pose`;
+    the law depends only on relative geometry, so this is the law on the true poses.
+    """
+    if not isinstance(task.scenario.controller, LphiConfig):
+        raise ValueError(f"lphi_policy needs an lphi scenario, this one is {task.scenario.controller.type!r}")
+    cfg, tracking = task.scenario.controller, task.tracking
+    p_l = np.zeros((task.nf, 3))
+
+    def policy(time_step):
+        obs = time_step.observation
+        v, w, _, _ = lphi_pairs(obs["relative_pose"], p_l, obs["leader_velocity"][:, 0], tracking.D_d,
+                                tracking.alpha_d, cfg.k_v, cfg.k_w, cfg.cos_eps, cfg.d_min)
+        return np.column_stack([v, w])
+
+    return policy
+
+
+LPHI = register(ControllerType(
+    "lphi", LphiConfig, Lphi, uses_graph=False, check=check_pairs, links=pair_links, metrics=follower_metrics,
+    figures={key: _pair_figure(key) for key in _FIGURES}, overlay=slots_overlay, tables=pairs_table,
+    sweep_metrics=follower_columns, tracking=pair_tracking,
+))

@@ -38,8 +38,8 @@ from typing import Any
 import numpy as np
 
 from ..schema import ScenarioError, join
-from . import REGISTRY, register
 from .leader import Leader
+from .registry import REGISTRY, ControllerType, register
 
 ENTRY_POINT_GROUP = "mjformation.controllers"
 
@@ -150,15 +150,19 @@ def _describe(exc: BaseException) -> str:
     return text
 
 
-def register_controller(name: str, *, config: type | None = None, uses_graph: bool = True):
+def register_controller(name: str, *, config: type | None = None, uses_graph: bool = True, **hooks):
     """Register a user controller under `name`: a function `fn(state, k, ctx)` or a class.
 
     config: an optional frozen keyword-only dataclass describing its keys (validated like the
       built-in controllers, listed by `mjformation schema`); without it the keys are free.
     uses_graph: True if the scenario must give a `graph:` (the links the controller listens on).
+    hooks: what the controller adds to its runs, each optional (`registry.ControllerType`):
+      metrics(scenario, arrays) -> dict of metrics.json entries (default: heading and speed
+      agreement, `mjformation.metrics.agreement`); overlay(scenario) -> Overlay, desired slots drawn
+      in videos; figures={key: build(scenario) -> TimeSeries}; tables(scenario, arrays) for
+      `export`; sweep_metrics(columns); check(scenario); links(scenario); tracking(scenario, followers).
+    A name already registered (a built-in one included) is a ValueError.
     """
-    if name in ("consensus", "lphi"):
-        raise ValueError(f"{name!r} is a built-in controller")
 
     def decorate(obj):
         cfg = config if config is not None else FreeConfig
@@ -172,7 +176,8 @@ def register_controller(name: str, *, config: type | None = None, uses_graph: bo
             return GuardedController(name, build, scenario, channel)
 
         factory.__doc__ = obj.__doc__
-        register(name, cfg, uses_graph=uses_graph)(factory)
+        factory.__module__ = obj.__module__
+        register(ControllerType(name, cfg, factory, uses_graph, **hooks))
         return obj
 
     return decorate
@@ -213,11 +218,13 @@ def import_plugin(spec: str, base: Path | None, path: str) -> str:
             file = file.resolve()
             if str(file) in _loaded:
                 return str(file)
-            mod_name = f"mjformation_plugin_{file.stem}_{abs(hash(str(file)))}"
-            module_spec = importlib.util.spec_from_file_location(mod_name, file)
-            module = importlib.util.module_from_spec(module_spec)
-            sys.modules[mod_name] = module
-            module_spec.loader.exec_module(module)
+            module = _imported(file)  # imported by name already: running it again would register twice
+            if module is None:
+                mod_name = f"mjformation_plugin_{file.stem}_{abs(hash(str(file)))}"
+                module_spec = importlib.util.spec_from_file_location(mod_name, file)
+                module = importlib.util.module_from_spec(module_spec)
+                sys.modules[mod_name] = module
+                module_spec.loader.exec_module(module)
             spec = str(file)
         else:
             extra = [str(p) for p in (base, Path.cwd()) if p and str(p) not in sys.path]
@@ -233,6 +240,15 @@ def import_plugin(spec: str, base: Path | None, path: str) -> str:
         raise ScenarioError(path, f"cannot import plugin {spec!r}: {type(exc).__name__}: {exc}") from None
     _loaded[spec] = module
     return spec
+
+
+def _imported(file: Path):
+    """The module of sys.modules loaded from `file` (resolved), if any."""
+    for module in list(sys.modules.values()):
+        where = getattr(module, "__file__", None)
+        if where and Path(where).name == file.name and Path(where).resolve() == file:
+            return module
+    return None
 
 
 def find_entry_point(kind: str) -> bool:
