@@ -17,6 +17,11 @@ Use it from a scenario:
     controller: {type: displacement, k: 1.0, lookahead: 0.3, offsets: {L0: [0, 0], F1: [-1, 1], ...}}
 The leader follows its reference or schedule (SPEC §5.0); messages go through the channel, so
 `communication:` delays and losses apply to the neighbours' positions too.
+
+Besides the law, the registration gives what is specific to it (hooks of `register_controller`):
+its runs report the shape error of each follower, e_i = |(p_i − p_L) − (δ_i − δ_L)| at the axle
+midpoints (`formation_error` in metrics.json: its final value and when it settled), plot it over
+time (`formation_errors.png`) and show each follower's slot p_L + δ_i − δ_L in videos.
 """
 
 from __future__ import annotations
@@ -26,7 +31,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from mjformation import register_controller
+from mjformation.controllers import Overlay, TimeSeries
 from mjformation.controllers.leader import Leader
+from mjformation.metrics import FLOOR_DISTANCE, agreement, convergence_time
 from mjformation.schema import ScenarioError, option
 
 
@@ -44,18 +51,71 @@ class DisplacementConfig:
             raise ScenarioError(f"{path}.lookahead", "must be positive")
 
 
-@register_controller("displacement", config=DisplacementConfig, uses_graph=True)
+# --- what the type adds to its scenarios and runs ---------------------------------------------------
+
+
+def check_offsets(scenario) -> None:
+    """Every robot has an offset, and every offset names a robot."""
+    offsets = scenario.controller.offsets
+    missing = [n for n in scenario.names if n not in offsets]
+    if missing:
+        raise ScenarioError("controller.offsets", f"no offset for {', '.join(missing)}")
+    unknown = [n for n in offsets if n not in scenario.names]
+    if unknown:
+        raise ScenarioError("controller.offsets", f"unknown robot {unknown[0]!r}")
+
+
+def _followers(scenario):
+    """(leader index, follower indices, offsets δ (N, 2)) of the scenario."""
+    lead = scenario.index(scenario.leader.robot)
+    delta = np.array([scenario.controller.offsets[n] for n in scenario.names], dtype=float)
+    return lead, np.array([i for i in range(len(scenario.names)) if i != lead], dtype=np.intp), delta
+
+
+def shape_error(scenario, pose) -> np.ndarray:
+    """e_i = |(p_i − p_L) − (δ_i − δ_L)| of every follower (..., F) from poses (..., N, 3)."""
+    lead, f, delta = _followers(scenario)
+    rel = pose[..., f, :2] - pose[..., [lead], :2]
+    return np.linalg.norm(rel - (delta[f] - delta[lead]), axis=-1)
+
+
+def formation_metrics(scenario, arrays) -> dict:
+    """The default heading and speed agreement, and each follower's shape error: its final value
+    (m) and when it settled (`metrics.convergence_time`, 1 mm floor)."""
+    _, f, _ = _followers(scenario)
+    t, err = arrays["t"], shape_error(scenario, arrays["pose"])
+    return {**agreement(scenario, arrays), "formation_error": {
+        scenario.names[i]: {"final": float(err[-1, j]), "convergence_time": convergence_time(t, err[:, j], FLOOR_DISTANCE)}
+        for j, i in enumerate(f)
+    }}
+
+
+def formation_figure(scenario) -> TimeSeries:
+    _, f, _ = _followers(scenario)
+    return TimeSeries("shape error |(p_i − p_L) − (δ_i − δ_L)| of each follower", "shape error (m)",
+                      tuple(int(i) for i in f), lambda arrays: shape_error(scenario, arrays["pose"]))
+
+
+def slots_overlay(scenario) -> Overlay:
+    """Each follower's slot in the wedge: p_L + δ_i − δ_L."""
+    lead, f, delta = _followers(scenario)
+    return Overlay(f, lambda pose: pose[lead, :2] + (delta[f] - delta[lead]))
+
+
+def sweep_columns(columns) -> list[str]:
+    """Each follower's final shape error, then the heading and speed disagreement."""
+    shape = sorted(c for c in columns if c.startswith("formation_error.") and c.endswith(".final"))
+    return shape + [c for c in ("heading_disagreement", "speed_disagreement") if c in columns]
+
+
+@register_controller("displacement", config=DisplacementConfig, uses_graph=True, check=check_offsets,
+                     metrics=formation_metrics, figures={"formation_errors": formation_figure},
+                     overlay=slots_overlay, sweep_metrics=sweep_columns)
 class DisplacementConsensus:
     """Displacement-based formation consensus on look-ahead points (Ren & Sorensen 2008)."""
 
     def __init__(self, scenario, channel):
         cfg = scenario.controller
-        missing = [n for n in scenario.names if n not in cfg.offsets]
-        if missing:
-            raise ScenarioError("controller.offsets", f"no offset for {', '.join(missing)}")
-        unknown = [n for n in cfg.offsets if n not in scenario.names]
-        if unknown:
-            raise ScenarioError("controller.offsets", f"unknown robot {unknown[0]!r}")
         self.k, self.l = cfg.k, cfg.lookahead
         self.delta = np.array([cfg.offsets[n] for n in scenario.names], dtype=float)
         self.graph, self.channel = scenario.links, channel

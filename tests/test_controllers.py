@@ -4,6 +4,7 @@ formulas, the fleet leader, and the l–φ derivation checked numerically on kin
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -29,6 +30,57 @@ def fleet_state(poses, vels):
 def test_registry_has_the_builtin_laws():
     assert {"consensus", "lphi"} <= set(REGISTRY)
     assert REGISTRY["consensus"].uses_graph and not REGISTRY["lphi"].uses_graph
+
+
+def test_a_name_is_registered_once_built_in_or_not():
+    from mjformation import register_controller
+    from mjformation.controllers import ControllerType, consensus, lphi, register
+
+    assert REGISTRY["consensus"] is consensus.CONSENSUS and REGISTRY["lphi"] is lphi.LPHI  # through `register`
+    for name in ("consensus", "lphi"):
+        with pytest.raises(ValueError, match=f"a controller named '{name}' is already registered \\(built in\\)"):
+            register_controller(name)(lambda state, k, ctx: None)
+        with pytest.raises(ValueError, match=f"'{name}' is already registered"):
+            register(ControllerType(name, object, object, uses_graph=True))
+    assert REGISTRY["lphi"] is lphi.LPHI  # nothing replaced
+
+    @register_controller("test_registered_once")
+    def once(state, k, ctx):
+        return np.zeros((len(state.pose), 2))
+
+    try:
+        with pytest.raises(ValueError, match=re.escape(f"'test_registered_once' is already registered (by {once.__module__})")):
+            register_controller("test_registered_once")(once)
+    finally:
+        del REGISTRY["test_registered_once"]
+
+
+def test_an_unregistered_name_gets_a_stand_in_with_the_generic_hooks():
+    from mjformation.controllers import type_of
+
+    kind = type_of("nobody_registered_this")
+    assert not kind.registered and kind.name == "nobody_registered_this"
+    assert kind.figures == {} and kind.overlay(None) is None and kind.tables(None, {}) == []
+    assert kind.sweep_metrics({"heading_disagreement", "x"}) == ["heading_disagreement"]
+    assert type_of("lphi") is REGISTRY["lphi"] and type_of("lphi").registered
+    assert "nobody_registered_this" not in REGISTRY
+
+
+def test_each_builtin_type_owns_its_links_and_metrics():
+    """Consensus listens on the `graph:` and reports agreement; l–φ on its pairs, per follower."""
+    from mjformation.metrics import AGREEMENT_KEYS
+
+    cons, lp = api.load(CONS), api.load(LPHI)
+    assert cons.controller_type is REGISTRY["consensus"] and lp.controller_type is REGISTRY["lphi"]
+    assert (cons.links.src.tolist(), cons.links.dst.tolist()) == (cons.graph_links.src.tolist(), cons.graph_links.dst.tolist())
+    assert len(cons.links.src) == len(CONS["graph"]["edges"])
+    assert lp.graph is None and len(lp.graph_links.src) == 0
+    pairs = LPHI["controller"]["pairs"]
+    assert sorted((lp.names[s], lp.names[d]) for s, d in zip(lp.links.src, lp.links.dst)) == sorted(
+        (p["leader"], p["follower"]) for p in pairs)
+    assert list(cons.controller_type.metrics(cons, simulate(cons).arrays)) == list(AGREEMENT_KEYS)
+    out = lp.controller_type.metrics(lp, simulate(lp).arrays)
+    assert list(out) == ["followers"] and list(out["followers"]) == [p["follower"] for p in pairs]
 
 
 # --- consensus, by hand -----------------------------------------------------------------------------

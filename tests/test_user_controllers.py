@@ -236,3 +236,85 @@ def test_a_controller_that_uses_no_graph_runs_without_one(tmp_path):
     rc, out, err = cli("run", scenario, "--out", tmp_path / "run", "--quiet", cwd=tmp_path)
     assert rc == 0, err
     assert json.loads((tmp_path / "run" / "metrics.json").read_text())["status"] == "complete"
+
+
+# --- what a user controller adds to its runs: metrics, figures, video slots -------------------------
+
+
+def test_the_displacement_example_reports_its_shape_error_plots_it_and_shows_its_slots(tmp_path):
+    from mjformation import plots, render
+    from mjformation.results import load
+
+    sc = api.load(DISPLACEMENT)
+    out = api.run(sc, backend="kinematic", out=tmp_path / "run")
+    pose, t = out.result.arrays["pose"], out.result.arrays["t"]
+    err = formation_error(sc, pose)  # the independent helper above, (T+1, N) with the leader's 0
+    m = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert list(m["formation_error"]) == ["F1", "F2", "F3", "F4"]
+    for i, name in enumerate(sc.names[1:], start=1):
+        assert m["formation_error"][name]["final"] == pytest.approx(err[-1, i], rel=1e-12, abs=1e-15)
+        assert m["formation_error"][name]["final"] < 1e-3
+        settled = m["formation_error"][name]["convergence_time"]
+        assert settled is not None and 0 < settled < t[-1] - 1.0
+        assert err[t >= settled, i].max() <= max(0.05 * err[:, i].max(), 1e-3) + 1e-12
+    assert {"heading_disagreement", "speed_disagreement"} <= set(m)  # the agreement metrics are kept
+
+    run = load(tmp_path / "run")
+    assert "formation_errors" in plots.applicable(run)
+    lines = {ln.get_label(): ln for ln in plots.PLOTS["formation_errors"](run).axes[0].get_lines()}
+    for i, name in enumerate(sc.names[1:], start=1):
+        np.testing.assert_allclose(lines[f"{name} [kinematic]"].get_ydata(), err[:, i], rtol=0, atol=1e-12)
+
+    overlay = sc.controller_type.overlay(sc)
+    assert overlay.robots.tolist() == [1, 2, 3, 4]
+    for k in (0, len(t) // 2, -1):  # the slot is where the shape error vanishes
+        np.testing.assert_allclose(np.linalg.norm(overlay.slots(pose[k]) - pose[k, 1:, :2], axis=1), err[k, 1:],
+                                   rtol=0, atol=1e-12)
+    with render.FrameRenderer(run, width=64, height=48, trails=False, labels=False, text=False) as fr:
+        assert fr.slots.robots.tolist() == [1, 2, 3, 4]
+        assert fr._n_dyn == 4 + 2 * 4  # the four graph arrows, a disc and a line per slot
+        fr.render(0)
+
+
+_MEASURED = []
+
+
+def _count_metric(scenario, arrays):
+    _MEASURED.append(scenario.name)
+    return {"ticks_seen": len(arrays["t"])}
+
+
+@register_controller("test_own_metrics", metrics=_count_metric)
+def own_metrics(state, k, ctx):
+    return np.zeros((len(state.pose), 2))
+
+
+def test_a_metrics_hook_replaces_the_default_metrics(tmp_path):
+    sc = scenario_with({"type": "test_own_metrics"}, duration=0.5)
+    out = api.run(sc, backend="kinematic", out=tmp_path / "run")
+    m = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert m["ticks_seen"] == len(out.result.arrays["t"]) == 51 and _MEASURED == [sc.name]
+    assert "heading_disagreement" not in m and "control_effort" in m  # its metrics, then the generic ones
+
+
+def test_a_run_whose_controller_is_not_registered_gets_the_generic_figures_and_tables(tmp_path, capsys):
+    """A run directory of a controller whose plugin cannot be found here: the generic figures and
+    tables, and a note saying why; never an error."""
+    import yaml
+
+    from _fakeruns import consensus_run, load
+    from mjformation import export, plots
+
+    path = consensus_run(tmp_path / "run", duration=2.0)
+    data = yaml.safe_load((path / "scenario.yaml").read_text())
+    data["plugins"] = [str(tmp_path / "gone" / "their_plugin.py")]
+    data["controller"] = {"type": "theirs", "gain": 1.0}
+    (path / "scenario.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
+    run = load(path)
+    capsys.readouterr()
+    assert plots.applicable(run) == ["headings", "speeds", "angular_velocities", "trajectories"]
+    assert "note: " in capsys.readouterr().err
+    names = {p.name for p in export.export_run(run, "csv", tmp_path / "csv")}
+    assert names == {"robots.csv", "metrics.csv"} and "note: " in capsys.readouterr().err
+    with pytest.raises(ValueError, match="`controller.type: lphi`"):
+        plots.PLOTS["distances"](run)
