@@ -10,10 +10,11 @@ What a video shows
   kinematic runs set each chassis freejoint from `pose` (x, y, θ; z from the model's initial qpos)
   and turn the wheels by the integral of the applied command, so both backends look alike.
 - Overlays, added to the scene after every `update_scene` (SPEC §6): trails (LINE geoms), the
-  links sender → receiver as arrows (`Scenario.links`: the consensus graph, the l–φ leader → follower
-  pairs), the desired slots of the controller type's `overlay` (l–φ: each follower's), robot labels, translucent ghosts of a kinematic run
-  (`ghosts="auto"` simulates one; or give a kinematic run directory), and a text line with time,
-  scenario name and backend stamped into each frame.
+  links sender → receiver as arrows (`Scenario.links`: the consensus graph, the l–φ leader →
+  follower pairs), the desired slots of the controller type's `overlay` (l–φ: each follower's),
+  robot labels, translucent ghosts of a kinematic run (`ghosts="auto"` simulates one; or give a
+  kinematic run directory), and a text line with time, scenario name and backend stamped into
+  each frame.
 
 Link state (runs with a `communication:` channel, i.e. a `link_age` record): each edge / pair arrow
 fades while its receiver's data is stale. With `age` the link's `link_age` at the frame's tick (how

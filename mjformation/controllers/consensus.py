@@ -72,7 +72,7 @@ class Consensus:
 def tracking(scenario, followers):
     """Every follower against the fleet leader, with the law's gains for the leader's reference."""
     cfg = scenario.controller
-    return dataclasses.replace(leader_tracking(scenario, followers), gains=(cfg.k_heading, cfg.k_speed))
+    return dataclasses.replace(leader_tracking(scenario, followers), gains=(float(cfg.k_heading), float(cfg.k_speed)))
 
 
 # Its metrics are the default ones (heading and speed agreement), its links the `graph:`.
