@@ -318,3 +318,32 @@ def test_a_run_whose_controller_is_not_registered_gets_the_generic_figures_and_t
     assert names == {"robots.csv", "metrics.csv"} and "note: " in capsys.readouterr().err
     with pytest.raises(ValueError, match="`controller.type: lphi`"):
         plots.PLOTS["distances"](run)
+
+
+def test_a_plugin_already_imported_by_name_is_not_run_again(tmp_path, monkeypatch):
+    """A scenario naming a file that this process imported as a module (a script's `import
+    my_controllers`) reuses that module: running it again would register its names twice."""
+    import importlib
+
+    from mjformation.controllers import REGISTRY
+
+    (tmp_path / "test_imported_once.py").write_text(textwrap.dedent("""
+        import numpy as np
+        from mjformation import register_controller
+
+        RUNS = []
+        RUNS.append(1)
+
+        @register_controller("test_imported_once")
+        def once(state, k, ctx):
+            return np.zeros((len(state.pose), 2))
+    """))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    try:
+        module = importlib.import_module("test_imported_once")
+        sc = scenario_with({"type": "test_imported_once"}, extra=[f"plugins=[{tmp_path / 'test_imported_once.py'}]"])
+        assert sc.controller.type == "test_imported_once" and module.RUNS == [1]
+        assert REGISTRY["test_imported_once"].factory.__module__ == "test_imported_once"
+    finally:
+        REGISTRY.pop("test_imported_once", None)
+        sys.modules.pop("test_imported_once", None)
