@@ -42,9 +42,10 @@ def scenario_for(case: str, duration: float):
     import yaml
 
     from mjformation import api
+    from mjformation.resources import find_scenario
 
     if case == "physics-1h":
-        return api.load(str(ROOT / "scenarios" / "paper_example1_consensus.yaml"), [f"duration={duration}"])
+        return api.load(find_scenario("paper_example1_consensus"), [f"duration={duration}"])
     n = CASES[case]["n"]
     rng = np.random.default_rng(0)
     side = int(np.ceil(np.sqrt(n)))

@@ -27,6 +27,7 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 
 from mjformation import api, render  # noqa: E402
+from mjformation.resources import find_scenario  # noqa: E402
 from mjformation.results import load  # noqa: E402
 
 
@@ -40,7 +41,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     W, H = (int(v) for v in args.size.lower().split("x"))
     tmp = Path(tempfile.mkdtemp(prefix="bench-render-"))
-    sc = api.load(ROOT / "scenarios" / "paper_example1_consensus.yaml")
+    sc = api.load(find_scenario("paper_example1_consensus"))
     run_dir = api.run(sc, backend=args.backend, out=tmp / "run").path
     run = load(run_dir)
     import mujoco

@@ -28,8 +28,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from mjformation import api, sweep as sw  # noqa: E402
+from mjformation.resources import find_scenario  # noqa: E402
 
-SCEN = ROOT / "scenarios" / "paper_example2_lphi_apart.yaml"
+SCEN = find_scenario("paper_example2_lphi_apart")
 
 
 def scaling(args) -> None:

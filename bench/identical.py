@@ -3,7 +3,7 @@
     .venv/bin/python bench/identical.py --write DIR     # before the change: keep the reference
     .venv/bin/python bench/identical.py --against DIR   # after it: compare, exit 1 on any difference
 
-Runs the four paper scenarios (scenarios/paper_*.yaml) on the kinematic and the physics backend
+Runs the four bundled paper scenarios (scenarios/paper_*.yaml) on the kinematic and the physics backend
 through the public API and compares every array of results.npz with `np.array_equal`.
 """
 
@@ -15,9 +15,14 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-PAPER = sorted((ROOT / "scenarios").glob("paper_*.yaml"))
 BACKENDS = ("kinematic", "physics")
+
+
+def paper_scenarios() -> list[Path]:
+    """The bundled paper scenarios (paper_*.yaml), sorted by name."""
+    from mjformation.resources import bundled_scenarios
+
+    return [path for name, path in bundled_scenarios().items() if name.startswith("paper_")]
 
 
 def arrays_of(path: Path) -> dict[str, np.ndarray]:
@@ -41,7 +46,7 @@ def main(argv=None) -> int:
     mode.add_argument("--against", type=Path, help="compare fresh runs with the reference in DIR")
     args = ap.parse_args(argv)
     failed = 0
-    for scenario in PAPER:
+    for scenario in paper_scenarios():
         for backend in BACKENDS:
             label = f"{scenario.stem}-{backend}"
             if args.write:

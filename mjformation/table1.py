@@ -39,6 +39,7 @@ import io
 import math
 from pathlib import Path
 
+from . import resources
 from .sweep import read_csv, sweep
 
 CASES = {  # case -> (scenario file, label)
@@ -46,7 +47,6 @@ CASES = {  # case -> (scenario file, label)
     "lphi-apart": ("paper_example2_lphi_apart.yaml", "l–φ (apart)"),
     "lphi-paper": ("paper_example2_lphi.yaml", "l–φ (paper layout)"),
 }
-DEFAULT_SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 ROBUST_CASES = ("consensus", "lphi-apart")
 DELAYS = (0.0, 0.05, 0.1, 0.25, 0.5, 1.0)  # s
 LOSSES = (0.0, 0.3, 0.6, 0.8, 0.9)
@@ -126,7 +126,7 @@ def table1(out_dir, frictions=(1.0, 0.3, 0.1, 0.05), backends=("kinematic", "phy
     (at the nominal friction; runs of `robustness_duration` s, None: the scenario's own duration).
     """
     out = Path(out_dir)
-    scen = Path(scenarios_dir) if scenarios_dir else DEFAULT_SCENARIOS
+    scen = Path(scenarios_dir) if scenarios_dir else resources.scenarios_dir()
     if robustness:
         _grid(delays, losses)  # invalid grids are refused before anything runs
     frictions = [float(f) for f in frictions]

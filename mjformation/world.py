@@ -32,12 +32,12 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from mjformation.resources import model_path
 from mjformation.robot import Preset
 from mjformation.ticks import steps_per_tick
 
-MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
-ROBOT_XML = MODELS_DIR / "robot.xml"
-ARENA_XML = MODELS_DIR / "arena.xml"
+ROBOT_XML = model_path("robot.xml")
+ARENA_XML = model_path("arena.xml")
 
 # --- p3dx calibration of the wheel motor (bench/calibrate_physics.py) -------------------------
 REF_MR2 = 9.0 * 0.0975**2  # m r² of the preset the gains were calibrated on (kg·m²)
