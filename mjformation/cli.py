@@ -12,7 +12,7 @@ import signal
 import sys
 from pathlib import Path
 
-from . import api
+from . import api, resources
 from .results import RunDirError
 from .schema import ScenarioError
 from .simulate import Interrupted, _signals_as_exceptions
@@ -40,7 +40,7 @@ def _parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="verb", required=True, metavar="VERB")
 
     def scenario_args(sp):
-        sp.add_argument("scenario", metavar="SCENARIO", help="scenario YAML file")
+        sp.add_argument("scenario", metavar="SCENARIO", help="scenario YAML file, or a bundled scenario's name")
         sp.add_argument("--set", dest="sets", action="append", default=[], metavar="PATH=VALUE",
                         help="override a key, e.g. --set physics.friction=0.3 or --set robots.F1.pose=[0,1,0]")
 
@@ -61,6 +61,7 @@ def _parser() -> argparse.ArgumentParser:
     v.add_argument("--quiet", action="store_true", help="print nothing on success")
 
     sub.add_parser("schema", help="print the reference of every scenario key")
+    sub.add_parser("scenarios", help="list the bundled scenarios (names SCENARIO accepts), with their notes")
 
     e = sub.add_parser("export-mjcf", help="write the composed MuJoCo world of a scenario as one MJCF file")
     scenario_args(e)
@@ -126,6 +127,8 @@ def main(argv: list[str] | None = None) -> int:
     from .sweep import SweepError
 
     try:
+        if getattr(args, "scenario", None) is not None:
+            args.scenario = resources.resolve_scenario(args.scenario)  # a file, else a bundled name
         if args.verb in ("run", "compare", "sweep", "table1"):  # these keep their results on signals themselves
             return _dispatch(args)
         with _signals_as_exceptions():  # SIGTERM, like Ctrl-C, unwinds cleanly (no partial video left)
@@ -154,6 +157,9 @@ def _dispatch(args) -> int:
         from .scenario import format_reference
 
         sys.stdout.write(format_reference())
+        return EXIT_OK
+    if verb == "scenarios":
+        sys.stdout.write(resources.listing())
         return EXIT_OK
     if verb == "validate":
         sc = api.load(args.scenario, args.sets)
