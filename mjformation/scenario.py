@@ -209,10 +209,13 @@ class PhysicsSpec:
 
 
 _BASE_DIR: ContextVar[Path | None] = ContextVar("scenario_base_dir", default=None)
+_READ_BACK: ContextVar[bool] = ContextVar("scenario_read_back", default=False)  # see read_back()
 
 
 def _parse_plugins(value: Any, path: str) -> tuple[str, ...]:
     items = convert(tuple[str, ...], value, path)
+    if _READ_BACK.get():
+        return items
     return tuple(import_plugin(spec, _BASE_DIR.get(), join(path, i)) for i, spec in enumerate(items))
 
 
@@ -230,6 +233,8 @@ def _parse_controller(value: Any, path: str):
         raise ScenarioError(join(path, "type"), f"is required (one of {', '.join(controllers.REGISTRY)})")
     if not isinstance(kind, str):
         raise ScenarioError(join(path, "type"), f"expected a controller name, got {kind!r}")
+    if kind not in controllers.REGISTRY and _READ_BACK.get():
+        return build_free_config(value, path)
     if kind not in controllers.REGISTRY and not find_entry_point(kind):
         raise ScenarioError(
             join(path, "type"),
@@ -312,8 +317,10 @@ class Scenario:
             for i, row in enumerate(self.leader.inputs):  # rows after the end are allowed, unused
                 if i and whole_ratio(row[0], self.control_dt) is None:
                     raise ScenarioError(f"leader.inputs.{i}", f"t_start {row[0]:g} s is not on a control tick")
-        kind = controllers.REGISTRY[self.controller.type]
-        if kind.uses_graph:
+        kind = controllers.REGISTRY.get(self.controller.type)
+        if kind is None:  # a user controller read back (read_back): its graph, if any, checked as given
+            _ = self.links
+        elif kind.uses_graph:
             if self.graph is None:
                 raise ScenarioError("graph", f"is required by the {kind.name} controller")
             _ = self.links
@@ -555,6 +562,17 @@ def from_dict(data: Any, overrides: list[str] = ()) -> Scenario:
         return build(Scenario, data)
     except RecursionError:
         raise ScenarioError("", "the scenario is nested too deeply") from None
+
+
+def read_back(data: Any) -> Scenario:
+    """The Scenario of a finished run (its resolved scenario.yaml), validated like any other but
+    without importing a plugin or an entry point: reading a run back never runs user code. A user
+    controller's keys are then kept as given (a FreeConfig)."""
+    token = _READ_BACK.set(True)
+    try:
+        return from_dict(data)
+    finally:
+        _READ_BACK.reset(token)
 
 
 def load(path: str | Path, overrides: list[str] = ()) -> Scenario:
