@@ -74,6 +74,7 @@ def export_mjcf(sc, path) -> Path:
     from .world import export_mjcf as _export, build_world
 
     sc.check_for_physics()  # the world a physics run would build, refused where such a run is
+    results.check_output(path)  # before the world is composed
     return Path(_export(build_world(sc), path))
 
 

@@ -8,12 +8,13 @@ SIGINT / SIGTERM (partial results written).
 from __future__ import annotations
 
 import argparse
+import json
 import signal
 import sys
 from pathlib import Path
 
 from . import api
-from .results import RunDirError
+from .results import RunDirError, RunWriteError
 from .schema import ScenarioError
 from .simulate import Interrupted, _signals_as_exceptions
 
@@ -204,8 +205,12 @@ def _dispatch(args) -> int:
 
 def _run(args) -> int:
     sc = api.load(args.scenario, args.sets)
-    outcome = api.run(sc, backend=args.backend, out=args.out, overwrite=args.overwrite,
-                      progress=not args.quiet and sys.stderr.isatty())
+    try:
+        outcome = api.run(sc, backend=args.backend, out=args.out, overwrite=args.overwrite,
+                          progress=not args.quiet and sys.stderr.isatty())
+    except RunWriteError as exc:  # the disk failed after the run: its metrics are what can be kept
+        sys.stdout.write(json.dumps(exc.metrics, indent=2, allow_nan=False) + "\n")
+        raise RunDirError(f"{exc}; its metrics.json is on stdout") from None
     print(outcome.path)
     if outcome.result.status == "diverged":
         print(f"error: {outcome.result.error}; partial results in {outcome.path}", file=sys.stderr)

@@ -42,7 +42,7 @@ import scipy.io
 import yaml
 
 from .geometry import pair_errors, pair_geometry, pair_indices
-from .results import load, output_dir, write_file
+from .results import check_output, check_place, load, write_file, write_files
 
 FORMATS = ("csv", "mat")
 
@@ -84,6 +84,8 @@ def export_run(run, fmt: str, out=None) -> list[Path]:
     if fmt not in FORMATS:
         raise ValueError(f"unknown export format {fmt!r}: choose one of {', '.join(FORMATS)}")
     run = _load(run)
+    if out is not None:
+        out = check_place(out)  # a name too long, a link to nowhere: refused before the tests below
     if fmt == "csv":
         out_dir = Path(out) if out is not None else Path(run.path) / "export"
         return write_csv(run, out_dir)
@@ -112,14 +114,14 @@ def _flat(a: np.ndarray) -> list:
     return np.asarray(a).reshape(-1).tolist()
 
 
-def _write_table(path: Path, header: list[str], columns: list[list]) -> Path:
+def _table_writer(header: list[str], columns: list[list]):
     def write(tmp: Path) -> None:
         with open(tmp, "w", newline="") as f:
             w = csv.writer(f)
             w.writerow(header)
             w.writerows(zip(*columns))
 
-    return write_file(path, write)
+    return write
 
 
 def _classify(arrays: dict):
@@ -148,10 +150,11 @@ def _classify(arrays: dict):
 def write_csv(run, out_dir) -> list[Path]:
     """The CSV tables described in the module docstring, in `out_dir`; returns their paths.
 
-    Every table is computed before the first is written, and each is written atomically: an
-    export that fails (a run whose scenario does not match its arrays, say) writes nothing."""
+    The output is checked before any work, every table is computed before the first is written,
+    and they are written all or none: an export that fails (a run whose scenario does not match
+    its arrays, a full disk) writes nothing."""
     run = _load(run)
-    out_dir = Path(out_dir)
+    out_dir = check_output(out_dir, directory=True)
     arrays = {k: np.asarray(v) for k, v in run.arrays.items()}
     t = arrays["t"].astype(float)
     names = [str(n) for n in arrays["names"]]
@@ -192,8 +195,7 @@ def write_csv(run, out_dir) -> list[Path]:
 
     rows = list(_flatten_metrics(run.metrics or {}))
     tables.append(("metrics.csv", ["key", "value"], [[k for k, _ in rows], [v for _, v in rows]]))
-    output_dir(out_dir)
-    return [_write_table(out_dir / name, header, columns) for name, header, columns in tables]
+    return write_files([(out_dir / name, _table_writer(header, columns)) for name, header, columns in tables])
 
 
 def _pairs_table(t, names, pose, pairs) -> tuple[list[str], list[list]]:
@@ -267,7 +269,7 @@ def _mat_value(v):
 def write_mat(run, path) -> Path:
     """The .mat file described in the module docstring at `path`; returns it."""
     run = _load(run)
-    path = Path(path)
+    path = check_output(path)
     taken = set(META_VARS)
     mdict, keys, vars_, shapes, dtypes = {}, [], [], [], []
     for key, a in run.arrays.items():
@@ -304,7 +306,6 @@ def write_mat(run, path) -> Path:
         mdict["scenario_yaml"] = yaml_file.read_text()
     else:
         mdict["scenario_yaml"] = yaml.safe_dump(run.scenario or {}, sort_keys=False)
-    output_dir(path.parent)
     return write_file(path, lambda tmp: scipy.io.savemat(tmp, mdict, do_compression=True, oned_as="column",
                                                          long_field_names=True))
 

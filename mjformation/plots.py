@@ -34,7 +34,7 @@ from matplotlib.lines import Line2D
 
 from .channel import delivered_fraction
 from .geometry import pair_errors, pair_geometry, pair_indices
-from .results import output_dir, write_file
+from .results import check_output, write_files
 
 FORMATS = ("png", "svg", "pdf")
 BACKEND_STYLES = {"kinematic": "-", "physics": "--"}
@@ -536,7 +536,8 @@ def write_plots(runs, out_dir, fmt: str = "png", dpi: int = 150, only: Iterable[
 
     `runs` is one run or several runs of one scenario (`Run` objects or run directories); several
     runs share axes (e.g. kinematic solid and physics dashed). `only` restricts the figures to
-    these `PLOTS` keys (a key that does not apply to the runs is an error).
+    these `PLOTS` keys (a key that does not apply to the runs is an error). The figures are written
+    all or none: a failure (a full disk, a figure that cannot be drawn) leaves nothing behind.
     """
     fmt = fmt.lower().lstrip(".")
     if fmt not in FORMATS:
@@ -553,10 +554,9 @@ def write_plots(runs, out_dir, fmt: str = "png", dpi: int = 150, only: Iterable[
         if missing:
             raise ValueError(f"plot {missing[0]!r} does not apply to these runs (applicable: {', '.join(keys)})")
         keys = [k for k in keys if k in only]
-    out = output_dir(out_dir)
-    paths = []
-    for key in keys:
-        fig = PLOTS[key](runs)
-        path = out / f"{key}.{fmt}"
-        paths.append(write_file(path, lambda tmp: fig.savefig(tmp, format=fmt, dpi=dpi)))
-    return paths
+    out = check_output(out_dir, directory=True)  # before the first figure is drawn
+
+    def draw(key):
+        return lambda tmp: PLOTS[key](runs).savefig(tmp, format=fmt, dpi=dpi)
+
+    return write_files([(out / f"{key}.{fmt}", draw(key)) for key in keys])  # all figures or none

@@ -55,6 +55,7 @@ import datetime as _dt
 import math
 import os
 import platform
+import re
 import shutil
 import threading
 from dataclasses import dataclass
@@ -904,7 +905,7 @@ def _ghost_source(run: results.Run, ghosts):
             return None  # the run is its own kinematic ideal
         from .simulate import simulate
 
-        sim = simulate(results.load_scenario(run), "kinematic")
+        sim = simulate(results.rerun_scenario(run), "kinematic")  # runs its controller: plugins and all
         return sim.arrays["pose"], sim.arrays["t"]
     other = results.load(ghosts)
     if other.backend != "kinematic":  # the video is stamped "ghosts: kinematic"
@@ -929,7 +930,11 @@ def copy_to_renders_dir(video: Path, name: str, backend: str, root: Path | None 
     """Copy a video to <root or ./renders>/<name>-<backend>-<YYYYmmdd-HHMMSS>.mp4, never overwriting
     (-1, -2, ... appended); returns the copy's path. `renders/` is relative to the working directory."""
     root = Path("renders") if root is None else Path(root)
-    root.mkdir(parents=True, exist_ok=True)
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise results.RunDirError(f"{root}: cannot be created ({exc.strerror or exc}); "
+                                  f"the video is complete in {video}") from None
     stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     base = f"{name}-{backend}-{stamp}"
     n = 0
@@ -941,7 +946,14 @@ def copy_to_renders_dir(video: Path, name: str, backend: str, root: Path | None 
             n += 1
             continue
         os.close(fd)
-        shutil.copyfile(video, target)
+        try:
+            shutil.copyfile(video, target)
+        except BaseException as exc:  # a full disk: neither the claimed name nor half a copy is left
+            target.unlink(missing_ok=True)
+            if isinstance(exc, OSError):
+                raise results.RunDirError(f"{target}: cannot be written ({exc.strerror or exc}); "
+                                          f"the video is complete in {video}") from None
+            raise
         return target
 
 
@@ -951,6 +963,17 @@ def _ffmpeg():
 
     mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
     return mediapy
+
+
+def _encode(mediapy, tmp: Path, frames, out: Path, **kw) -> None:
+    """mediapy.write_video, with ffmpeg's failure to write (a full disk) as one RunDirError line."""
+    try:
+        mediapy.write_video(tmp, frames, **kw)
+    except RuntimeError as exc:  # mediapy: "Error writing '<tmp>': <ffmpeg's stderr>"
+        text = str(exc).replace(f"Error writing '{tmp}': ", "")
+        lines = dict.fromkeys(re.sub(r"\[[^\]]* @ 0x[0-9a-f]+\] ", "", ln).strip() for ln in text.splitlines())
+        reason = "; ".join(ln for ln in lines if ln) or "ffmpeg failed"
+        raise results.RunDirError(f"{out}: cannot be written ({reason[:300]}); nothing was written") from None
 
 
 def render_run(run_dir, out=None, *, progress: bool = False, copy_to_renders: bool = False,
@@ -972,14 +995,14 @@ def render_run(run_dir, out=None, *, progress: bool = False, copy_to_renders: bo
     context can be made, ValueError for invalid options.
     """
     run = results.load(run_dir)
-    ghost = _ghost_source(run, ghosts)
     out = Path(out) if out is not None else Path(run.path) / "video.mp4"
     if out.suffix.lower() != ".mp4":
         raise ValueError(f"{out}: the video file must end in .mp4")
     _check_fps(fps)
     if not 0 <= crf <= 51:
         raise ValueError(f"crf {crf:g}: x264's quality scale runs from 0 (lossless) to 51")
-    results.output_dir(out.parent)
+    results.check_output(out)  # before the ghosts are simulated and the frames drawn
+    ghost = _ghost_source(run, ghosts)
     mediapy = _ffmpeg()
     with FrameRenderer(run, width=width, height=height, fps=fps, camera=camera, trails=trails,
                        edges=edges, labels=labels, ghost_pose=None if ghost is None else ghost[0],
@@ -1002,7 +1025,7 @@ def render_run(run_dir, out=None, *, progress: bool = False, copy_to_renders: bo
         try:
             kw = dict(fps=fr.fps, codec="h264", crf=crf, encoded_format="yuv420p",
                       ffmpeg_args=["-preset", preset, "-movflags", "+faststart"])
-            results.write_file(out, lambda tmp: mediapy.write_video(tmp, frames, **kw))
+            results.write_file(out, lambda tmp: _encode(mediapy, tmp, frames, out, **kw))
         finally:
             if bar is not None:
                 bar.close()

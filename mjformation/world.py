@@ -273,12 +273,11 @@ def robot_physics_of(scenario) -> list[RobotPhysics]:
 
 def export_mjcf(spec: mujoco.MjSpec, path) -> Path:
     """Write the composed world as one MJCF file (loadable with MjModel.from_xml_path)."""
-    from .results import output_dir, write_file
+    from .results import check_output, write_file
 
-    path = Path(path)
+    path = check_output(path)
     spec.compile()  # to_xml needs a compiled spec; raises on an invalid world
     xml = spec.to_xml()
-    output_dir(path.parent)
     return write_file(path, lambda tmp: tmp.write_text(xml))
 
 

@@ -31,7 +31,7 @@ def _write(path: Path, arrays: dict, scenario: dict, backend: str) -> Path:
     np.savez(path / "results.npz", **arrays)
     metrics = {
         "status": "complete",
-        "ticks_completed": int(len(arrays["t"]) - 1),
+        "ticks_completed": int(len(arrays["t"])), "ticks_total": int(len(arrays["t"])),
         "provenance": {"backend": backend, "seed": 0, "mjformation": "0.1.0"},
         "heading_disagreement": 1.5e-3,
         "convergence_time_heading": None,

@@ -109,5 +109,5 @@ def test_sigterm_during_render_exits_143_and_leaves_no_partial_video(tmp_path):
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 143, err
     assert "Traceback" not in err
-    assert not list(out.iterdir())  # neither a half-encoded video nor its temporary
+    assert not out.exists()  # neither a half-encoded video nor its temporary, nor the directory made for them
     assert (run / "results.npz").is_file()  # the run itself is untouched

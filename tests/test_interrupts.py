@@ -391,4 +391,4 @@ def test_render_interrupt_leaves_no_partial_video(tmp_path):
     proc.send_signal(signal.SIGINT)
     proc.communicate(timeout=60)
     assert not video.exists()  # no half-encoded video under the final name
-    assert not [p for p in video.parent.iterdir()], list(video.parent.iterdir())  # and no temporary left
+    assert not video.parent.exists()  # and no temporary left, nor the directory made for it
