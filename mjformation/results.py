@@ -486,6 +486,8 @@ def load(path: str | Path) -> Run:
     if not path.is_dir():
         raise RunDirError(f"{path}: no such run directory")
     for f in RESULT_FILES:
+        if (path / f).exists() and not (path / f).is_file():  # a FIFO, a device, a directory
+            raise RunDirError(f"{path / f}: not a regular file")
         if not (path / f).is_file():
             raise RunDirError(f"{path}: missing {f} (not a complete mjformation run)")
     m = _read_mapping(path / "metrics.json", json.loads)
@@ -525,7 +527,10 @@ def _read_back(file: Path, data: dict):
 
 def _check_metrics(file: Path, m: dict, spec) -> tuple[str, int]:
     """The run's backend and the number of ticks its arrays must hold, from metrics.json."""
-    backend = (m.get("provenance") or {}).get("backend", "kinematic")
+    provenance_ = m.get("provenance", {})
+    if not isinstance(provenance_, dict):
+        raise RunDirError(f"{file}: provenance is a {type(provenance_).__name__}, not a mapping")
+    backend = provenance_.get("backend", "kinematic")
     if backend not in ("kinematic", "physics"):
         raise RunDirError(f"{file}: provenance.backend {backend!r} is neither kinematic nor physics")
     status = m.get("status")
@@ -604,7 +609,7 @@ def _check_headers(file: Path, headers: dict, spec, backend: str, ticks: int) ->
         if tuple(shape) != tuple(want):
             raise RunDirError(f"{file}: {key} has shape {tuple(shape)}, but the run has {ticks} ticks, {N} robots"
                               f"{f' and {E} links' if key.startswith('link_') else ''} (expected {tuple(want)})")
-        kinds = "US" if key == "names" else "biuf"
+        kinds = "U" if key == "names" else "biuf"
         if dtype.kind not in kinds:
             raise RunDirError(f"{file}: {key} is of type {dtype}, not {'text' if key == 'names' else 'numbers'}")
     need = sum(math.prod(shape) * dtype.itemsize for shape, dtype in headers.values())
