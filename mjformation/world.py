@@ -55,7 +55,7 @@ CASTER_RADIUS = 0.35  # × r
 CASTER_INSET = 0.005  # m, caster sphere inside the rear edge of the footprint
 CASTER_LOAD = 0.2  # share of the weight on the caster
 CLEARANCE = 0.5  # × r: bottom of the chassis box above the floor
-BODY_HEIGHT = {"p3dx": 0.237, "burger": 0.192}  # top of the chassis box above the floor (m)
+BODY_HEIGHT = {"p3dx": 0.237, "burger": 0.192, "gritsbot": 0.07}  # top of the chassis box above the floor (m)
 DEFAULT_BODY_HEIGHT = 0.2
 HEADING_MARK = (0.04, 0.02, 0.004)  # half sizes × (L/0.455, W/0.381, 1) of the marker box
 
