@@ -102,6 +102,12 @@ def _parser() -> argparse.ArgumentParser:
     t1 = sub.add_parser("table1", help="the paper's Table 1 measured on both backends: friction grid, delay and loss robustness")
     _table1.add_arguments(t1)
 
+    from .robotarium import cli as _robotarium
+
+    rb = sub.add_parser("robotarium", help="run an unmodified Robotarium (rps) script on a backend; write a run directory")
+    _robotarium.add_arguments(rb)
+    rb.set_defaults(handler=_robotarium.run_cli)
+
     ex = sub.add_parser("export", help="export a run as CSV tables or a MATLAB .mat file")
     ex.add_argument("run", metavar="RUN_DIR")
     ex.add_argument("--format", choices=("csv", "mat"), required=True)
@@ -150,6 +156,8 @@ def main(argv: list[str] | None = None) -> int:
 
 def _dispatch(args) -> int:
     verb = args.verb
+    if getattr(args, "handler", None) is not None:  # verbs whose package parses and runs them
+        return args.handler(args)
     if verb == "schema":
         from .scenario import format_reference
 

@@ -958,7 +958,7 @@ def render_run(run_dir, out=None, *, progress: bool = False, copy_to_renders: bo
                trails: bool = True, edges: bool = True, labels: bool = True, ghosts=None,
                text: bool = True, antialias: bool = False, shadows: bool = False,
                margin: float = 0.5, crf: float = 23, preset: str = "veryfast",
-               renders_dir=None) -> Path:
+               renders_dir=None, renderer: type | None = None) -> Path:
     """Render a run directory to an MP4 (H.264, yuv420p, plays in a browser); returns its path.
 
     out: the video file (default <run_dir>/video.mp4; written under a temporary name and renamed
@@ -967,7 +967,8 @@ def render_run(run_dir, out=None, *, progress: bool = False, copy_to_renders: bo
     antialias / shadows: MuJoCo's 4× multisampling and shadows + reflections (slow on a CPU).
     crf / preset: x264 quality and speed. copy_to_renders: also copy the video to
     `renders/<name>-<backend>-<YYYYmmdd-HHMMSS>.mp4` under the current working directory (or
-    `renders_dir`), never overwriting.
+    `renders_dir`), never overwriting. renderer: a FrameRenderer subclass drawing more (default
+    FrameRenderer).
     Raises results.RunDirError for a missing or corrupt run directory, RenderError when no OpenGL
     context can be made, ValueError for invalid options.
     """
@@ -981,7 +982,7 @@ def render_run(run_dir, out=None, *, progress: bool = False, copy_to_renders: bo
         raise ValueError(f"crf {crf:g}: x264's quality scale runs from 0 (lossless) to 51")
     results.output_dir(out.parent)
     mediapy = _ffmpeg()
-    with FrameRenderer(run, width=width, height=height, fps=fps, camera=camera, trails=trails,
+    with (renderer or FrameRenderer)(run, width=width, height=height, fps=fps, camera=camera, trails=trails,
                        edges=edges, labels=labels, ghost_pose=None if ghost is None else ghost[0],
                        ghost_t=None if ghost is None else ghost[1], text=text, antialias=antialias,
                        shadows=shadows, margin=margin) as fr:

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .backends import Diverged, make_backend
+from .backends import Backend, Diverged, make_backend
 from .channel import make_channel
 from .controllers import make_controller
 from .controllers.user import ControllerError
@@ -90,7 +90,8 @@ class Loop:
     bare stepping. Per tick the Python work is a fixed number of array calls, whatever N.
     """
 
-    def __init__(self, scenario, backend: str = "kinematic"):
+    def __init__(self, scenario, backend: "str | Backend" = "kinematic"):
+        """`backend`: a name (`make_backend` builds it) or a Backend already built for `scenario`."""
         self.scenario = scenario
         T, n = scenario.ticks, len(scenario.robots)
         f8 = np.dtype(np.float64)
@@ -99,7 +100,7 @@ class Loop:
             "saturated": ((n,), np.dtype(bool)),
         }
         _check_memory(scenario, series)  # a lower bound, before a physics world takes a minute to build
-        self.sim = make_backend(backend, scenario)
+        self.sim = backend if isinstance(backend, Backend) else make_backend(backend, scenario)
         self.channel = make_channel(scenario)
         self.controller = make_controller(scenario, self.channel)
         limits = scenario.fleet_limits
@@ -112,7 +113,7 @@ class Loop:
             arrays[name] = np.zeros((T + 1, *shape), dtype=dtype)
         speed0 = np.array([r.speed for r in scenario.robots], dtype=float)
         self.omega_prev = wheel_speeds(speed0, np.zeros(n), limits.r, limits.b)
-        self.result = Result(scenario, backend, arrays)
+        self.result = Result(scenario, self.sim.name, arrays)
         self.k = 0  # the next tick to execute; T + 1 when done
         self.state = self.sim.reset()
 

@@ -89,13 +89,15 @@ class PhysicsBackend(Backend):
 
     name = "physics"
 
-    def __init__(self, scenario):
+    def __init__(self, scenario, spec: mujoco.MjSpec | None = None):
+        """`spec`: the scenario's world as `build_world(scenario)` composed it, with additions that
+        change no robot (walls, sensors); default: build_world(scenario)."""
         phys = scenario.physics
         self.dt = float(scenario.control_dt)
         self.nstep = steps_per_tick(self.dt, float(phys.timestep))
         self.names = [r.name for r in scenario.robots]
         self.n = n = len(self.names)
-        self.spec = build_world(scenario)
+        self.spec = build_world(scenario) if spec is None else spec
         self.model = m = self.spec.compile()
         self.data = d = mujoco.MjData(m)
         self.index = ix = WorldIndex(m, self.names)

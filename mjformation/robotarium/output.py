@@ -1,0 +1,32 @@
+"""Run directories of Robotarium runs: `results.write`'s directory plus the `robotarium` block.
+
+The directory is the ordinary one (results.npz, metrics.json, scenario.yaml, SPEC §8.3), written
+by mjformation.results; metrics.json then gains a `robotarium` block (iterations, testbed time,
+the error counts of the release whose report the script printed, and of both releases), replaced
+atomically in place, so a reader sees either the plain metrics or the complete ones.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from .. import results
+from ..metrics import json_safe
+
+BLOCK = "robotarium"
+
+
+def plan(name: str, backend: str, out=None, overwrite: bool = False) -> results.Target:
+    """Choose and check the run directory before the script runs (refusals are input errors)."""
+    return results.plan(name, backend, out, overwrite)
+
+
+def write(result, target: results.Target, block: dict) -> Path:
+    """Write `result` to `target` and add `block` to its metrics.json; returns the directory."""
+    path = results.write(result, target)
+    metrics_file = Path(path) / "metrics.json"
+    metrics = json.loads(metrics_file.read_text())
+    metrics[BLOCK] = json_safe(block)
+    results.write_file(metrics_file, lambda tmp: tmp.write_text(json.dumps(metrics, indent=2, allow_nan=False) + "\n"))
+    return Path(path)
