@@ -22,15 +22,17 @@ from pathlib import Path
 from .. import results
 from ..schema import ScenarioError
 from ..simulate import deferred_signals
-from .session import Settings
+from .session import Settings, check_settings
 
 EXIT_OK, EXIT_INPUT, EXIT_FAILED = 0, 2, 3
 BACKENDS = ("physics", "kinematic", "both")
 
 
 def add_arguments(sp) -> None:
-    sp.add_argument("script", metavar="SCRIPT.py", help="a Robotarium (rps) script, unmodified")
-    sp.add_argument("script_args", nargs="*", metavar="SCRIPT_ARGS", help="arguments for the script (after --)")
+    """The verb's arguments on parser `sp`; what follows `--` becomes `script_args` (the script's
+    sys.argv[1:]), whatever it looks like, wherever the options stand."""
+    sp.add_argument("script", metavar="SCRIPT.py", help="a Robotarium (rps) script, unmodified; "
+                    "arguments for it follow -- (SCRIPT.py [options] -- ARGS)")
     sp.add_argument("--backend", choices=BACKENDS, default="physics",
                     help="physics (default), kinematic, or both (a physics vs kinematic report)")
     sp.add_argument("--out", metavar="DIR", help="run directory (both: report directory); default "
@@ -41,6 +43,19 @@ def add_arguments(sp) -> None:
     sp.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                     help="arena=open|walls, max_time=SECONDS, name=NAME, or any scenario key "
                          "(physics.friction=0.5, limits=none, physics.sensing=odometry, ...)")
+    parse = sp.parse_known_args
+
+    def parse_known_args(args=None, namespace=None):
+        args = list(sys.argv[1:] if args is None else args)
+        tail = []
+        if "--" in args:
+            cut = args.index("--")
+            args, tail = args[:cut], args[cut + 1:]
+        namespace, extra = parse(args, namespace)
+        namespace.script_args = tail
+        return namespace, extra
+
+    sp.parse_known_args = parse_known_args  # the parent parser hands the verb's arguments here
 
 
 def script_name(path: Path) -> str:
@@ -64,6 +79,7 @@ def run_cli(args) -> int:
         return _error(f"--seed: must be a non-negative integer, got {args.seed}")
     try:
         settings = Settings.from_sets(args.sets, name=script_name(script))
+        check_settings(settings)
         if args.backend == "both":
             return _run_both(script, args, settings)
         target = results.plan(settings.name, args.backend, args.out, args.overwrite)

@@ -24,10 +24,11 @@ from .constants import (ARENA, MAX_ANGULAR_VELOCITY, MAX_LINEAR_VELOCITY, MAX_WH
 KINDS = ("boundary", "collision", "actuator")
 
 
-def count(release: Release, pose: np.ndarray, cmd: np.ndarray) -> np.ndarray:
+def count(release: Release, pose: np.ndarray, cmd: np.ndarray, pairs=None) -> np.ndarray:
     """(boundary, collision, actuator) errors of one iteration under `release`'s rules.
 
-    pose: (3, N) x, y, θ the script read; cmd: (2, N) v, w the release holds (`Tally.held`).
+    pose: (3, N) x, y, θ the script read; cmd: (2, N) v, w the release holds (`Tally.held`);
+    pairs: np.triu_indices(N, 1), if the caller keeps it.
     """
     x, y, th = pose
     x0, x1, y0, y1 = ARENA
@@ -35,7 +36,7 @@ def count(release: Release, pose: np.ndarray, cmd: np.ndarray) -> np.ndarray:
     boundary = int(outside.sum()) if release.boundary_per_robot else int(outside.any())
     cx = x + release.collision_offset * np.cos(th)
     cy = y + release.collision_offset * np.sin(th)
-    i, j = np.triu_indices(len(x), k=1)
+    i, j = np.triu_indices(len(x), k=1) if pairs is None else pairs
     collision = int((np.hypot(cx[i] - cx[j], cy[i] - cy[j]) <= release.collision_diameter).sum())
     v, w = cmd
     half = w * release.base_length / 2.0
@@ -63,6 +64,7 @@ class Tally:
         self.iterations = 0
         self.counts = {name: np.zeros(3, dtype=np.int64) for name in RELEASES}
         self.held = {name: np.zeros((2, n)) for name in RELEASES}
+        self._pairs = np.triu_indices(n, k=1)
 
     def set(self, ids, velocities: np.ndarray) -> None:
         """The script's set_velocities(ids, velocities), velocities (2, len(ids))."""
@@ -76,7 +78,7 @@ class Tally:
     def step(self, pose: np.ndarray) -> None:
         """Count one iteration: the poses (3, N) the script read, the velocities held now."""
         for name, release in RELEASES.items():
-            self.counts[name] += count(release, pose, self.held[name])
+            self.counts[name] += count(release, pose, self.held[name], self._pairs)
             if release.thresholds_wheels:
                 self.held[name] = threshold_wheels(self.held[name], release.base_length)
         self.iterations += 1

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..schema import ScenarioError
 from ..simulate import Interrupted
 from .robotarium import _CONTEXT, Robotarium, RunContext
 from .session import Settings
@@ -127,7 +128,10 @@ def where(exc: BaseException, script: Path) -> str:
 
 
 def describe(exc: BaseException, script: Path) -> str:
-    """One line: where, the exception type and its message (with a hint for a missing rps)."""
+    """One line: where, the exception type and its message (with a hint for a missing rps). A
+    ScenarioError comes from mjformation's settings (`--set`), not from the script: its own line."""
+    if isinstance(exc, ScenarioError):
+        return str(exc)
     text = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
     if isinstance(exc, ModuleNotFoundError) and (exc.name or "").split(".")[0] == "rps":
         text += " (the script's rps.utilities come from the Robotarium's simulator: pip install robotarium-python-simulator)"

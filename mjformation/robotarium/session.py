@@ -80,6 +80,15 @@ class Settings:
         return cls(overrides=tuple(rest), **own)
 
 
+def check_settings(settings: Settings) -> None:
+    """Refuse bad `--set` items before a script runs: they must make a valid scenario (of one
+    robot) and may not change the Robotarium's tick."""
+    data = scenario_data(robot_names(1), np.zeros((1, 3)), 1, 0, settings)
+    sc = build_scenario(data, settings.overrides)
+    if sc.control_dt != TIME_STEP:
+        raise ScenarioError("control_dt", f"a Robotarium run keeps its {TIME_STEP} s tick")
+
+
 def _is_number(text: str) -> bool:
     try:
         float(text)
@@ -139,7 +148,7 @@ class Session:
         data = scenario_data(self.names, pose, self.capacity, seed, settings, obstacles=self.obstacles)
         self.scenario = sc = build_scenario(data, settings.overrides)
         if sc.control_dt != TIME_STEP or len(sc.robots) != n:
-            raise ScenarioError("--set", "a Robotarium run keeps control_dt 0.033 s and the script's robots")
+            raise ScenarioError("--set", f"a Robotarium run keeps its {TIME_STEP} s tick and the script's robots")
         self.length = np.array([r.preset.length for r in sc.robots])
         self.width = np.array([r.preset.width for r in sc.robots])
         self.walls = np.concatenate([boundary_segments() if settings.arena == "walls" else np.zeros((0, 2, 2)),

@@ -1,5 +1,7 @@
 """A leader visits waypoints, three followers keep a formation, unicycle barrier certificates keep
 them apart: in the current release's style (keyword arguments, class constants, r.debug())."""
+import sys
+
 import numpy as np
 
 import rps.robotarium as robotarium
@@ -9,7 +11,7 @@ from rps.utilities.graph import completeGL, topological_neighbors
 from rps.utilities.transformations import create_si_to_uni_dynamics
 
 N = 4
-iterations = 600
+iterations = int(sys.argv[1]) if len(sys.argv) > 1 else 600
 gain = 10.0
 desired_distance = 0.25
 
