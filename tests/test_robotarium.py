@@ -58,7 +58,7 @@ from mjformation.robotarium.errors import Tally, count  # noqa: E402
 
 rps_robotarium = pytest.importorskip("rps.robotarium", reason="the test extra robotarium-python-simulator")
 
-SCRIPTS = Path(__file__).resolve().parent / "robotarium_scripts"
+SCRIPTS = Path(__file__).resolve().parents[1] / "examples" / "robotarium"
 ROOT = Path(__file__).resolve().parents[1]
 DT = C.TIME_STEP
 # iterations per script (arguments after --): short runs, still long enough to converge or collide
@@ -160,7 +160,7 @@ def test_go_to_pose_reaches_its_goals(script_runs):
 def test_physics_at_friction_one_stays_within_5_mm_of_kinematic_until_robots_touch(script_runs):
     """The same script, closed loop, on a 0.25 kg GRITSbot at μ = 1 and on the ideal unicycle (both
     with the gritsbot limits): until two chassis touch, the robots are at most 5 mm apart at any
-    tick (measured: 0.7–2 mm). The consensus gathers all robots at one point, where the physical
+    tick (measured: 0.7–0.85 mm). The consensus gathers all robots at one point, where the physical
     robots meet and push each other (the kinematic ones overlap, which rps counts as collisions)."""
     for name in SCRIPT_ARGS:
         pk = script_runs[name, "kinematic"].arrays["pose"]
@@ -246,7 +246,7 @@ def test_script_on_kinematic_matches_rps_within_the_accumulated_euler_bound(unli
     """The script itself, closed loop, on both. Each step injects at most |v w| dt²/2 of
     Euler-vs-arc difference per robot; the controllers pass it on between robots (a follower reacts
     to its leader's error), so the bound is the fleet's: no robot is ever farther from its rps pose
-    than Σ_i B_K,i, the whole run's injected discrepancy (measured: 0.1–0.5 of it). Headings are
+    than Σ_i B_K,i, the whole run's injected discrepancy (measured: 0.16–0.49 of it). Headings are
     not bounded: go_to_pose's hybrid law may switch modes a tick apart on the two."""
     run, P, U = unlimited_runs[name]
     mine = run.arrays["pose"].transpose(0, 2, 1)
