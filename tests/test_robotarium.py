@@ -25,6 +25,19 @@ def test_gritsbot_preset_has_the_published_figures():
     assert p.omega_max == pytest.approx(12.5)  # rps's MAX_WHEEL_VELOCITY = 0.2 / 0.016
 
 
+def test_gritsbot_world_has_its_dimensions():
+    from mjformation.world import WorldIndex, build_world
+
+    sc = api.load(GRITSBOT_SCENARIO)
+    model = build_world(sc).compile()
+    ix = WorldIndex(model, sc.names)
+    assert model.geom_size[ix.chassis_geom[0], :2] == pytest.approx([0.055, 0.055])  # 0.11 m square
+    assert ix.wheel_radius[0] == pytest.approx([0.016, 0.016])
+    assert ix.wheel_y[0] == pytest.approx([-0.0525, 0.0525])
+    assert model.body_subtreemass[ix.chassis[0]] == pytest.approx(0.25)
+    assert model.actuator_ctrlrange[ix.actuator[0, 0], 1] == pytest.approx(12.5)
+
+
 def test_gritsbot_runs_an_ordinary_scenario_on_both_backends():
     sc = api.load(GRITSBOT_SCENARIO)
     kin = api.run(sc, backend="kinematic", write=False)
@@ -537,6 +550,14 @@ def test_bad_options_are_exit_2_before_the_script_runs(capsys, tmp_path, options
     code, out, err = robotarium_cli(capsys, script, *options, "--out", str(tmp_path / "o"))
     assert code == 2 and message in err and not (tmp_path / "o").exists()
     assert not Path("ran").exists()
+
+
+def test_a_script_past_max_time_stops_with_exit_3_and_its_iterations(capsys, tmp_path):
+    body = "for k in range(30):\n    x = r.get_poses()\n    r.step()\n"
+    code, _, err = robotarium_cli(capsys, _script(tmp_path, body), "--backend", "kinematic", "--set", "max_time=0.33",
+                                  "--out", str(tmp_path / "o"))
+    assert code == 3 and "max_time = 0.33 s" in err
+    assert results.load(tmp_path / "o").metrics["robotarium"]["iterations"] == 10
 
 
 def test_missing_script_is_exit_2(capsys, tmp_path):

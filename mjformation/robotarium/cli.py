@@ -31,6 +31,8 @@ BACKENDS = ("physics", "kinematic", "both")
 def add_arguments(sp) -> None:
     """The verb's arguments on parser `sp`; what follows `--` becomes `script_args` (the script's
     sys.argv[1:]), whatever it looks like, wherever the options stand."""
+    sp.usage = ("%(prog)s SCRIPT.py [--backend physics|kinematic|both] [--out DIR] [--overwrite] [--render] "
+                "[--seed N] [--set KEY=VALUE ...] [-- SCRIPT_ARGS ...]")
     sp.add_argument("script", metavar="SCRIPT.py", help="a Robotarium (rps) script, unmodified; "
                     "arguments for it follow -- (SCRIPT.py [options] -- ARGS)")
     sp.add_argument("--backend", choices=BACKENDS, default="physics",

@@ -131,6 +131,8 @@ class Robotarium:
                                 overrides=tuple(kwargs.get("overrides", settings.overrides)),
                                 name=own.get("name", settings.name))
         self.backend = kwargs.get("backend", defaults.backend)
+        if self.backend not in ("physics", "kinematic"):
+            raise RobotariumError(f"backend must be 'physics' or 'kinematic', got {self.backend!r}")
         self.seed = int(kwargs.get("seed", defaults.seed))
         self.use_distance_sensors = bool(kwargs.get("use_distance_sensors", False))
         self._session = Session(initial_conditions.T.copy(), self.backend, self.seed, settings, obstacles,
@@ -203,6 +205,7 @@ class Robotarium:
         if not self._read_poses:
             raise RobotariumError("call get_poses() before each step()")
         self._check_open()
+        self._session.ensure_room()
         self._read_poses = False
         self._tally.step(self.poses)
         self._stepped_once = True

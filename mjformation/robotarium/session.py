@@ -206,12 +206,16 @@ class Session:
         """(N, 3) the state the script sees now (θ unwrapped); the backend's buffer."""
         return self.loop.state.pose
 
-    def step(self, cmd: np.ndarray) -> None:
-        """Hold the raw commands `cmd` (N, 2) over one 0.033 s tick; raises Diverged, and
-        RobotariumError past max_time."""
+    def ensure_room(self) -> None:
+        """Raise RobotariumError if one more step would run past max_time."""
         if self.loop.k >= self.capacity:
             raise RobotariumError(f"the script ran past max_time = {self.settings.max_time:g} s of testbed time "
                                   f"({self.capacity} iterations; raise it with --set max_time=SECONDS)")
+
+    def step(self, cmd: np.ndarray) -> None:
+        """Hold the raw commands `cmd` (N, 2) over one 0.033 s tick; raises Diverged, and
+        RobotariumError past max_time."""
+        self.ensure_room()
         self._cmd[:] = cmd
         self._vel_prev[:] = self.loop.state.vel
         try:
