@@ -6,6 +6,7 @@
     out.result.arrays["pose"], out.metrics["heading_disagreement"]
     mjf.plot([out.path], "runs/demo/plots"); mjf.render_run(out.path)
     mediapy.show_video(mjf.frames(out.path, width=320, height=240), fps=30)   # in a notebook
+    frames, fps = mjf.read_video(mjf.render_run(out.path))
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from . import results, scenario as _scenario
+from .media import Video, read_video  # noqa: F401  (a video file back into frames, no system ffmpeg)
 from .simulate import Result, deferred_signals, simulate
 
 

@@ -40,7 +40,7 @@ Speed on a CPU (Mesa llvmpipe through EGL): anti-aliasing off (`offsamples = 0`)
 reflections off, trails as LINE geoms simplified to within a fraction of a pixel (each LINE geom costs
 about 9 µs of mjr_render time: thousands would dominate a frame), written once into fixed scene slots
 after the model's geoms, so a frame only rewrites its few moving overlays. Frames stream into
-ffmpeg (`mediapy.write_video`, H.264 yuv420p, `+faststart`, the `imageio-ffmpeg` binary), which
+ffmpeg (`mediapy.write_video`, H.264 yuv420p, `+faststart`, the `imageio-ffmpeg` binary: `media`), which
 encodes in its own process while the next frame renders.
 
 OpenGL: `MUJOCO_GL` defaults to "egl" here. MuJoCo reads `MUJOCO_GL` when `mujoco` is first imported,
@@ -62,7 +62,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import results
+from . import media, results
 
 __all__ = [
     "RenderError", "render_run", "FrameRenderer", "CameraPath", "frame_ticks", "follow_camera",
@@ -945,14 +945,6 @@ def copy_to_renders_dir(video: Path, name: str, backend: str, root: Path | None 
         return target
 
 
-def _ffmpeg():
-    import imageio_ffmpeg
-    import mediapy
-
-    mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
-    return mediapy
-
-
 def render_run(run_dir, out=None, *, progress: bool = False, copy_to_renders: bool = False,
                width: int = 640, height: int = 480, fps: float = 30, camera: str = "follow",
                trails: bool = True, edges: bool = True, labels: bool = True, ghosts=None,
@@ -980,7 +972,7 @@ def render_run(run_dir, out=None, *, progress: bool = False, copy_to_renders: bo
     if not 0 <= crf <= 51:
         raise ValueError(f"crf {crf:g}: x264's quality scale runs from 0 (lossless) to 51")
     results.output_dir(out.parent)
-    mediapy = _ffmpeg()
+    mediapy = media.mediapy_module()
     with FrameRenderer(run, width=width, height=height, fps=fps, camera=camera, trails=trails,
                        edges=edges, labels=labels, ghost_pose=None if ghost is None else ghost[0],
                        ghost_t=None if ghost is None else ghost[1], text=text, antialias=antialias,
