@@ -116,7 +116,8 @@ def ticks_of(seconds: float, dt: float, path: str) -> int:
 class Channel:
     """What every receiver knows of its senders, tick by tick, for one run.
 
-    `exchange(k, payload)` is called by a controller once per tick with its per-robot payload
+    The links (`src`, `dst`) are distinct pairs: a pair listed twice would be two independent
+    lossy links between the same robots. `exchange(k, payload)` is called by a controller once per tick with its per-robot payload
     (N, m) — e.g. (θ, s) for consensus — and returns the payload each link's receiver uses (E, m),
     in link order (`src`, `dst`). The returned array is the channel's own buffer, overwritten by
     the next exchange (copy it to keep it): nothing is allocated per tick.
@@ -127,6 +128,8 @@ class Channel:
         self.src, self.dst = np.asarray(src, dtype=np.intp), np.asarray(dst, dtype=np.intp)
         self.spec, self.dt, self.T = spec, dt, ticks
         self.E = len(self.src)
+        if len(set(zip(self.src.tolist(), self.dst.tolist()))) != self.E:
+            raise ValueError("a link is listed twice: each sender -> receiver pair is one link of the channel")
         self.ideal = spec is None
         self.k_last = -1
         self._gathered, self._payload_shape = None, None  # ideal channel: the buffer of payload[src]

@@ -80,9 +80,17 @@ class Graph:
 
 
 def validate(graph: Graph, leader: int, names, require_spanning_tree: bool = True) -> None:
-    """SPEC §4 checks, each a GraphError naming the problem and, for a transposed matrix, the fix."""
+    """SPEC §4 checks, each a GraphError naming the problem and, for a transposed matrix, the fix;
+    each link at most once."""
     if graph.n != len(names):
         raise GraphError(f"graph has {graph.n} robots but the scenario has {len(names)}")
+    twice = _repeated_edge(graph)
+    if twice is not None:
+        first, again = twice
+        j, i = names[int(graph.src[again])], names[int(graph.dst[again])]
+        raise GraphError(
+            f"edge {j} -> {i} is given twice (edges {first} and {again}): give each link once, with its weight"
+        )
     loops = graph.src == graph.dst
     if loops.any():
         raise GraphError(f"self-loop on {names[int(graph.src[loops][0])]}: a robot does not send to itself")
@@ -102,6 +110,17 @@ def validate(graph: Graph, leader: int, names, require_spanning_tree: bool = Tru
                 f"no directed spanning tree rooted at the leader {names[leader]}: "
                 f"{missing} never receive(s) its state{_other_root(graph, leader, names)}{hint}"
             )
+
+
+def _repeated_edge(graph: Graph) -> tuple[int, int] | None:
+    """Indices (first, second) of the first edge that repeats an earlier one's sender and
+    receiver, else None. Two copies would be summed into one weight, or be two lossy links."""
+    first: dict[tuple[int, int], int] = {}
+    for e, pair in enumerate(zip(graph.src.tolist(), graph.dst.tolist())):
+        if pair in first:
+            return first[pair], e
+        first[pair] = e
+    return None
 
 
 def _other_root(graph: Graph, leader: int, names) -> str:
