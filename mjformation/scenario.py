@@ -8,7 +8,9 @@ can trust a `Scenario`.
 from __future__ import annotations
 
 import dataclasses
+import os
 import re
+import stat
 from contextvars import ContextVar
 from dataclasses import dataclass
 from functools import cached_property
@@ -29,6 +31,10 @@ from .schema import ScenarioError, build, convert, join, option, parse_number, s
 
 SCHEMA_VERSION = 1
 NAME_RE = re.compile(r"[A-Za-z0-9_-]+")
+# a name becomes one component of every path the project derives from it; the longest is the
+# renders/ copy `<name>-kinematic-<YYYYmmdd-HHMMSS>-<n>.mp4`: 128 + 37 bytes stays far below the
+# 255 bytes a file name may have (run directories `<name>/`, transients `.<stamp>.partial-<pid>`)
+MAX_NAME_LEN = 128
 ROBOT_NAME_RE = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
 
 
@@ -250,7 +256,7 @@ class Scenario:
     """One experiment: robots, leader, graph, controller, time and physics (SPEC §8.1)."""
 
     schema: int = option(SCHEMA_VERSION, "version of this format")
-    name: str = option(doc="[A-Za-z0-9_-]+; used in result paths")
+    name: str = option(doc=f"[A-Za-z0-9_-]+, at most {MAX_NAME_LEN} characters; used in result paths")
     notes: str = option("", "free text, kept in the resolved scenario")
     seed: int = option(0, "seed of every random source (noise, communication)")
     duration: float = option(doc="simulated time (s); duration / control_dt must be a whole number")
@@ -280,7 +286,11 @@ class Scenario:
         if self.schema != SCHEMA_VERSION:
             raise ScenarioError("schema", f"unsupported schema version {self.schema} (this is {SCHEMA_VERSION})")
         if not NAME_RE.fullmatch(self.name):
-            raise ScenarioError("name", f"{self.name!r} must match [A-Za-z0-9_-]+")
+            raise ScenarioError("name", f"{_shorten(self.name)!r} must match [A-Za-z0-9_-]+")
+        if len(self.name) > MAX_NAME_LEN:
+            raise ScenarioError(
+                "name", f"{len(self.name)} characters: at most {MAX_NAME_LEN} (it names files and directories)"
+            )
         if self.robot not in PRESETS:
             raise ScenarioError("robot", f"unknown preset {self.robot!r}{suggest(self.robot, PRESETS)}")
         _positive(self, "", "duration", "control_dt")
@@ -503,16 +513,16 @@ _Dumper.add_representer(list, _represent_list)
 # --- loading, overrides ---------------------------------------------------------------------------
 
 
+MAX_FILE_BYTES = 10_000_000  # a scenario of 10,000 robots is about 1 MB
+
+
 def read_yaml(path: str | Path) -> Any:
+    """Parse a scenario file: a regular file of at most MAX_FILE_BYTES, in UTF-8 (or UTF-16 with
+    its byte-order mark), standard YAML with anchors, aliases and merge keys, no duplicate keys."""
     path = Path(path)
+    data = _read_bounded(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ScenarioError("", "no such file", str(path)) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError("", f"cannot read: {exc}", str(path)) from None
-    try:
-        return yaml.load(text, Loader=_Loader)
+        return yaml.load(data, Loader=_Loader)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}" if mark else ""
@@ -522,26 +532,147 @@ def read_yaml(path: str | Path) -> Any:
         raise ScenarioError("", f"invalid YAML: {type(exc).__name__}: {str(exc)[:120]}", str(path)) from None
 
 
+def _read_bounded(path: Path) -> bytes:
+    """The bytes of a regular file, refusing devices, FIFOs and sockets (which never end or block
+    for ever) and files above MAX_FILE_BYTES before reading them."""
+    try:  # O_NONBLOCK: opening a FIFO must not wait for a writer; regular files ignore it
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0))
+    except FileNotFoundError:
+        raise ScenarioError("", "no such file", str(path)) from None
+    except OSError as exc:
+        raise ScenarioError("", f"cannot read: {exc.strerror or exc}", str(path)) from None
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            raise ScenarioError("", f"is not a regular file ({_file_kind(info.st_mode)})", str(path))
+        if info.st_size > MAX_FILE_BYTES:
+            raise _too_big(path)
+        with os.fdopen(fd, "rb") as fh:
+            fd = None  # closed by fh
+            data = fh.read(MAX_FILE_BYTES + 1)  # bounded: a file may grow, or lie about its size
+    except OSError as exc:
+        raise ScenarioError("", f"cannot read: {exc.strerror or exc}", str(path)) from None
+    finally:
+        if fd is not None:
+            os.close(fd)
+    if len(data) > MAX_FILE_BYTES:
+        raise _too_big(path)
+    return data
+
+
+def _too_big(path: Path) -> ScenarioError:
+    return ScenarioError("", f"is larger than {MAX_FILE_BYTES:,} bytes: not a scenario file", str(path))
+
+
+def _file_kind(mode: int) -> str:
+    kinds = {stat.S_ISDIR: "a directory", stat.S_ISFIFO: "a FIFO", stat.S_ISCHR: "a character device",
+             stat.S_ISBLK: "a block device", stat.S_ISSOCK: "a socket"}
+    return next((name for test, name in kinds.items() if test(mode)), "not a plain file")
+
+
+MAX_NODES = 2_000_000  # a scenario of 100,000 robots has about 10^6 values
+MAX_MERGED = 1_000_000  # key-value pairs that merge keys may copy: about what a 10 MB file holds
+
+_MERGE_TAG = "tag:yaml.org,2002:merge"
+
+
 class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
-    """The safe loader (libyaml's when available: fast, and it refuses absurd nesting), refusing
-    duplicate keys: like unknown keys, a key written twice is a mistake, not the last one's win."""
+    """The safe loader (libyaml's when available: fast, and it refuses absurd nesting), with
+    standard merge keys (`<<: *defaults`), refusing duplicate keys: like unknown keys, a key
+    written twice is a mistake, not the last one's win. A key that a merge brings in is not a
+    duplicate: the mapping's own keys override merged ones, and earlier merge sources later ones."""
+
+    def __init__(self, stream):
+        super().__init__(stream)
+        self.merged_budget = MAX_MERGED  # over the whole document
+        self._flattened: set[int] = set()  # mapping nodes whose merges are resolved
+        self._flattening: set[int] = set()  # ... and those being resolved (a merge cycle)
 
     def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            self.flatten_mapping(node)
+        return yaml.constructor.BaseConstructor.construct_mapping(self, node, deep=deep)
+
+    def flatten_mapping(self, node):
+        """Check `node`'s own keys for duplicates and resolve its merge keys in place: its own
+        pairs, then those of its merge sources that it does not override. A key is kept once,
+        however many sources repeat it, so chained merges cannot grow a mapping beyond its
+        distinct keys; all merges together copy at most MAX_MERGED pairs."""
+        if id(node) in self._flattened:
+            return
+        self._flattening.add(id(node))
+        own, sources = [], []
+        for key_node, value_node in node.value:
+            if key_node.tag == _MERGE_TAG:
+                sources.extend(self._merge_sources(node, value_node))
+            else:
+                if key_node.tag == "tag:yaml.org,2002:value":  # the `=` key: a plain string
+                    key_node.tag = "tag:yaml.org,2002:str"
+                own.append((key_node, value_node))
+        self._refuse_duplicates(own)
+        if sources:
+            node.value = self._merged(node, own, sources) + own  # constructed in order: own keys win
+        self._flattening.discard(id(node))
+        self._flattened.add(id(node))
+
+    def _merge_sources(self, node, value_node) -> list:
+        """The pair lists that a `<<:` value brings in, in order of precedence."""
+        listed = value_node.value if isinstance(value_node, yaml.SequenceNode) else [value_node]
+        out = []
+        for source in listed:
+            if not isinstance(source, yaml.MappingNode):
+                raise yaml.constructor.ConstructorError(
+                    "while constructing a mapping", node.start_mark,
+                    f"a merge key (<<) takes a mapping or a list of mappings, found a {source.id}",
+                    source.start_mark)
+            if id(source) in self._flattening:
+                raise yaml.constructor.ConstructorError(
+                    "while constructing a mapping", node.start_mark,
+                    "a mapping merges itself (<<: an alias of a mapping that contains it)", source.start_mark)
+            self.flatten_mapping(source)
+            out.append(source.value)
+        return out
+
+    def _merged(self, node, own, sources) -> list:
+        keys = {_node_key(k) for k, _ in own}
+        merged = []
+        for pairs in sources:
+            for key_node, value_node in pairs:
+                key = _node_key(key_node)
+                if key not in keys:
+                    keys.add(key)
+                    merged.append((key_node, value_node))
+        self.merged_budget -= len(merged)
+        if self.merged_budget < 0:
+            raise yaml.constructor.ConstructorError(
+                None, None, f"merge keys copy more than {MAX_MERGED:,} values (a YAML merge bomb?)", node.start_mark)
+        return merged
+
+    def _refuse_duplicates(self, pairs) -> None:
         seen = set()
-        for key_node, _ in node.value:
-            key = self.construct_object(key_node, deep=deep)
+        for key_node, _ in pairs:
+            key = self.construct_object(key_node)
             try:
                 duplicate = key in seen
             except TypeError:
-                continue  # an unhashable key: the schema reports it
+                continue  # an unhashable key: the constructor reports it
             if duplicate:
                 raise yaml.constructor.ConstructorError(
-                    None, None, f"duplicate key {key!r}", key_node.start_mark)
+                    None, None, f"duplicate key {_shorten(key)!r}", key_node.start_mark)
             seen.add(key)
-        return super().construct_mapping(node, deep=deep)
+
+
+def _node_key(node) -> tuple:
+    """What identifies a mapping key at the node level: a scalar's tag and text, else the node."""
+    return (node.tag, node.value) if isinstance(node, yaml.ScalarNode) else ("", id(node))
 
 
 _Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _Loader.construct_mapping)
+
+
+def _shorten(text: Any, limit: int = 60) -> Any:
+    """A user's string cut for an error message (a 10 MB name must not become a 10 MB line)."""
+    return text if not isinstance(text, str) or len(text) <= limit else f"{text[:limit]}…"
 
 
 def from_dict(data: Any, overrides: list[str] = ()) -> Scenario:
@@ -566,9 +697,6 @@ def load(path: str | Path, overrides: list[str] = ()) -> Scenario:
         raise exc.in_file(str(path)) from None
     finally:
         _BASE_DIR.reset(token)
-
-
-MAX_NODES = 2_000_000  # a scenario of 100,000 robots has about 10^6 values
 
 
 def _deep_copy(x, budget: list | None = None):
@@ -599,6 +727,8 @@ def apply_set(data: dict, item: str) -> None:
     except (yaml.YAMLError, RecursionError, ValueError, OverflowError):
         raise ScenarioError(f"--set {key}", f"cannot read value {raw[:60]!r} as YAML") from None
     parts = key.split(".")
+    if "" in parts:
+        raise ScenarioError(f"--set {key}", "empty key in the path (a leading, trailing or doubled '.')")
     node: Any = data
     for depth, part in enumerate(parts):
         last = depth == len(parts) - 1
@@ -619,7 +749,7 @@ def apply_set(data: dict, item: str) -> None:
 
 
 def _list_index(items: list, part: str, where: str) -> int:
-    if re.fullmatch(r"-?\d+", part):
+    if re.fullmatch(r"-?[0-9]+", part):  # ASCII digits only: '١' (Arabic-Indic one) is a name, not 1
         idx = int(part)
         if not -len(items) <= idx < len(items):
             raise ScenarioError(f"--set {where}", f"index {idx} is out of range (the list has {len(items)} items)")
@@ -656,7 +786,12 @@ def reference_rows() -> list[tuple[str, str, str, str]]:
 def format_reference() -> str:
     rows = reference_rows()
     width = max(len(r[0]) for r in rows)
-    lines = ["mjformation scenario keys (schema 1). Numbers may be expressions of pi, + - * / ( ).", ""]
+    lines = [
+        "mjformation scenario keys (schema 1). Numbers may be expressions of pi, + - * / ( ).",
+        f"A scenario is a regular file of at most {MAX_FILE_BYTES:,} bytes, UTF-8 YAML: anchors, aliases and "
+        "merge keys (<<: *base) work; a key written twice is an error.",
+        "",
+    ]
     for key, tp, default, doc in rows:
         if key.startswith("controller.type:"):
             lines.append("")

@@ -15,6 +15,7 @@ import difflib
 import functools
 import math
 import operator
+import re
 import types
 from typing import Any, Literal, Union, get_args, get_origin, get_type_hints
 
@@ -178,6 +179,18 @@ def convert(tp, value: Any, path: str) -> Any:
     raise TypeError(f"schema type {tp!r} at {path} is not supported")  # a bug in the schema
 
 
+_PLAIN_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+
+
+def _show_key(key: Any) -> str:
+    """A key that the dotted path cannot show (empty, with spaces, null, a number, non-ASCII
+    look-alikes such as a Cyrillic 'а'), quoted with escapes."""
+    if key is None:
+        return "null"
+    text = ascii(key)
+    return text if len(text) <= 60 else f"{text[:60]}…"
+
+
 @functools.cache
 def _schema_of(cls) -> tuple[dict, dict]:
     """Type hints and init fields of a schema dataclass (computed once per class)."""
@@ -191,7 +204,10 @@ def build(cls, data: Any, path: str = ""):
     hints, fields = _schema_of(cls)
     for key in data:
         if key not in fields:
-            raise ScenarioError(join(path, key), f"unknown key{suggest(key, fields)}")
+            if isinstance(key, str) and _PLAIN_KEY.fullmatch(key):
+                raise ScenarioError(join(path, key), f"unknown key{suggest(key, fields)}")
+            hint = suggest(key.strip(), fields) if isinstance(key, str) else ""
+            raise ScenarioError(path, f"unknown key {_show_key(key)}{hint}")
     values = {}
     for name, f in fields.items():
         where = join(path, name)
