@@ -162,10 +162,10 @@ def test_an_unknown_key_the_path_cannot_show_is_quoted(tmp_path, capsys, key, sh
 
 
 def _cli_bounded(args, cwd):
-    """The CLI in a subprocess whose address space is capped (2 GB; a run needs under 1 GB): a
-    reader that never stops fails here instead of taking the machine's memory."""
+    """The CLI in a subprocess whose address space is capped (4 GB, as test_fuzz's runs; a run
+    needs under 1 GB): a reader that never stops fails here instead of taking the machine's memory."""
     def cap():
-        resource.setrlimit(resource.RLIMIT_AS, (2 << 30, 2 << 30))
+        resource.setrlimit(resource.RLIMIT_AS, (4 << 30, 4 << 30))
 
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.run([sys.executable, "-m", "mjformation", *args], cwd=cwd, env=env, capture_output=True,
