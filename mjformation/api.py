@@ -15,7 +15,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from . import results, scenario as _scenario
-from .media import Video, read_video  # noqa: F401  (a video file back into frames, no system ffmpeg)
 from .simulate import Result, deferred_signals, simulate
 
 
@@ -90,6 +89,14 @@ def frames(run_dir, *, width: int = 640, height: int = 480, fps: float = 30, **o
     from .render import frames as _frames
 
     return _frames(run_dir, width=width, height=height, fps=fps, **options)
+
+
+def read_video(path):
+    """A video file back as frames: `media.Video` (frames (F, H, W, 3) uint8, fps), through the
+    package's own ffmpeg (`mediapy.read_video` passes -vsync, which that ffmpeg refuses)."""
+    from .media import read_video as _read_video
+
+    return _read_video(path)
 
 
 def view(run_dir, speed: float = 1.0) -> None:

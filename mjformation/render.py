@@ -945,6 +945,11 @@ def copy_to_renders_dir(video: Path, name: str, backend: str, root: Path | None 
         return target
 
 
+def _ffmpeg():
+    """mediapy, set up with the package's own ffmpeg (`media`): what every video is written with."""
+    return media.mediapy_module()
+
+
 def render_run(run_dir, out=None, *, progress: bool = False, copy_to_renders: bool = False,
                width: int = 640, height: int = 480, fps: float = 30, camera: str = "follow",
                trails: bool = True, edges: bool = True, labels: bool = True, ghosts=None,
@@ -972,7 +977,7 @@ def render_run(run_dir, out=None, *, progress: bool = False, copy_to_renders: bo
     if not 0 <= crf <= 51:
         raise ValueError(f"crf {crf:g}: x264's quality scale runs from 0 (lossless) to 51")
     results.output_dir(out.parent)
-    mediapy = media.mediapy_module()
+    mediapy = _ffmpeg()
     with FrameRenderer(run, width=width, height=height, fps=fps, camera=camera, trails=trails,
                        edges=edges, labels=labels, ghost_pose=None if ghost is None else ghost[0],
                        ghost_t=None if ghost is None else ghost[1], text=text, antialias=antialias,
