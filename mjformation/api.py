@@ -6,6 +6,7 @@
     out.result.arrays["pose"], out.metrics["heading_disagreement"]
     mjf.plot([out.path], "runs/demo/plots"); mjf.render_run(out.path)
     mediapy.show_video(mjf.frames(out.path, width=320, height=240), fps=30)   # in a notebook
+    frames, fps = mjf.read_video(mjf.render_run(out.path))
 """
 
 from __future__ import annotations
@@ -89,6 +90,14 @@ def frames(run_dir, *, width: int = 640, height: int = 480, fps: float = 30, **o
     from .render import frames as _frames
 
     return _frames(run_dir, width=width, height=height, fps=fps, **options)
+
+
+def read_video(path):
+    """A video file back as frames: `media.Video` (frames (F, H, W, 3) uint8, fps), through the
+    package's own ffmpeg (`mediapy.read_video` passes -vsync, which that ffmpeg refuses)."""
+    from .media import read_video as _read_video
+
+    return _read_video(path)
 
 
 def view(run_dir, speed: float = 1.0) -> None:

@@ -41,7 +41,7 @@ Speed on a CPU (Mesa llvmpipe through EGL): anti-aliasing off (`offsamples = 0`)
 reflections off, trails as LINE geoms simplified to within a fraction of a pixel (each LINE geom costs
 about 9 µs of mjr_render time: thousands would dominate a frame), written once into fixed scene slots
 after the model's geoms, so a frame only rewrites its few moving overlays. Frames stream into
-ffmpeg (`mediapy.write_video`, H.264 yuv420p, `+faststart`, the `imageio-ffmpeg` binary), which
+ffmpeg (`mediapy.write_video`, H.264 yuv420p, `+faststart`, the `imageio-ffmpeg` binary: `media`), which
 encodes in its own process while the next frame renders.
 
 OpenGL: `MUJOCO_GL` defaults to "egl" here. MuJoCo reads `MUJOCO_GL` when `mujoco` is first imported,
@@ -65,7 +65,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import results
+from . import media, results
 
 __all__ = [
     "RenderError", "render_run", "FrameRenderer", "CameraPath", "frame_ticks", "follow_camera",
@@ -945,11 +945,8 @@ def copy_to_renders_dir(video: Path, name: str, backend: str, root: Path | None 
 
 
 def _ffmpeg():
-    import imageio_ffmpeg
-    import mediapy
-
-    mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
-    return mediapy
+    """mediapy, set up with the package's own ffmpeg (`media`): what every video is written with."""
+    return media.mediapy_module()
 
 
 def _encode(mediapy, tmp: Path, frames, out: Path, **kw) -> None:
