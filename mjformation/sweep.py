@@ -9,7 +9,7 @@ values and the seed (stable: the same values give the same id in every sweep). F
 
   sweep.json    the grid definition (base scenario, parameters, seeds, backend)
   rows.jsonl    the durable log: one JSON line per finished run, appended and fsynced as each
-                run finishes (a kill keeps every finished row)
+                run finishes (a kill keeps every finished row); never two lines for one id
   sweep.csv     one row per run (id, parameters, seed, status, error, metrics flattened), rewritten
                 atomically after every finished run; rows in grid order. No wall-clock columns:
                 the local pool and Dask give the same file byte for byte
@@ -19,11 +19,15 @@ values and the seed (stable: the same values give the same id in every sweep). F
 Resume: re-running the same command on OUT skips every point whose row says complete or
 diverged *and* whose run directory is complete; a complete directory without a row (killed
 between the two) gets its row back from its metrics.json. Failed points (status `error`, an
-exception) and interrupted ones are run again. A diverged run is a row with status `diverged`;
-an exception is a row with status `error` and its message; neither stops the sweep.
+exception) and interrupted ones are run again; their old rows are dropped from rows.jsonl before
+they start. A diverged run is a row with status `diverged`; an exception is a row with status
+`error` and its message; neither stops the sweep.
 
-SIGINT / SIGTERM: running workers are told to stop (their runs end as `interrupted` and are not
-counted as finished), finished rows are kept, and `SweepInterrupted` is raised (the command line
+A sweep has at most MAX_RUNS (10,000) runs, checked from the counts before the grid is built.
+
+SIGINT / SIGTERM, at any moment: no worker starts another run, running workers are told to stop
+(their runs end as `interrupted` and are not counted as finished), each finished run is recorded
+once, and `SweepInterrupted` is raised with the number of distinct finished runs (the command line
 exits 130 / 143); run the same command again to resume.
 
 Executors: a local `concurrent.futures.ProcessPoolExecutor` (spawn context: MuJoCo and fork do not
@@ -57,6 +61,7 @@ from .schema import ScenarioError
 
 SWEEP_VERSION = 1
 FINISHED = ("complete", "diverged")
+MAX_RUNS = 10_000  # runs in one sweep: every point is validated first and sweep.csv is rewritten after each run
 TIMING_KEYS = ("pid", "host", "start", "end", "wall_s")
 
 
@@ -65,7 +70,8 @@ class SweepError(ValueError):
 
 
 class SweepInterrupted(Exception):
-    """The sweep was stopped by SIGINT/SIGTERM; finished rows are kept. `signum` says which."""
+    """The sweep was stopped by SIGINT/SIGTERM; finished rows are kept. `signum` says which; `done`
+    is the number of distinct points whose runs have finished (complete or diverged) of `total`."""
 
     def __init__(self, signum: int, out_dir: Path, done: int, total: int):
         super().__init__(f"sweep interrupted by {signal.Signals(signum).name}: {done}/{total} runs finished "
@@ -107,8 +113,11 @@ def parse_param(spec: str) -> tuple[str, list]:
     path = path.strip()
     if not sep or not path or not raw.strip():
         raise SweepError(f"--param {spec!r}: expected path=v1,v2,...")
+    texts = split_values(raw)
+    if len(texts) > MAX_RUNS:
+        raise SweepError(f"--param {path}: {len(texts):,} values: a sweep takes at most {MAX_RUNS:,} runs; split it")
     values = []
-    for text in split_values(raw):
+    for text in texts:
         if not text:
             raise SweepError(f"--param {path}: empty value in {raw!r}")
         try:
@@ -210,16 +219,29 @@ def _cell(v) -> str:
     return str(v)
 
 
+_stopping = None  # in a local pool worker: the pool's stop event, set by the sweep when it stops
+
+
+def _interrupted_row(task: dict, why: str) -> dict:
+    """The row of a point whose run did not finish (not recorded: the point is redone on resume)."""
+    return {"id": task["id"], "params": task["values"], "seed": task["seed"], "status": "interrupted",
+            "error": why, "metrics": {}, "_timing": {}}
+
+
 def run_point(task: dict) -> dict:
     """Run one grid point (the task function of both executors). Never raises: an exception is a
-    row with status `error`. Returns the row: id, param values, seed, status, error, metrics,
-    and `_timing` (kept out of sweep.csv)."""
+    row with status `error`, a signal a row with status `interrupted` (not recorded). Returns the
+    row: id, param values, seed, status, error, metrics, and `_timing` (kept out of sweep.csv)."""
+    from .simulate import Interrupted
+
     start = time.time()
     row: dict[str, Any] = {"id": task["id"], "params": task["values"], "seed": task["seed"]}
     try:
         from . import api
 
         sc = api.load(task["base"], task["overrides"])
+        if _stopping is not None and _stopping.is_set():
+            return _interrupted_row(task, "not started: the sweep is stopping")
         out = Path(task["out"])
         outcome = api.run(sc, backend=task["backend"], out=out, overwrite=True, progress=False)
         m = outcome.metrics
@@ -230,7 +252,11 @@ def run_point(task: dict) -> dict:
             from .report import deviation_summary
 
             kin = api.run(sc, backend="kinematic", write=False)
+            if kin.result.status == "interrupted":  # a deviation from part of the comparison run would be wrong
+                return _interrupted_row(task, "interrupted in the kinematic comparison run")
             row["metrics"].update(flatten({"deviation": deviation_summary(kin.result.arrays, outcome.result.arrays)}))
+    except (Interrupted, KeyboardInterrupt):
+        return _interrupted_row(task, "interrupted")
     except Exception as exc:  # noqa: BLE001 - a failed run is a row, never a lost sweep
         row["status"] = "error"
         row["error"] = f"{type(exc).__name__}: {exc}".replace("\n", " ")
@@ -254,12 +280,17 @@ def _row_from_dir(point: Point, run_dir: Path) -> dict | None:
 
 
 class _Log:
-    """rows.jsonl (append + fsync per row), sweep.csv and timings.csv (atomic rewrite)."""
+    """rows.jsonl (append + fsync per row), sweep.csv and timings.csv (atomic rewrite).
+
+    rows.jsonl holds one line per run id: `start(redo)` rewrites it without the rows of the runs
+    about to be run again (and without a line cut by a kill) before anything is appended, and each
+    run of this invocation is appended once, when it has finished."""
 
     def __init__(self, out: Path, points: list[Point], params: list[str]):
         self.out, self.params = out, params
         self.order = {p.id: p.index for p in points}
         self.rows: dict[str, dict] = {}
+        self._fh = None
         log = out / "rows.jsonl"
         if log.exists():
             for line in log.read_text().splitlines():
@@ -269,18 +300,29 @@ class _Log:
                     continue
                 if isinstance(row, dict) and "id" in row:
                     self.rows[row["id"]] = row
+
+    def start(self, redo: set[str]) -> None:
+        """Forget the rows of the runs in `redo`, rewrite rows.jsonl as one line per kept row
+        (only where that changes it), and open it for appending."""
+        for run in redo:
+            self.rows.pop(run, None)
+        log = self.out / "rows.jsonl"
+        text = "".join(json.dumps(r, allow_nan=False) + "\n" for r in self.rows.values())
+        if not log.exists() or log.read_text() != text:
+            _atomic_write(log, text)
         self._fh = open(log, "a")
 
     def close(self):
-        self._fh.close()
+        if self._fh is not None:
+            self._fh.close()
 
-    def add(self, row: dict, rewrite: bool = True) -> None:
+    def add(self, row: dict) -> None:
+        """Append the row of a run that has finished in this invocation and rewrite the tables."""
         self.rows[row["id"]] = row
         self._fh.write(json.dumps(row, allow_nan=False) + "\n")
         self._fh.flush()
         os.fsync(self._fh.fileno())
-        if rewrite:
-            self.write_tables()
+        self.write_tables()
 
     def sorted_rows(self) -> list[dict]:
         big = len(self.order)
@@ -341,7 +383,7 @@ class _Stop(Exception):
 
 class _StopFlag:
     """SIGTERM and SIGINT set a flag (no exception raised inside executor internals: that could
-    leave their locks taken); the collecting loops poll it. Left alone outside the main thread."""
+    leave their locks taken); the sweep checks it at its safe points. Left alone outside the main thread."""
 
     def __init__(self):
         self.signum = None
@@ -369,18 +411,26 @@ class _StopFlag:
             raise _Stop(self.signum)
 
 
-def _worker_init():
-    # The parent decides when to stop: Ctrl-C reaches the whole process group, and a worker that
-    # dies of it while idle would break the pool. The parent sends SIGTERM instead, which the run
-    # loop turns into a clean `interrupted` run.
+def _worker_init(stopping):
+    """A pool worker outside a run ignores SIGINT and SIGTERM (the run loop installs its own
+    handlers, so a signal during a run ends it as `interrupted`). Ctrl-C reaches the whole process
+    group, and a worker that died of a signal while idle would break the pool and lose the rows of
+    the others; the sweep sets `stopping` before it signals its workers, so none starts a new run."""
+    global _stopping
+    _stopping = stopping
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
 
 
 def _local_pool(workers: int):
+    """A spawn process pool and its stop event."""
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
-    return ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"), initializer=_worker_init)
+    ctx = mp.get_context("spawn")
+    stopping = ctx.Event()
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init, initargs=(stopping,))
+    return pool, stopping
 
 
 def _error_row(task, message):
@@ -390,17 +440,18 @@ def _error_row(task, message):
 
 def _execute_local(tasks, workers, record, bar, stop):
     """Run tasks on a spawn process pool; a crashed worker (BrokenProcessPool) gets its points
-    retried one at a time in their own process, so a crash is pinned to its point."""
+    retried one at a time in their own process, so a crash is pinned to its point. Each future's
+    row is collected once: here while the sweep runs, or by `_stop_pool` if it is stopped first."""
     from concurrent.futures import FIRST_COMPLETED, wait
     from concurrent.futures.process import BrokenProcessPool
 
     if not tasks:
         return
     suspects = []
-    pool = _local_pool(min(workers, len(tasks)))
+    pool, stopping = _local_pool(min(workers, len(tasks)))
     futures = {pool.submit(run_point, t): t for t in tasks}
+    pending = set(futures)  # not collected yet
     try:
-        pending = set(futures)
         while pending:
             stop.check()
             finished, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
@@ -413,13 +464,13 @@ def _execute_local(tasks, workers, record, bar, stop):
                 record(row)
                 bar.update(1)
     except _Stop:
-        _stop_pool(pool, futures, record)
+        _stop_pool(pool, stopping, pending, record)
         raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
     for task in suspects:
         stop.check()
-        single = _local_pool(1)
+        single, stopping = _local_pool(1)
         fut = single.submit(run_point, task)
         try:
             while not fut.done():
@@ -430,7 +481,7 @@ def _execute_local(tasks, workers, record, bar, stop):
             except BrokenProcessPool as exc:
                 row = _error_row(task, f"worker process died ({exc})")
         except _Stop:
-            _stop_pool(single, {fut: task}, record)
+            _stop_pool(single, stopping, {fut}, record)
             raise
         finally:
             single.shutdown(wait=True, cancel_futures=True)
@@ -438,20 +489,22 @@ def _execute_local(tasks, workers, record, bar, stop):
         bar.update(1)
 
 
-def _stop_pool(pool, futures, record, grace: float = 30.0):
-    """Cancel what has not started, ask running workers to stop (SIGTERM → interrupted run), keep
-    any row that finished meanwhile, and kill workers still alive after `grace` seconds."""
+def _stop_pool(pool, stopping, pending, record, grace: float = 30.0):
+    """Stop a pool whose `pending` futures have not been collected: no worker starts another run,
+    what has not started is cancelled, running runs are asked to stop (SIGTERM → interrupted run),
+    the row of a run that finished meanwhile is kept, and workers still alive after `grace`
+    seconds are killed."""
     from concurrent.futures import wait
 
-    for fut in futures:
+    stopping.set()
+    for fut in pending:
         fut.cancel()
     procs = list((getattr(pool, "_processes", None) or {}).values())
     for proc in procs:
         with contextlib.suppress(OSError, ValueError, AttributeError):
             if proc.is_alive():
                 os.kill(proc.pid, signal.SIGTERM)
-    running = [f for f in futures if not f.cancelled()]
-    done, _ = wait(running, timeout=grace)
+    done, _ = wait([f for f in pending if not f.cancelled()], timeout=grace)
     for fut in done:
         with contextlib.suppress(Exception):
             record(fut.result())
@@ -462,18 +515,28 @@ def _stop_pool(pool, futures, record, grace: float = 30.0):
                 os.kill(proc.pid, signal.SIGKILL)
 
 
-def _execute_dask(tasks, workers, address, record, bar, stop):
+def _connect_dask(address: str):
+    """A client of an existing Dask scheduler, or SweepError (one line) if it cannot be reached;
+    the wait is Dask's `distributed.comm.timeouts.connect` (30 s unless configured)."""
+    from distributed import Client
+
+    try:
+        return Client(address)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise SweepError(f"--dask {address}: cannot reach the scheduler ({exc})".replace("\n", " ")) from None
+
+
+def _execute_dask(tasks, workers, client, record, bar, stop):
+    """Run tasks on Dask: `client` of an existing scheduler, or None for a new LocalCluster."""
     from distributed import Client, LocalCluster, wait
 
     if not tasks:
         return
     cluster = None
-    if address == "local":
+    if client is None:
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                dashboard_address=None)
         client = Client(cluster)
-    else:
-        client = Client(address)
     try:
         futs = {client.submit(run_point, t, key=f"mjformation-run-{t['id']}", pure=False): t for t in tasks}
         pending = set(futs)
@@ -494,12 +557,61 @@ def _execute_dask(tasks, workers, address, record, bar, stop):
             client.cancel(list(pending))
             raise
     finally:
-        client.close()
         if cluster is not None:
+            client.close()
             cluster.close()
 
 
 # --- the sweep ------------------------------------------------------------------------------------
+
+
+def check_grid_size(params: list[tuple[str, list]], seeds: int) -> int:
+    """The number of runs of the grid, from the counts alone (before the grid is built); SweepError
+    if it is not between 1 and MAX_RUNS."""
+    if seeds < 1:
+        raise SweepError(f"seeds must be at least 1, got {seeds}")
+    count = seeds * math.prod(len(values) for _, values in params)
+    if count > MAX_RUNS:
+        sizes = " × ".join([*(f"{len(v):,} value{'s' * (len(v) != 1)} of {p}" for p, v in params),
+                            f"{seeds:,} seed{'s' * (seeds != 1)}"])
+        raise SweepError(f"the grid has {count:,} runs ({sizes}): a sweep takes at most {MAX_RUNS:,}; split it")
+    return count
+
+
+def _check_out(out: Path, base: dict, backend: str, deviation: bool) -> None:
+    """Refuse an OUT that is not a directory, holds another sweep, or holds something else."""
+    if out.exists() and not out.is_dir():
+        raise SweepError(f"{out}: exists and is not a directory")
+    if (out / "sweep.json").exists():
+        try:
+            old = json.loads((out / "sweep.json").read_text())
+        except ValueError:
+            old = {}
+        if old.get("base") != base or old.get("backend") != backend or old.get("deviation") != deviation:
+            raise SweepError(f"{out}: holds a sweep of another base scenario or backend; choose another --out")
+    elif out.is_dir() and any(out.iterdir()):
+        raise SweepError(f"{out}: is not empty and holds no sweep; choose another --out")
+    results._check_writable(out.parent if not out.exists() else out, out.name)
+
+
+def _todo(points: list[Point], log: "_Log", out: Path, task: dict) -> tuple[list[dict], list[dict]]:
+    """The tasks still to run, and the rows recovered from complete run directories whose row was
+    lost. A point is done when its row says complete or diverged and its directory is complete."""
+    todo, recovered = [], []
+    for p in points:
+        run_dir = out / "runs" / p.id
+        row = log.rows.get(p.id)
+        complete = results.holds_results(run_dir) and all((run_dir / f).is_file() for f in results.RESULT_FILES)
+        if row is not None and row.get("status") in FINISHED and complete:
+            continue
+        if row is None and complete:
+            row = _row_from_dir(p, run_dir)
+            if row is not None:
+                recovered.append(row)
+                continue
+        todo.append({**task, "id": p.id, "values": p.values, "seed": p.seed, "overrides": p.overrides,
+                     "out": str(run_dir)})
+    return todo, recovered
 
 
 def sweep(scenario_path, params: list[str], out_dir, seeds: int = 1, backend: str = "physics",
@@ -511,15 +623,52 @@ def sweep(scenario_path, params: list[str], out_dir, seeds: int = 1, backend: st
     plotted metric columns (default: a set suited to the controller and backend). `deviation`
     (default: on for physics) also runs each point on the kinematic backend in memory and adds
     `deviation.<robot>.position_deviation_{rms,final,max,t_max}`, `.heading_deviation_final` and `deviation.position_deviation_rms_max`.
-    Raises SweepError / ScenarioError for invalid input (nothing written), SweepInterrupted on
-    SIGINT/SIGTERM (finished rows kept)."""
-    from . import api
-    from .scenario import read_yaml
-
+    Raises SweepError / ScenarioError for invalid input (nothing written: among others a grid of
+    more than MAX_RUNS runs, an unreachable Dask scheduler), SweepInterrupted on SIGINT/SIGTERM
+    at any moment (finished rows kept)."""
     if backend not in ("kinematic", "physics"):
         raise SweepError(f"unknown backend {backend!r}: choose kinematic or physics")
     if workers < 1:
         raise SweepError(f"workers must be at least 1, got {workers}")
+    out = Path(out_dir)
+    with _StopFlag() as stop:
+        base_seed, base, parsed, points = _validated_grid(scenario_path, params, seeds, overrides, stop, out)
+        if deviation is None:
+            deviation = backend == "physics"
+        definition = {"sweep": SWEEP_VERSION,
+                      "scenario": str(scenario_path) if not isinstance(scenario_path, dict) else None,
+                      "backend": backend, "params": [{"path": p, "values": v} for p, v in parsed], "seeds": seeds,
+                      "base_seed": base_seed, "overrides": list(overrides), "deviation": deviation,
+                      "points": [{"id": p.id, "params": p.values, "seed": p.seed} for p in points],
+                      "base": base}
+        _check_out(out, base, backend, deviation)
+        client = _connect_dask(dask) if dask and dask != "local" else None  # before OUT is created
+
+        def execute(todo, record, bar):
+            if dask:
+                _execute_dask(todo, workers, client, record, bar, stop)
+            else:
+                _execute_local(todo, workers, record, bar, stop)
+
+        try:
+            if stop.signum is not None:
+                raise SweepInterrupted(stop.signum, out, 0, len(points))
+            task = {"base": base, "backend": backend, "deviation": deviation}
+            _run_grid(out, points, [p for p, _ in parsed], definition, task, execute, stop, progress, metrics)
+        finally:
+            if client is not None:
+                client.close()
+        if stop.signum is not None:  # every run had finished: the caller was asked to stop anyway
+            raise SweepInterrupted(stop.signum, out, len(points), len(points))
+    return out
+
+
+def _validated_grid(scenario_path, params, seeds, overrides, stop, out):
+    """(base seed, resolved base scenario, parsed params, points) once every point validates;
+    SweepError / ScenarioError otherwise, SweepInterrupted if a signal came meanwhile."""
+    from . import api
+    from .scenario import read_yaml
+
     if isinstance(scenario_path, dict):
         raw = scenario_path
     else:
@@ -533,83 +682,59 @@ def sweep(scenario_path, params: list[str], out_dir, seeds: int = 1, backend: st
         raise (exc.in_file(str(scenario_path)) if not isinstance(scenario_path, dict) else exc) from None
     base = base_sc.to_dict()  # the resolved base scenario: what every point starts from
     parsed = [parse_param(p) for p in params]
+    check_grid_size(parsed, seeds)
     points = grid(parsed, seeds, base_sc.seed)
-    for p in points:  # every point must validate before anything runs or is written
+    for p in points:
+        if stop.signum is not None:
+            raise SweepInterrupted(stop.signum, out, 0, len(points))
         try:
             api.load(base, p.overrides)
         except ScenarioError as exc:
             raise SweepError(f"{scenario_path}: grid point {p.id}: {exc}") from None
-    if deviation is None:
-        deviation = backend == "physics"
+    return base_sc.seed, base, parsed, points
 
-    out = Path(out_dir)
-    definition = {"sweep": SWEEP_VERSION, "scenario": str(scenario_path) if not isinstance(scenario_path, dict) else None,
-                  "backend": backend, "params": [{"path": p, "values": v} for p, v in parsed], "seeds": seeds,
-                  "base_seed": base_sc.seed, "overrides": list(overrides), "deviation": deviation,
-                  "points": [{"id": p.id, **({"params": p.values}), "seed": p.seed} for p in points],
-                  "base": base}
-    if out.exists() and not out.is_dir():
-        raise SweepError(f"{out}: exists and is not a directory")
-    if (out / "sweep.json").exists():
-        try:
-            old = json.loads((out / "sweep.json").read_text())
-        except ValueError:
-            old = {}
-        if old.get("base") != base or old.get("backend") != backend or old.get("deviation") != deviation:
-            raise SweepError(f"{out}: holds a sweep of another base scenario or backend; choose another --out")
-    elif out.is_dir() and any(out.iterdir()):
-        raise SweepError(f"{out}: is not empty and holds no sweep; choose another --out")
-    results._check_writable(out.parent if not out.exists() else out, out.name)
+
+def _run_grid(out: Path, points: list[Point], params: list[str], definition: dict, task: dict, execute, stop,
+              progress: bool, metrics: list[str] | None) -> None:
+    """Create or resume the sweep directory, run what is missing with `execute(todo, record, bar)`,
+    then write the tables and plots. Raises SweepInterrupted when `stop` reports a signal; the
+    count it gives is the number of distinct points whose runs have finished (complete or diverged)."""
     (out / "runs").mkdir(parents=True, exist_ok=True)
     lock = _lock(out)
     try:
         _atomic_write(out / "sweep.json", json.dumps(definition, indent=2, allow_nan=False) + "\n")
         _clean_partials(out / "runs")
-        log = _Log(out, points, [p for p, _ in parsed])
+        log = _Log(out, points, params)
         try:
-            todo = []
-            for p in points:
-                run_dir = out / "runs" / p.id
-                row = log.rows.get(p.id)
-                complete = results.holds_results(run_dir) and all((run_dir / f).is_file() for f in results.RESULT_FILES)
-                if row is not None and row.get("status") in FINISHED and complete:
-                    continue
-                if row is None and complete:
-                    recovered = _row_from_dir(p, run_dir)
-                    if recovered is not None:
-                        log.add(recovered, rewrite=False)
-                        continue
-                todo.append({"id": p.id, "values": p.values, "seed": p.seed, "overrides": p.overrides,
-                             "base": base, "backend": backend, "out": str(run_dir), "deviation": deviation})
+            todo, recovered = _todo(points, log, out, task)
+            log.rows.update((row["id"], row) for row in recovered)
+            log.start(redo={t["id"] for t in todo})
             log.write_tables()
-            total, done0 = len(points), len(points) - len(todo)
-            counter = {"n": done0}
+            total = len(points)
+            finished = total - len(todo)
 
             def record(row):
+                nonlocal finished
                 if row.get("status") == "interrupted":
                     return  # not finished: redone on resume
                 log.add(row)
-                counter["n"] += 1
+                if row.get("status") in FINISHED:
+                    finished += 1
 
-            bar = _bar(total, done0, str(out.name), progress)
+            bar = _bar(total, finished, str(out.name), progress)
             try:
-                with _StopFlag() as stop:
-                    if dask:
-                        _execute_dask(todo, workers, dask, record, bar, stop)
-                    else:
-                        _execute_local(todo, workers, record, bar, stop)
-            except _Stop as stop:
-                log.write_tables()
-                raise SweepInterrupted(stop.signum, out, counter["n"], total) from None
+                stop.check()
+                execute(todo, record, bar)
+            except _Stop as exc:
+                raise SweepInterrupted(exc.signum, out, finished, total) from None
             finally:
                 bar.close()
-            log.write_tables()
-            plot_sweep(out, log.sorted_rows(), [p for p, _ in parsed], metrics, base)
+                log.write_tables()
+            plot_sweep(out, log.sorted_rows(), params, metrics, task["base"])
         finally:
             log.close()
     finally:
         _unlock(lock)
-    return out
 
 
 def _bar(total, initial, name, enabled):
@@ -747,7 +872,7 @@ def add_arguments(sp) -> None:
     sp.add_argument("--param", dest="params", action="append", required=True, metavar="PATH=V1,V2,...",
                     help="a swept key and its values (split at commas outside brackets; each read as YAML)")
     sp.add_argument("--out", required=True, metavar="DIR", help="sweep directory (re-running resumes it)")
-    sp.add_argument("--seeds", type=int, default=1, help="seeds per point: seed, seed+1, ... (default 1)")
+    sp.add_argument("--seeds", type=int, default=1, help=f"seeds per point: seed, seed+1, ... (default 1; at most {MAX_RUNS:,} runs in all)")
     sp.add_argument("--backend", choices=("kinematic", "physics"), default="physics")
     sp.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
     sp.add_argument("--dask", metavar="local|tcp://HOST:PORT", default=None,

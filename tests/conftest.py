@@ -40,7 +40,7 @@ def write_yaml(path: Path, data) -> Path:
     return path
 
 
-def run_cli(args, cwd, timeout: float = 120):
+def run_cli(args, cwd, timeout: float = 600):
     """`python -m mjformation *args` in a subprocess with working directory `cwd`.
 
     Returns (returncode, stdout, stderr). The package is found through PYTHONPATH, so `cwd` can be

@@ -53,7 +53,7 @@ def test_api_numbers_match_the_command_lines_metrics(api_run, tmp_path, backend)
     proc = subprocess.run(
         [sys.executable, "-m", "mjformation", "run", str(ROOT / "scenarios/paper_example1_consensus.yaml"),
          "--set", "duration=10", "--backend", backend, "--out", str(out)],
-        capture_output=True, text=True, timeout=300,
+        capture_output=True, text=True, timeout=600,
     )
     assert proc.returncode == 0, proc.stderr
     cli = json.loads((out / "metrics.json").read_text())

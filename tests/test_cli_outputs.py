@@ -13,11 +13,12 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 EX1 = ROOT / "scenarios" / "paper_example1_consensus.yaml"
+HANG = 600  # s: a guard against a stuck test, never what decides a healthy one
 
 
 def cli(*args, cwd, env=None):
     proc = subprocess.run([sys.executable, "-m", "mjformation", *map(str, args)], capture_output=True, text=True,
-                          cwd=cwd, timeout=300, env=env)
+                          cwd=cwd, timeout=HANG, env=env)
     return proc.returncode, proc.stdout, proc.stderr
 
 
@@ -88,26 +89,50 @@ def test_render_writes_a_video_of_the_run(run_dir, tmp_path):
     assert len(list((tmp_path / "renders").glob("paper-example-1-kinematic-*.mp4"))) == 1
 
 
-def test_sigterm_during_render_exits_143_and_leaves_no_partial_video(tmp_path):
+_RENDER_HELD = r"""
+import os, sys, time
+from pathlib import Path
+from mjformation import render
+from mjformation.cli import main
+gate, at = Path(sys.argv[1]), int(sys.argv[2])
+real = render.FrameRenderer.render
+def held(self, i, out=None):  # frame `at` waits for the test: the video is being encoded
+    if i == at:
+        (gate / f"reached-{os.getpid()}").touch()
+        while not (gate / "release").exists():
+            time.sleep(0.01)
+    return real(self, i, out)
+render.FrameRenderer.render = held
+sys.exit(main(sys.argv[3:]))
+"""
+
+
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGINT"])
+def test_a_signal_during_render_exits_128_plus_signum_and_leaves_no_partial_video(tmp_path, sig):
+    """`render` held at frame 20 of 60 (a test-side gate: the frame waits for a file), its
+    temporary video being written, when the signal comes."""
     import signal
     import time
 
-    run = tmp_path / "run"
-    rc, _, err = cli("run", EX1, "--set", "duration=60", "--out", run, cwd=tmp_path)
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from _gate import wait_reached
+
+    run, gate, out = tmp_path / "run", tmp_path / "gate", tmp_path / "v"
+    gate.mkdir()
+    rc, _, err = cli("run", EX1, "--set", "duration=2", "--out", run, cwd=tmp_path)
     assert rc == 0, err
-    out = tmp_path / "v"
-    proc = subprocess.Popen([sys.executable, "-m", "mjformation", "render", str(run), "--out", str(out / "video.mp4"),
-                             "--size", "320x240", "--quiet"], cwd=tmp_path, stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 60
-    while time.time() < deadline and proc.poll() is None:  # until the temporary video is being written
-        if out.is_dir() and any(out.iterdir()):
-            break
-        time.sleep(0.05)
-    time.sleep(0.5)
-    assert proc.poll() is None, "the render (1800 frames) finished within half a second of starting"
-    proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 143, err
+    proc = subprocess.Popen([sys.executable, "-c", _RENDER_HELD, str(gate), "20", "render", str(run),
+                             "--out", str(out / "video.mp4"), "--size", "320x240", "--quiet"],
+                            cwd=tmp_path, stderr=subprocess.PIPE, text=True)
+    wait_reached(gate, proc)
+    give_up = time.monotonic() + HANG
+    while not (out.is_dir() and any(out.iterdir())):  # ffmpeg has 20 frames: its output exists
+        assert proc.poll() is None and time.monotonic() < give_up
+        time.sleep(0.01)
+    assert [p.name.startswith(".video.partial-") for p in out.iterdir()] == [True]
+    proc.send_signal(getattr(signal, sig))
+    _, err = proc.communicate(timeout=HANG)
+    assert proc.returncode == 128 + getattr(signal, sig), err
     assert "Traceback" not in err
     assert not list(out.iterdir())  # neither a half-encoded video nor its temporary
     assert (run / "results.npz").is_file()  # the run itself is untouched

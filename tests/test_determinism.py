@@ -30,7 +30,7 @@ def _runs(tmp_path, jobs):
         name, scen, backend, sets = job
         out = tmp_path / name
         args = ["run", scen, "--backend", backend, "--out", out, "--quiet", *[a for s in sets for a in ("--set", s)]]
-        rc, _, err = run_cli(args, cwd=tmp_path, timeout=300)
+        rc, _, err = run_cli(args, cwd=tmp_path)
         assert rc == 0, (name, err)
         return out
 

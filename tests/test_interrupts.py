@@ -17,11 +17,9 @@ from __future__ import annotations
 import json
 import os
 import re
-import select
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -29,12 +27,15 @@ import pytest
 
 from mjformation import results
 from mjformation.cli import main
+from mjformation.sweep import read_csv
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _gate import gate_scenario, release, wait_reached  # noqa: E402
 from conftest import ROOT, run_cli, small_consensus, write_yaml  # noqa: E402
 
 EXAMPLE1 = ROOT / "scenarios" / "paper_example1_consensus.yaml"
 FILES = set(results.RESULT_FILES)
+HANG = 600  # s: a guard against a stuck test, never what decides a healthy one
 
 
 def _env():
@@ -48,41 +49,15 @@ def _popen(args, cwd, **kw):
                             stderr=subprocess.PIPE, text=True, **kw)
 
 
-def _popen_until_ticking(args, cwd, timeout: float = 60):
-    """Start a run with its stderr on a pseudo-terminal, so that it shows its progress bar, and
-    return once the bar counts some ticks done: the tick loop is running. (A fixed sleep raced both ways:
-    imports can outlast it on a loaded machine, and a short run can finish within it.)
-    Returns the process and a function that reads the rest of its stderr after it ends."""
-    import pty
-    import termios
+def _wait_until(condition, proc) -> None:
+    """Until `condition()` holds (it must come true while `proc` is held at a gate)."""
+    import time
 
-    master, slave = pty.openpty()
-    termios.tcsetwinsize(slave, (24, 100))  # a new pty is 0 columns wide, and tqdm draws nothing there
-    proc = subprocess.Popen([sys.executable, *args], cwd=str(cwd), env=_env(), stdout=subprocess.PIPE,
-                            stderr=slave, text=True)
-    os.close(slave)
-    ticking = re.compile(rb"\| *[1-9]\d*/\d+ ")  # "| 1200/200000 ": some ticks done
-    seen, deadline = b"", time.time() + timeout
-    while not ticking.search(seen) and proc.poll() is None and time.time() < deadline:
-        readable, _, _ = select.select([master], [], [], 0.1)
-        if readable:
-            seen += os.read(master, 4096)
-    assert ticking.search(seen) and proc.poll() is None, seen.decode(errors="replace")
-
-    def rest_of_stderr() -> str:
-        chunks = [seen]
-        while True:
-            try:
-                chunk = os.read(master, 4096)
-            except OSError:  # EIO: the child has closed the terminal
-                break
-            if not chunk:
-                break
-            chunks.append(chunk)
-        os.close(master)
-        return b"".join(chunks).decode(errors="replace")
-
-    return proc, rest_of_stderr
+    give_up = time.monotonic() + HANG
+    while not condition():
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < give_up, "the condition never came true"
+        time.sleep(0.01)
 
 
 def _main(argv, capsys):
@@ -184,31 +159,41 @@ def test_the_writability_probe_is_named_after_the_run(tmp_path, capsys, monkeypa
     assert sorted(p.name for p in out.parent.iterdir()) == ["run"]
 
 
+_HOLD_WHILE_WRITING = r"""
+import os, sys, time
+from pathlib import Path
+from mjformation import results
+from mjformation.cli import main
+from mjformation.sweep import read_csv
+gate = Path(sys.argv[1])
+real = results.save_npz
+def save_npz(path, arrays):  # the run is being written: hold it there until the test has looked
+    real(path, arrays)
+    (gate / f"reached-{os.getpid()}").touch()
+    while not (gate / "release").exists():
+        time.sleep(0.01)
+results.save_npz = save_npz
+sys.exit(main(sys.argv[2:]))
+"""
+
+
 def test_reader_never_sees_a_half_written_run(tmp_path):
-    """A real run in a subprocess; the parent of --out is watched: the final directory, from the
-    moment its name appears, holds all three files."""
-    out = tmp_path / "watch" / "run"
+    """A real run in a subprocess, held while its directory is being written: the final name does
+    not exist yet, only the dot-prefixed temporary named after the run; once released, the final
+    directory holds all three files and nothing else is left beside it."""
+    scen = write_yaml(tmp_path / "s.yaml", small_consensus())
+    out, gate = tmp_path / "watch" / "run", tmp_path / "gate"
     out.parent.mkdir()
-    proc = _popen(["-m", "mjformation", "run", EXAMPLE1, "--out", out, "--quiet", "--set", "duration=400"], tmp_path)
-    names_seen, incomplete = set(), []
-    while proc.poll() is None:
-        for entry in os.listdir(out.parent):
-            names_seen.add(entry)
-            if not entry.startswith("."):
-                present = set(os.listdir(out.parent / entry)) if (out.parent / entry).is_dir() else set()
-                if not FILES <= present:
-                    incomplete.append((entry, present))
-        time.sleep(0.0005)
-    _, err = proc.communicate()
+    gate.mkdir()
+    proc = _popen(["-c", _HOLD_WHILE_WRITING, gate, "run", scen, "--out", out, "--quiet"], tmp_path)
+    wait_reached(gate, proc)
+    listing = os.listdir(out.parent)
+    release(gate)
+    _, err = proc.communicate(timeout=HANG)
     assert proc.returncode == 0, err
-    assert not incomplete, incomplete
-    assert names_seen <= {"run"} | {n for n in names_seen if n.startswith(".")}
+    assert len(listing) == 1 and re.fullmatch(r"\.run\.partial-\d+", listing[0]), listing
     assert sorted(os.listdir(out.parent)) == ["run"]
-    # Usually caught: the temporary sibling, and on a slow machine the writability probe. Every
-    # transient a run makes beside itself is dot-prefixed and named after it (CI once saw the probe
-    # under its old name `.mjformation-probe-<pid>`).
-    transient = re.compile(r"\.run\.(partial|probe)-\d+")
-    assert all(transient.fullmatch(n) for n in names_seen - {"run"}), names_seen
+    assert FILES <= set(os.listdir(out))
 
 
 # --- signals --------------------------------------------------------------------------------------
@@ -221,31 +206,33 @@ def test_reader_never_sees_a_half_written_run(tmp_path):
     ("physics", signal.SIGINT, 130),
 ])
 def test_signal_during_run_writes_partial_results(tmp_path, backend, signum, code):
-    duration = 2000 if backend == "kinematic" else 400  # long: the signal ends it, whatever the machine
+    """The run is held at tick AT by the gate controller when the signal is sent: it stops there,
+    whatever the speed of the machine, and what it computed is written as an interrupted run."""
+    at, dt = 10, 0.05
+    gate = tmp_path / "gate"
+    scen = gate_scenario(tmp_path / "s.yaml", gate, at=at, duration=1.0, control_dt=dt)
     out = tmp_path / "run"
-    proc, rest_of_stderr = _popen_until_ticking(["-m", "mjformation", "run", EXAMPLE1, "--backend", backend,
-                                                 "--out", out, "--set", f"duration={duration}"], tmp_path)
+    proc = _popen(["-m", "mjformation", "run", scen, "--backend", backend, "--out", out], tmp_path)
+    wait_reached(gate, proc)
     proc.send_signal(signum)
-    stdout, _ = proc.communicate(timeout=60)
-    stderr = rest_of_stderr()
+    stdout, stderr = proc.communicate(timeout=HANG)
     assert proc.returncode == code, (proc.returncode, stderr)
     assert "Traceback" not in stderr
     assert "interrupted at t=" in stderr
     assert stdout.strip() == str(out)
     assert {p.name for p in out.iterdir()} >= FILES
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["gate", "run", "s.yaml"]
     m = json.loads((out / "metrics.json").read_text())
     assert m["status"] == "interrupted"
-    k = m["ticks_completed"]
-    assert 0 < k < duration * 100 + 1 == m["ticks_total"]
+    assert m["ticks_completed"] == at and m["ticks_total"] == 21
     with np.load(out / "results.npz", allow_pickle=False) as z:
         arrays = {name: z[name] for name in z.files}
-    assert len(arrays["names"]) == 5
+    assert len(arrays["names"]) == 3
     for name, a in arrays.items():
         if name != "names":
-            assert len(a) == k, (name, a.shape)
-    np.testing.assert_array_equal(arrays["t"], np.arange(k) * 0.01)
-    assert arrays["pose"].shape == (k, 5, 3) and np.isfinite(arrays["pose"]).all()
+            assert len(a) == at, (name, a.shape)
+    np.testing.assert_allclose(arrays["t"], np.arange(at) * dt, rtol=0, atol=1e-12)
+    assert arrays["pose"].shape == (at, 3, 3) and np.isfinite(arrays["pose"]).all()
     assert np.isfinite(arrays["applied"]).all()
     run = results.load(out)  # and it reads back as a run directory
     assert run.metrics["status"] == "interrupted"
@@ -255,6 +242,7 @@ _SIGNAL_WHILE_WRITING = r"""
 import os, signal, sys
 from mjformation import results
 from mjformation.cli import main
+from mjformation.sweep import read_csv
 real = results.save_npz
 def save_npz(path, arrays):
     os.kill(os.getpid(), getattr(signal, sys.argv[1]))  # the user presses Ctrl-C again / is killed now
@@ -289,15 +277,19 @@ def _unwritable_targets(tmp_path) -> list[Path]:
 
 
 def test_unwritable_out_is_reported_before_the_simulation(tmp_path):
-    """exit 2, one line, fast: a 2000 s run would take ~20 s if it started first."""
+    """exit 2, one line, and the simulation never started: the gate controller, already released,
+    would mark its first tick (`reached-<pid>`) had the run begun."""
+    gate = tmp_path / "gate"
+    scen = gate_scenario(tmp_path / "s.yaml", gate, at=0)
+    release(gate)
     for target in _unwritable_targets(tmp_path):
-        start = time.perf_counter()
-        rc, _, err = run_cli(["run", EXAMPLE1, "--out", target, "--quiet", "--set", "duration=2000"], cwd=tmp_path)
-        elapsed = time.perf_counter() - start
+        rc, _, err = run_cli(["run", scen, "--out", target, "--quiet"], cwd=tmp_path)
         assert rc == 2, (target, rc, err)
         _one_error_line(err)
-        assert elapsed < 8, (target, elapsed)
         assert not target.exists()
+        assert not list(gate.glob("reached-*")), target
+    assert run_cli(["run", scen, "--out", tmp_path / "ok", "--quiet"], cwd=tmp_path)[0] == 0
+    assert list(gate.glob("reached-*"))  # the marker does show a run that started
 
 
 def test_out_under_a_file_in_process(tmp_path, capsys):
@@ -332,63 +324,60 @@ def test_read_only_directory_for_this_user(tmp_path, capsys):
 # --- render and sweep -----------------------------------------------------------------------------
 
 
-def test_sweep_interrupt_keeps_finished_rows_and_resumes(tmp_path):
-    scen = write_yaml(tmp_path / "s.yaml", small_consensus())
-    out = tmp_path / "sw"
-    args = ["-m", "mjformation.sweep", scen, "--param", "controller.k_heading=0.5,1,2,4,8,16", "--out", out,
-            "--backend", "kinematic", "--workers", "1", "--quiet", "--set", "duration=600"]
-    proc = _popen(args, tmp_path)
-    rows_path = out / "rows.jsonl"
-    deadline = time.time() + 60
-    while time.time() < deadline and proc.poll() is None:  # wait for the first finished row
-        if rows_path.exists() and rows_path.read_text().strip():
-            break
-        time.sleep(0.05)
-    assert proc.poll() is None, proc.communicate()
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=90)
+@pytest.mark.parametrize("workers", [1, 2])
+@pytest.mark.parametrize("to", ["sweep", "group"])
+def test_sweep_interrupt_keeps_finished_rows_and_resumes(tmp_path, workers, to):
+    """SIGINT to the sweep (or to its whole process group, as Ctrl-C sends it) while runs are held at
+    their gates and the first four rows exist: each finished run is recorded once, the message
+    counts the distinct finished runs, and the resume runs only the missing ones."""
+    from test_sweep import BEFORE_GATES, grid_ids, held_sweep, log_lines, resume_and_check
+
+    cmd, out, gate, proc = held_sweep(tmp_path, workers)
+    (os.killpg if to == "group" else os.kill)(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=HANG)
     assert proc.returncode == 130, err
-    assert "Traceback" not in err
-    rows = [json.loads(ln) for ln in rows_path.read_text().splitlines() if ln.strip()]
-    assert 1 <= len(rows) < 6
-    for row in rows:  # every finished row has its complete run directory
-        run_dir = out / "runs" / row["id"]
-        assert FILES <= {p.name for p in run_dir.iterdir()}
-    visible = [p for p in (out / "runs").iterdir() if not p.name.startswith(".")]
-    for d in visible:  # nothing half-written under a final name
+    assert err.strip().splitlines() == [
+        f"sweep interrupted by SIGINT: {BEFORE_GATES}/8 runs finished in {out}; run the same command again to resume"]
+    finished = grid_ids(out)[:BEFORE_GATES]
+    assert sorted(json.loads(line)["id"] for line in log_lines(out)) == sorted(finished)  # in the order they finished
+    assert [r["id"] for r in read_csv(out / "sweep.csv")] == finished
+    for d in (p for p in (out / "runs").iterdir() if not p.name.startswith(".")):  # nothing half-written
         assert FILES <= {p.name for p in d.iterdir()}, d
-    done_before = {r["id"] for r in rows}
-    mtimes = {i: (out / "runs" / i / "results.npz").stat().st_mtime_ns for i in done_before}
-    rc = subprocess.run([sys.executable, *map(str, args[:-2]), "--set", "duration=600"], cwd=tmp_path, env=_env(),
-                        capture_output=True, text=True, timeout=300)
-    assert rc.returncode == 0, rc.stderr
-    rows = [json.loads(ln) for ln in rows_path.read_text().splitlines() if ln.strip()]
-    assert {r["id"] for r in rows if r["status"] == "complete"} >= done_before and len({r["id"] for r in rows}) == 6
-    assert {i: (out / "runs" / i / "results.npz").stat().st_mtime_ns for i in done_before} == mtimes  # not redone
+        assert d.name in finished or json.loads((d / "metrics.json").read_text())["status"] == "interrupted"
+    resume_and_check(cmd, out, gate, tmp_path)
 
 
-_RENDER = r"""
-import sys
+_RENDER_HELD = r"""
+import os, sys, time
+from pathlib import Path
+from mjformation import render
 from mjformation.api import render_run
-render_run(sys.argv[1], out=sys.argv[2], width=320, height=240)
+gate, at = Path(sys.argv[1]), int(sys.argv[2])
+real = render.FrameRenderer.render
+def held(self, i, out=None):  # frame `at` waits for the test: the video is being encoded
+    if i == at:
+        (gate / f"reached-{os.getpid()}").touch()
+        while not (gate / "release").exists():
+            time.sleep(0.01)
+    return real(self, i, out)
+render.FrameRenderer.render = held
+render_run(sys.argv[3], out=sys.argv[4], width=320, height=240)
 """
 
 
-@pytest.mark.slow
 def test_render_interrupt_leaves_no_partial_video(tmp_path):
+    """Ctrl-C while `render_run` is held at frame 20 of 60, its temporary video being written."""
     scen = write_yaml(tmp_path / "s.yaml", small_consensus())
-    run_dir = tmp_path / "run"
-    assert run_cli(["run", scen, "--out", run_dir, "--quiet", "--set", "duration=600"], cwd=tmp_path)[0] == 0
+    run_dir, gate = tmp_path / "run", tmp_path / "gate"
+    gate.mkdir()
+    assert run_cli(["run", scen, "--out", run_dir, "--quiet", "--set", "duration=2"], cwd=tmp_path)[0] == 0
     video = tmp_path / "v" / "video.mp4"
-    proc = _popen(["-c", _RENDER, run_dir, video], tmp_path)
-    deadline = time.time() + 60
-    while time.time() < deadline and proc.poll() is None:  # until frames are being encoded
-        if video.parent.is_dir() and any(p.name.startswith(".") for p in video.parent.iterdir()):
-            break
-        time.sleep(0.05)
-    time.sleep(0.5)
-    assert proc.poll() is None, proc.communicate()[1][-300:]  # 18000 frames: far from done
+    proc = _popen(["-c", _RENDER_HELD, gate, "20", run_dir, video], tmp_path)
+    wait_reached(gate, proc)
+    _wait_until(lambda: video.parent.is_dir() and os.listdir(video.parent), proc)  # ffmpeg has 20 frames
+    assert [p.name.startswith(".video.partial-") for p in video.parent.iterdir()] == [True]
     proc.send_signal(signal.SIGINT)
-    proc.communicate(timeout=60)
+    _, err = proc.communicate(timeout=HANG)
+    assert proc.returncode != 0, err  # stopped, not finished
     assert not video.exists()  # no half-encoded video under the final name
     assert not [p for p in video.parent.iterdir()], list(video.parent.iterdir())  # and no temporary left

@@ -298,7 +298,7 @@ def test_egl_default_after_mujoco_was_imported(ex1_kin):
             "img = fr.render(0); fr.close()\n"
             "import os; print(json.dumps([os.environ['MUJOCO_GL'], int(img.mean() > 10)]))\n")
     proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                          timeout=120)
+                          timeout=600)
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout.strip().splitlines()[-1]) == ["egl", 1]
 

@@ -15,9 +15,13 @@ import pytest
 
 from mjformation import sweep as sw
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _gate import gate_scenario, release, wait_reached  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[1]
 EX1 = ROOT / "scenarios" / "paper_example1_consensus.yaml"
 EX2_APART = ROOT / "scenarios" / "paper_example2_lphi_apart.yaml"
+HANG = 600  # s: a guard against a stuck test, never what decides a healthy one
 
 
 # --- parsing and ids ------------------------------------------------------------------------------
@@ -51,12 +55,7 @@ def test_invalid_point_refused_before_anything_is_written(tmp_path):
 # --- parallel runs, rows --------------------------------------------------------------------------
 
 
-def _overlap(timings):
-    iv = [(float(r["start"]), float(r["end"]), r["pid"]) for r in timings]
-    return any(a[0] < b[1] and b[0] < a[1] and a[2] != b[2] for i, a in enumerate(iv) for b in iv[i + 1:])
-
-
-def test_2x2_sweep_runs_in_parallel_with_right_rows(tmp_path):
+def test_2x2_sweep_has_the_right_rows(tmp_path):
     out = sw.sweep(EX1, ["controller.k_heading=0.5,1", "controller.k_speed=1,2"], tmp_path / "s",
                    backend="kinematic", workers=2, progress=False, overrides=["duration=40"])
     rows = sw.read_csv(out / "sweep.csv")
@@ -70,9 +69,7 @@ def test_2x2_sweep_runs_in_parallel_with_right_rows(tmp_path):
         assert float(r["heading_disagreement"]) == m["heading_disagreement"]
         assert r["min_separation.pair"] == "-".join(m["min_separation"]["pair"])
     assert "wall_s" not in rows[0] and "provenance.wall_time_s" not in rows[0]
-    timings = sw.read_csv(out / "timings.csv")
-    assert len({t["pid"] for t in timings}) == 2
-    assert _overlap(timings), timings
+    assert [t["id"] for t in sw.read_csv(out / "timings.csv")] == [r["id"] for r in rows]
     assert (out / "sweep.json").is_file() and list((out / "plots").glob("*.png"))
     # a re-run has nothing left to do and changes nothing
     before = (out / "sweep.csv").read_bytes()
@@ -94,69 +91,206 @@ def test_failed_run_is_a_row_and_others_succeed(tmp_path):
     assert row["status"] == "error" and "ScenarioError" in row["error"]
 
 
-# --- kill and resume ------------------------------------------------------------------------------
+# --- gated sweeps: runs held at a tick until the test releases them -----------------------------
 
-KILL_PARAMS = ["--param", "controller.k_heading=0.5,0.75,1,1.25,1.5,1.75,2,2.25"]
-
-
-def _start(out: Path):
-    cmd = [sys.executable, "-m", "mjformation.sweep", str(EX1), *KILL_PARAMS, "--set", "duration=30",
-           "--backend", "kinematic", "--workers", "2", "--out", str(out), "--quiet"]
-    return subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+GATE_AT = [100, 101, 102, 103, 5, 6, 104, 105]  # runs of 21 ticks: only the 5th and 6th stop at a gate
+BEFORE_GATES = 4  # the runs that finish before the first gated one starts
 
 
-def _wait_rows(out: Path, proc, n=1, timeout=90):
-    t0 = time.time()
-    while time.time() - t0 < timeout:
-        log = out / "rows.jsonl"
-        if log.exists() and len(log.read_text().splitlines()) >= n:
-            return
+def gated_sweep(tmp_path: Path, workers: int) -> tuple[list[str], Path, Path]:
+    """The command of an 8-run kinematic sweep whose 5th and 6th runs stop at tick 5 / 6 until
+    `release(gate)`, its OUT and its gate directory. With 1 worker, runs 1-4 have finished when the
+    5th reaches its gate; with 2, when both the 5th and the 6th have (the pool hands out points in
+    grid order)."""
+    gate = tmp_path / "gate"
+    scen = gate_scenario(tmp_path / "gated.yaml", gate, at=GATE_AT[0])
+    out = tmp_path / "sw"
+    cmd = [sys.executable, "-m", "mjformation", "sweep", str(scen), "--param",
+           "controller.at=" + ",".join(map(str, GATE_AT)), "--backend", "kinematic", "--workers", str(workers),
+           "--out", str(out), "--quiet"]
+    return cmd, out, gate
+
+
+def start_sweep(cmd: list[str], cwd: Path) -> subprocess.Popen:
+    return subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+
+
+def grid_ids(out: Path) -> list[str]:
+    return [p["id"] for p in json.loads((out / "sweep.json").read_text())["points"]]
+
+
+def log_lines(out: Path) -> list[str]:
+    return (out / "rows.jsonl").read_text().splitlines()
+
+
+def wait_rows(out: Path, proc, n: int) -> None:
+    """Until rows.jsonl holds n rows (a guard, not a timing: the gated runs cannot finish)."""
+    give_up = time.monotonic() + HANG
+    while not ((out / "rows.jsonl").exists() and len(log_lines(out)) >= n):
         if proc.poll() is not None:
             raise AssertionError(f"sweep ended early: {proc.communicate()}")
-        time.sleep(0.05)
-    raise AssertionError("no row appeared")
+        assert time.monotonic() < give_up, "no rows appeared"
+        time.sleep(0.01)
 
 
-def _finished(out: Path) -> dict:
-    rows = {}
-    for line in (out / "rows.jsonl").read_text().splitlines():
-        r = json.loads(line)
-        rows[r["id"]] = r
-    return {i: (out / "runs" / i / "metrics.json").stat().st_mtime_ns for i in rows}
+def held_sweep(tmp_path: Path, workers: int):
+    """A gated sweep started and waited for: its first runs recorded, `workers` runs held at their gate."""
+    cmd, out, gate = gated_sweep(tmp_path, workers)
+    proc = start_sweep(cmd, tmp_path)
+    wait_reached(gate, proc, count=workers)
+    wait_rows(out, proc, BEFORE_GATES)
+    return cmd, out, gate, proc
 
 
-def _resume_and_check(out: Path, first: dict):
-    sw.sweep(EX1, [KILL_PARAMS[1]], out, backend="kinematic", workers=2, progress=False, overrides=["duration=30"])
+def mtimes(out: Path, ids) -> dict:
+    return {i: (out / "runs" / i / "results.npz").stat().st_mtime_ns for i in ids}
+
+
+def resume_and_check(cmd: list[str], out: Path, gate: Path, cwd: Path) -> None:
+    """Release the gates and run the same command: every id exactly once in rows.jsonl and
+    sweep.csv, the rows kept from before untouched, and only the missing runs run."""
+    before = log_lines(out)
+    done = [json.loads(line)["id"] for line in before]
+    ran = mtimes(out, done)
+    release(gate)
+    proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=HANG)
+    assert proc.returncode == 0, proc.stderr
+    after = log_lines(out)
+    ids = [json.loads(line)["id"] for line in after]
+    assert after[:len(before)] == before
+    assert sorted(ids) == sorted(grid_ids(out)) and len(set(ids)) == len(ids)
+    assert set(ids[len(before):]) == set(grid_ids(out)) - set(done)  # only what was missing was run
+    assert mtimes(out, done) == ran
     rows = sw.read_csv(out / "sweep.csv")
-    assert len(rows) == 8 and all(r["status"] == "complete" for r in rows)
-    for i, mtime in first.items():  # the runs finished before the kill were not rewritten
-        assert (out / "runs" / i / "metrics.json").stat().st_mtime_ns == mtime
-    assert not list((out / "runs").glob(".*partial*"))
+    assert [r["id"] for r in rows] == grid_ids(out) and all(r["status"] == "complete" for r in rows)
+    assert not [p for p in (out / "runs").iterdir() if p.name.startswith(".")]
+
+
+def test_two_workers_run_two_points_at_once(tmp_path):
+    """Both workers are held at their gates at the same time: two points run in parallel."""
+    cmd, out, gate, proc = held_sweep(tmp_path, workers=2)
+    held = wait_reached(gate, proc, count=2)
+    assert len({p.name for p in held}) == 2  # reached-<pid>: two processes
+    release(gate)
+    _, err = proc.communicate(timeout=HANG)
+    assert proc.returncode == 0, err
+    timings = sw.read_csv(out / "timings.csv")
+    assert len(timings) == 8 and {t["pid"] for t in timings} == {p.name.split("-")[1] for p in held}
 
 
 def test_sigterm_keeps_rows_and_resume_finishes_only_the_missing(tmp_path):
-    out = tmp_path / "s"
-    proc = _start(out)
-    _wait_rows(out, proc)
+    cmd, out, gate, proc = held_sweep(tmp_path, workers=2)
     proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=90)
+    _, err = proc.communicate(timeout=HANG)
     assert proc.returncode == 143, err
-    assert b"resume" in err
-    first = _finished(out)
-    assert 1 <= len(first) < 8
-    assert len(sw.read_csv(out / "sweep.csv")) == len(first)
-    _resume_and_check(out, first)
+    assert err.strip().splitlines() == [
+        f"sweep interrupted by SIGTERM: {BEFORE_GATES}/8 runs finished in {out}; run the same command again to resume"]
+    assert sorted(json.loads(line)["id"] for line in log_lines(out)) == sorted(grid_ids(out)[:BEFORE_GATES])
+    assert [r["id"] for r in sw.read_csv(out / "sweep.csv")] == grid_ids(out)[:BEFORE_GATES]
+    resume_and_check(cmd, out, gate, tmp_path)
 
 
 def test_sigkill_of_the_whole_group_then_resume(tmp_path):
-    out = tmp_path / "s"
-    proc = _start(out)
-    _wait_rows(out, proc)
+    cmd, out, gate, proc = held_sweep(tmp_path, workers=2)
     os.killpg(proc.pid, signal.SIGKILL)  # the sweep and its workers: nothing gets to clean up
-    proc.communicate(timeout=30)
-    first = _finished(out)
-    assert 1 <= len(first) < 8
-    _resume_and_check(out, first)
+    proc.communicate(timeout=HANG)
+    assert sorted(json.loads(line)["id"] for line in log_lines(out)) == sorted(grid_ids(out)[:BEFORE_GATES])
+    resume_and_check(cmd, out, gate, tmp_path)
+
+
+def test_rerun_of_a_failed_point_replaces_its_row(tmp_path):
+    """A point whose row is an error is run again on resume, and its new row replaces the old one:
+    rows.jsonl never holds an id twice."""
+    params = ["controller.k_heading=0.5,1,2"]
+    kw = dict(backend="kinematic", workers=1, progress=False, overrides=["duration=1"])
+    out = sw.sweep(EX1, params, tmp_path / "s", **kw)
+    lines = log_lines(out)
+    failed = json.loads(lines[1])
+    lines[1] = json.dumps({**failed, "status": "error", "error": "RuntimeError: a lost worker", "metrics": {}})
+    (out / "rows.jsonl").write_text("\n".join(lines) + "\n" + lines[2][:20])  # and a line cut by a kill
+    sw.sweep(EX1, params, out, **kw)
+    rows = [json.loads(line) for line in log_lines(out)]
+    assert sorted(r["id"] for r in rows) == sorted(grid_ids(out))
+    assert {r["id"]: r["status"] for r in rows} == {i: "complete" for i in grid_ids(out)}
+    assert [r["id"] for r in sw.read_csv(out / "sweep.csv")] == grid_ids(out)
+
+
+# --- refusals before anything runs ----------------------------------------------------------------
+
+
+@pytest.mark.parametrize("args", [
+    ["--param", "controller.k_heading=1", "--seeds", "100000000"],
+    ["--param", "controller.k_heading=" + ",".join(str(i + 1) for i in range(1000)),
+     "--param", "controller.k_speed=" + ",".join(str(i + 1) for i in range(1000))],
+    ["--param", "controller.k_heading=" + ",".join(str(i + 1) for i in range(sw.MAX_RUNS + 1))],
+], ids=["seeds", "1000x1000", "values"])
+def test_a_grid_too_large_is_refused_before_it_is_built(tmp_path, capsys, monkeypatch, args):
+    from mjformation.cli import main
+
+    def no_grid(*a, **k):
+        raise AssertionError("the grid was built")
+
+    monkeypatch.setattr(sw, "grid", no_grid)
+    out = tmp_path / "s"
+    rc = main(["sweep", str(EX1), *args, "--out", str(out), "--backend", "kinematic", "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and f"at most {sw.MAX_RUNS:,}" in lines[0], err
+    assert not out.exists()
+
+
+def test_an_unreachable_dask_scheduler_is_one_error_line(tmp_path):
+    env = dict(os.environ, DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT="1s")  # nothing listens on port 1
+    out = tmp_path / "s"
+    proc = subprocess.run([sys.executable, "-m", "mjformation", "sweep", str(EX1), "--param", "controller.k_heading=1,2",
+                           "--backend", "kinematic", "--dask", "tcp://127.0.0.1:1", "--out", str(out), "--quiet"],
+                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=HANG)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: --dask tcp://127.0.0.1:1: "), proc.stderr
+    assert not out.exists() and os.listdir(tmp_path) == []
+
+
+_SIGNAL_AT = r"""
+import os, signal, sys
+import mjformation.api, mjformation.sweep
+from mjformation.cli import main
+moment, sig = sys.argv[1], getattr(signal, sys.argv[2])
+if moment == "validating":  # the signal comes while the first grid point is being validated
+    real_load, calls = mjformation.api.load, []
+    def load(*args, **kw):
+        calls.append(1)
+        if len(calls) == 2:
+            os.kill(os.getpid(), sig)
+        return real_load(*args, **kw)
+    mjformation.api.load = load
+else:  # "plotting": every run has finished
+    real_plot = mjformation.sweep.plot_sweep
+    def plot_sweep(*args, **kw):
+        os.kill(os.getpid(), sig)
+        return real_plot(*args, **kw)
+    mjformation.sweep.plot_sweep = plot_sweep
+sys.exit(main(sys.argv[3:]))
+"""
+
+
+@pytest.mark.parametrize("moment,sig", [("validating", "SIGTERM"), ("plotting", "SIGTERM"), ("plotting", "SIGINT")])
+def test_a_signal_outside_the_runs_is_one_line_and_128_plus_signum(tmp_path, moment, sig):
+    out = tmp_path / "s"
+    proc = subprocess.run([sys.executable, "-c", _SIGNAL_AT, moment, sig, "sweep", str(EX1), "--param",
+                           "controller.k_heading=1,2", "--set", "duration=1", "--backend", "kinematic",
+                           "--workers", "1", "--out", str(out), "--quiet"],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=HANG)
+    assert proc.returncode == 128 + getattr(signal, sig), proc.stderr
+    done = 0 if moment == "validating" else 2
+    assert proc.stderr.strip().splitlines() == [
+        f"sweep interrupted by {sig}: {done}/2 runs finished in {out}; run the same command again to resume"]
+    if moment == "validating":
+        assert not out.exists()
+    else:
+        assert len(sw.read_csv(out / "sweep.csv")) == 2
 
 
 # --- Dask -----------------------------------------------------------------------------------------

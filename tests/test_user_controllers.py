@@ -63,7 +63,7 @@ def write_plugin(tmp_path: Path, body: str) -> Path:
 
 def cli(*args, cwd):
     proc = subprocess.run([sys.executable, "-m", "mjformation", *map(str, args)], capture_output=True,
-                          text=True, cwd=cwd, timeout=120)
+                          text=True, cwd=cwd, timeout=600)
     return proc.returncode, proc.stdout, proc.stderr
 
 
