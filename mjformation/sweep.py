@@ -71,11 +71,17 @@ class SweepError(ValueError):
 
 class SweepInterrupted(Exception):
     """The sweep was stopped by SIGINT/SIGTERM; finished rows are kept. `signum` says which; `done`
-    is the number of distinct points whose runs have finished (complete or diverged) of `total`."""
+    is the number of distinct points whose runs have finished (complete or diverged) of `total`,
+    None when the signal came before the sweep directory was looked at."""
 
-    def __init__(self, signum: int, out_dir: Path, done: int, total: int):
-        super().__init__(f"sweep interrupted by {signal.Signals(signum).name}: {done}/{total} runs finished "
-                         f"in {out_dir}; run the same command again to resume")
+    def __init__(self, signum: int, out_dir: Path, done: int | None, total: int):
+        name = signal.Signals(signum).name
+        if done is None:
+            message = f"sweep interrupted by {name} before its runs started; run the same command again to start it"
+        else:
+            message = (f"sweep interrupted by {name}: {done}/{total} runs finished in {out_dir}; "
+                       f"run the same command again to resume")
+        super().__init__(message)
         self.signum, self.out_dir, self.done, self.total = signum, out_dir, done, total
 
 
@@ -652,14 +658,15 @@ def sweep(scenario_path, params: list[str], out_dir, seeds: int = 1, backend: st
 
         try:
             if stop.signum is not None:
-                raise SweepInterrupted(stop.signum, out, 0, len(points))
+                raise SweepInterrupted(stop.signum, out, None, len(points))
             task = {"base": base, "backend": backend, "deviation": deviation}
-            _run_grid(out, points, [p for p, _ in parsed], definition, task, execute, stop, progress, metrics)
+            finished = _run_grid(out, points, [p for p, _ in parsed], definition, task, execute, stop, progress,
+                                 metrics)
         finally:
             if client is not None:
                 client.close()
-        if stop.signum is not None:  # every run had finished: the caller was asked to stop anyway
-            raise SweepInterrupted(stop.signum, out, len(points), len(points))
+        if stop.signum is not None:  # every run had ended: the caller was asked to stop anyway
+            raise SweepInterrupted(stop.signum, out, finished, len(points))
     return out
 
 
@@ -686,7 +693,7 @@ def _validated_grid(scenario_path, params, seeds, overrides, stop, out):
     points = grid(parsed, seeds, base_sc.seed)
     for p in points:
         if stop.signum is not None:
-            raise SweepInterrupted(stop.signum, out, 0, len(points))
+            raise SweepInterrupted(stop.signum, out, None, len(points))
         try:
             api.load(base, p.overrides)
         except ScenarioError as exc:
@@ -695,10 +702,11 @@ def _validated_grid(scenario_path, params, seeds, overrides, stop, out):
 
 
 def _run_grid(out: Path, points: list[Point], params: list[str], definition: dict, task: dict, execute, stop,
-              progress: bool, metrics: list[str] | None) -> None:
+              progress: bool, metrics: list[str] | None) -> int:
     """Create or resume the sweep directory, run what is missing with `execute(todo, record, bar)`,
-    then write the tables and plots. Raises SweepInterrupted when `stop` reports a signal; the
-    count it gives is the number of distinct points whose runs have finished (complete or diverged)."""
+    then write the tables and plots; return the number of distinct points whose runs have finished
+    (complete or diverged). Raises SweepInterrupted, with that number, when `stop` reports a signal
+    during the runs."""
     (out / "runs").mkdir(parents=True, exist_ok=True)
     lock = _lock(out)
     try:
@@ -731,6 +739,7 @@ def _run_grid(out: Path, points: list[Point], params: list[str], definition: dic
                 bar.close()
                 log.write_tables()
             plot_sweep(out, log.sorted_rows(), params, metrics, task["base"])
+            return finished
         finally:
             log.close()
     finally:

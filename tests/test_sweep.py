@@ -284,12 +284,13 @@ def test_a_signal_outside_the_runs_is_one_line_and_128_plus_signum(tmp_path, mom
                            "--workers", "1", "--out", str(out), "--quiet"],
                           cwd=tmp_path, capture_output=True, text=True, timeout=HANG)
     assert proc.returncode == 128 + getattr(signal, sig), proc.stderr
-    done = 0 if moment == "validating" else 2
-    assert proc.stderr.strip().splitlines() == [
-        f"sweep interrupted by {sig}: {done}/2 runs finished in {out}; run the same command again to resume"]
     if moment == "validating":
+        assert proc.stderr.strip().splitlines() == [
+            f"sweep interrupted by {sig} before its runs started; run the same command again to start it"]
         assert not out.exists()
     else:
+        assert proc.stderr.strip().splitlines() == [
+            f"sweep interrupted by {sig}: 2/2 runs finished in {out}; run the same command again to resume"]
         assert len(sw.read_csv(out / "sweep.csv")) == 2
 
 
