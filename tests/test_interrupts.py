@@ -105,14 +105,25 @@ def test_non_empty_directory_without_results_is_refused(tmp_path, capsys):
 
 
 def test_default_directories_never_collide(tmp_path, capsys, monkeypatch):
+    """Three runs in the same second (the clock is frozen: however fast the machine) get the same
+    stamp and distinct -n suffixes."""
+    import datetime as dt
+
+    class Frozen(dt.datetime):
+        @classmethod
+        def now(cls, tz=None):
+            return dt.datetime(2026, 12, 13, 18, 0, 0)
+
+    monkeypatch.setattr(results._dt, "datetime", Frozen)
     monkeypatch.chdir(tmp_path)
     scen = write_yaml(tmp_path / "s.yaml", small_consensus())
     paths = []
-    for _ in range(3):  # within one second: the stamp is the same, the -n suffix differs
+    for _ in range(3):
         rc, out, _ = _main(["run", scen, "--quiet"], capsys)
         assert rc == 0
         paths.append(Path(out.strip()))
-    assert len(set(paths)) == 3 and all(FILES <= {f.name for f in p.iterdir()} for p in paths)
+    assert [p.name for p in paths] == ["20261213-180000", "20261213-180000-1", "20261213-180000-2"]
+    assert all(FILES <= {f.name for f in p.iterdir()} for p in paths)
     latest = paths[0].parent / "latest"
     assert latest.is_symlink() and latest.resolve() == paths[-1].resolve()
 

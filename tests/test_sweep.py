@@ -93,15 +93,15 @@ def test_failed_run_is_a_row_and_others_succeed(tmp_path):
 
 # --- gated sweeps: runs held at a tick until the test releases them -----------------------------
 
-GATE_AT = [100, 101, 102, 103, 5, 6, 104, 105]  # runs of 21 ticks: only the 5th and 6th stop at a gate
+GATE_AT = [100, 101, 102, 103, 5, 6, 7, 8]  # runs of 21 ticks: the first four pass, the others stop at a gate
 BEFORE_GATES = 4  # the runs that finish before the first gated one starts
 
 
 def gated_sweep(tmp_path: Path, workers: int) -> tuple[list[str], Path, Path]:
-    """The command of an 8-run kinematic sweep whose 5th and 6th runs stop at tick 5 / 6 until
+    """The command of an 8-run kinematic sweep whose runs 5-8 stop at their gate until
     `release(gate)`, its OUT and its gate directory. With 1 worker, runs 1-4 have finished when the
     5th reaches its gate; with 2, when both the 5th and the 6th have (the pool hands out points in
-    grid order)."""
+    grid order). Every later run stops at a gate too, so none can finish before the test says."""
     gate = tmp_path / "gate"
     scen = gate_scenario(tmp_path / "gated.yaml", gate, at=GATE_AT[0])
     out = tmp_path / "sw"
