@@ -14,7 +14,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from . import results, scenario as _scenario
-from .simulate import Result, deferred_signals, simulate
+from . import signals
+from .simulate import Result, simulate
 
 
 def load(source, overrides: list[str] = ()) -> _scenario.Scenario:
@@ -31,23 +32,27 @@ class Outcome:
     result: Result
     path: Path | None
     metrics: dict
-    late_signal: int | None = None  # SIGINT/SIGTERM that arrived while results were being written
+    late_signal: int | None = None  # SIGINT/SIGTERM that arrived after the tick loop had ended
 
 
 def run(sc, backend: str = "kinematic", out=None, overwrite: bool = False, progress: bool = False,
         write: bool = True) -> Outcome:
     """Run a scenario; write its directory (SPEC §8.3) unless write=False. Never loses results:
-    diverged and interrupted runs are written with their status."""
-    target = results.plan(sc.name, backend, out, overwrite) if write else None
-    with deferred_signals() as late:  # a signal between the loop and the rename must not lose the run
+    diverged and interrupted runs are written with their status, and a signal while they are
+    written waits until the directory is in place (`late_signal`). A signal before the simulation
+    starts raises Interrupted: nothing simulated, nothing written."""
+    with signals.protected() as guard:
+        target = results.plan(sc.name, backend, out, overwrite) if write else None
         result = simulate(sc, backend, progress=progress)
         if target is None:
-            return Outcome(result, None, results.metrics_of(result))
-        path = results.write(result, target)
-    outcome = Outcome(result, path, results.load(path).metrics)
-    if late.signum is not None and result.status == "complete":
-        outcome.late_signal = late.signum  # the run finished; the caller was asked to stop anyway
-    return outcome
+            outcome = Outcome(result, None, results.metrics_of(result))
+        else:
+            path = results.write(result, target)
+            outcome = Outcome(result, path, results.load(path).metrics)
+        late = guard.take()  # handed to the caller in the outcome
+        if late is not None and result.status != "interrupted":
+            outcome.late_signal = late
+        return outcome
 
 
 def load_run(path) -> results.Run:

@@ -2,20 +2,19 @@
 
 Exit codes: 0 success; 1 internal error (a bug: traceback); 2 invalid input (one `error:` line,
 nothing written); 3 the simulation diverged (partial results written); 130 / 143 interrupted by
-SIGINT / SIGTERM (partial results written).
+SIGINT / SIGTERM (one line; partial results written where a run had started).
+
+The module imports almost nothing at its top: `main` installs the signal handling first, then
+imports the rest, so that a signal during start-up (importing MuJoCo, numba, matplotlib) is one
+line and 128 + signum like a signal at any later moment. Messages for stderr are collected and
+printed once the exit code is decided, so that a signal cannot add a second line.
 """
 
 from __future__ import annotations
 
-import argparse
-import signal
 import sys
-from pathlib import Path
 
-from . import api
-from .results import RunDirError
-from .schema import ScenarioError
-from .simulate import Interrupted, _signals_as_exceptions
+from . import signals
 
 EXIT_OK, EXIT_BUG, EXIT_INPUT, EXIT_DIVERGED = 0, 1, 2, 3
 
@@ -24,15 +23,27 @@ class InputError(ValueError):
     """Invalid input found by the command line itself (not by a scenario)."""
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse, with a usage error as the one `error:` line of SPEC §8.2 (exit 2) instead of
-    the usage text; its verbs' parsers are of this class too."""
+class _ParserExit(Exception):
+    """argparse has finished (help printed, or a usage error): its exit status and message."""
 
-    def error(self, message: str):
-        self.exit(EXIT_INPUT, f"error: {self.prog}: {message} (see {self.prog} --help)\n")
+    def __init__(self, status: int, message: str | None):
+        super().__init__(message)
+        self.status, self.message = status, message
 
 
-def _parser() -> argparse.ArgumentParser:
+def _parser():
+    import argparse
+
+    class _Parser(argparse.ArgumentParser):
+        """argparse, with a usage error as the one `error:` line of SPEC §8.2 (exit 2) instead of
+        the usage text; its verbs' parsers are of this class too. Its message is printed by main."""
+
+        def error(self, message: str):
+            self.exit(EXIT_INPUT, f"error: {self.prog}: {message} (see {self.prog} --help)")
+
+        def exit(self, status: int = 0, message: str | None = None):
+            raise _ParserExit(status, message)
+
     p = _Parser(
         prog="mjformation",
         description="Formation controllers for differential-drive robots: exact kinematic unicycle vs MuJoCo physics.",
@@ -118,66 +129,86 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = _parser()
-    args = parser.parse_args(argv)
-    if isinstance(getattr(args, "out", None), str) and not args.out.strip():
-        parser.error("argument --out: an empty path (it would mean the current directory)")
+    """Run one command; returns its exit code. Without `argv` it is the process's own command
+    (the console script, `python -m mjformation`): SIGINT and SIGTERM then stay ignored after it
+    returns, while the interpreter shuts down."""
+    with signals.command(program=argv is None) as command:
+        try:
+            code, lines = _command(argv)
+            command.settle()
+        except signals.Interrupted as exc:
+            command.settle()
+            code, lines = 128 + exc.signum, [exc.message]
+        except KeyboardInterrupt:  # raised by user code itself: a signal is an Interrupted here
+            command.settle()
+            code, lines = 128 + 2, ["interrupted by SIGINT"]
+        for line in lines:
+            print(line, file=sys.stderr)
+    return code
+
+
+def _command(argv) -> tuple[int, list[str]]:
+    """Parse and dispatch; the exit code and the lines for stderr. Errors of the input become
+    one `error:` line; a bug propagates (exit 1, traceback)."""
     from .render import RenderError
+    from .results import RunDirError
+    from .schema import ScenarioError
     from .sweep import SweepError
 
+    parser = _parser()
     try:
-        if args.verb in ("run", "compare", "sweep", "table1"):  # these keep their results on signals themselves
-            return _dispatch(args)
-        with _signals_as_exceptions():  # SIGTERM, like Ctrl-C, unwinds cleanly (no partial video left)
-            return _dispatch(args)
+        args = parser.parse_args(argv)
+        if isinstance(getattr(args, "out", None), str) and not args.out.strip():
+            parser.error("argument --out: an empty path (it would mean the current directory)")
+    except _ParserExit as exc:
+        return exc.status, [exc.message.rstrip("\n")] if exc.message else []
+    try:
+        return _dispatch(args)
     except (ScenarioError, RunDirError, InputError, RenderError, SweepError) as exc:
         if isinstance(exc, ScenarioError) and not exc.file and getattr(args, "scenario", None):
             exc = exc.in_file(args.scenario)  # found after loading (physics-only checks, a controller's first answer)
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_INPUT
+        return EXIT_INPUT, [f"error: {exc}"]
     except ValueError as exc:  # invalid options found by the API (render sizes, plot runs, ...)
         if args.verb in ("render", "plot", "export", "view"):
-            print(f"error: {exc}", file=sys.stderr)
-            return EXIT_INPUT
+            return EXIT_INPUT, [f"error: {exc}"]
         raise
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 128 + signal.SIGINT
-    except Interrupted as exc:
-        print("interrupted", file=sys.stderr)
-        return 128 + exc.signum
 
 
-def _dispatch(args) -> int:
+def _dispatch(args) -> tuple[int, list[str]]:
+    """Run the verb; its exit code and the lines for stderr."""
+    from . import api
+    from .schema import ScenarioError
+
     verb = args.verb
     if verb == "schema":
         from .scenario import format_reference
 
         sys.stdout.write(format_reference())
-        return EXIT_OK
+        return EXIT_OK, []
     if verb == "validate":
         sc = api.load(args.scenario, args.sets)
+        lines = []
         try:
             sc.check_for_physics()
         except ScenarioError as exc:
             if args.backend == "physics":
                 raise
             if args.backend is None:
-                print(f"note: valid for the kinematic backend; --backend physics would refuse it: "
-                      f"{exc.in_file(args.scenario)}", file=sys.stderr)
+                lines.append(f"note: valid for the kinematic backend; --backend physics would refuse it: "
+                             f"{exc.in_file(args.scenario)}")
         if not args.quiet:
             sys.stdout.write(sc.to_yaml())
-        return EXIT_OK
+        return EXIT_OK, lines
     if verb == "run":
         return _run(args)
     if verb == "export-mjcf":
         sc = api.load(args.scenario, args.sets)
         print(api.export_mjcf(sc, args.out))
-        return EXIT_OK
+        return EXIT_OK, []
     if verb == "plot":
         for path in api.plot(args.runs, args.out, fmt=args.format):
             print(path)
-        return EXIT_OK
+        return EXIT_OK, []
     if verb == "render":
         width, height = _size(args.size)
         video = api.render_run(
@@ -187,36 +218,39 @@ def _dispatch(args) -> int:
             labels=args.labels, text=args.text, antialias=args.antialias, shadows=args.shadows, crf=args.crf,
         )
         print(video)
-        return EXIT_OK
+        return EXIT_OK, []
     if verb == "view":
         api.view(args.run, speed=args.speed)
-        return EXIT_OK
-    if verb in ("compare", "sweep", "table1"):
+        return EXIT_OK, []
+    if verb in ("compare", "sweep", "table1"):  # these keep their results on signals themselves
         from . import report, sweep, table1
 
-        return {"compare": report, "sweep": sweep, "table1": table1}[verb].run_cli(args)
+        return {"compare": report, "sweep": sweep, "table1": table1}[verb].run_cli(args), []
     if verb == "export":
         for path in api.export(args.run, args.format, args.out):
             print(path)
-        return EXIT_OK
+        return EXIT_OK, []
     raise AssertionError(verb)
 
 
-def _run(args) -> int:
+def _run(args) -> tuple[int, list[str]]:
+    from pathlib import Path
+
+    from . import api
+
     sc = api.load(args.scenario, args.sets)
     outcome = api.run(sc, backend=args.backend, out=args.out, overwrite=args.overwrite,
                       progress=not args.quiet and sys.stderr.isatty())
     print(outcome.path)
-    if outcome.result.status == "diverged":
-        print(f"error: {outcome.result.error}; partial results in {outcome.path}", file=sys.stderr)
-        return EXIT_DIVERGED
-    if outcome.result.status == "interrupted":
-        print(f"interrupted at t={outcome.result.ticks_completed * sc.control_dt:.2f} s; partial results in {outcome.path}",
-              file=sys.stderr)
-        return 128 + int(outcome.result.signum or signal.SIGINT)
+    result = outcome.result
+    if result.status == "interrupted":
+        return 128 + int(result.signum), [
+            f"interrupted at t={result.ticks_completed * sc.control_dt:.2f} s; partial results in {outcome.path}"]
     if outcome.late_signal is not None:
-        print(f"interrupted after the run completed; results in {outcome.path}", file=sys.stderr)
-        return 128 + int(outcome.late_signal)
+        ended = "diverged" if result.status == "diverged" else "completed"
+        return 128 + int(outcome.late_signal), [f"interrupted after the run {ended}; results in {outcome.path}"]
+    if result.status == "diverged":
+        return EXIT_DIVERGED, [f"error: {result.error}; partial results in {outcome.path}"]
     if args.plots:
         api.plot([outcome.path], Path(outcome.path) / "plots")
     if args.render:
@@ -224,11 +258,10 @@ def _run(args) -> int:
             video = api.render_run(outcome.path, progress=not args.quiet and sys.stderr.isatty(),
                                    copy_to_renders=True, ghosts="auto" if args.backend == "physics" else None)
         except Exception as exc:  # the results are safe: say how to render them later
-            print(f"error: rendering failed ({type(exc).__name__}: {exc}); the results are complete in "
-                  f"{outcome.path}; render later with: mjformation render {outcome.path}", file=sys.stderr)
-            return EXIT_INPUT
+            return EXIT_INPUT, [f"error: rendering failed ({type(exc).__name__}: {exc}); the results are complete in "
+                                f"{outcome.path}; render later with: mjformation render {outcome.path}"]
         print(video)
-    return EXIT_OK
+    return EXIT_OK, []
 
 
 if __name__ == "__main__":  # pragma: no cover

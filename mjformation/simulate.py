@@ -22,18 +22,10 @@ from .controllers.user import ControllerError
 from .robot import Limiter, wheel_speeds
 from ._kernels import all_finite, log_tick
 from .schema import ScenarioError
+from .signals import Interrupted
+from . import signals
 
 _F8 = np.dtype(np.float64)
-
-
-class Interrupted(BaseException):
-    """SIGINT or SIGTERM arrived during a run; `signum` says which. Like KeyboardInterrupt it is
-    not an Exception, so that no `except Exception` (a user controller's guard, a failed-row
-    catch) mistakes a stop for a failure."""
-
-    def __init__(self, signum: int):
-        super().__init__(signal.Signals(signum).name)
-        self.signum = signum
 
 
 @dataclass
@@ -55,26 +47,39 @@ class Result:
 
 
 def simulate(scenario, backend: str = "kinematic", progress: bool = False) -> Result:
-    """Run `scenario` on `backend` and return its Result (never raises for divergence or signals)."""
-    with np.errstate(all="ignore"):  # the initial measurement may overflow too (pose_noise=1e308)
-        loop = Loop(scenario, backend)
+    """Run `scenario` on `backend` and return its Result. Divergence and a stop signal during the
+    tick loop end the run early, with the ticks completed (status `diverged` / `interrupted`); a
+    signal while the world is being built raises Interrupted: nothing was simulated."""
+    with signals.protected():  # cleaning up and returning the partial run are never interrupted
+        try:
+            with signals.interruptible(), np.errstate(all="ignore"):  # the initial measurement may
+                loop = Loop(scenario, backend)                         # overflow too (pose_noise=1e308)
+        except Interrupted as exc:
+            raise Interrupted(exc.signum, f"before the {backend} simulation started") from None
+        return _run_loop(loop, scenario, backend, progress)
+
+
+def _run_loop(loop: "Loop", scenario, backend: str, progress: bool) -> Result:
+    """Drive `loop` to its end, a divergence or a stop signal; returns its (partial) Result."""
     bar = None
     start = time.perf_counter()
     # overflow to inf/NaN is detected and reported as divergence; numpy's own warnings would only
     # add noise to the one `error:` line
     try:
-        with _signals_as_exceptions(), np.errstate(all="ignore"), _quiet_mujoco_warnings():
+        with signals.interruptible(), np.errstate(all="ignore"), _quiet_mujoco_warnings():
             # the bar is drawn only once signals are handled: a signal from the moment it shows keeps
             # the ticks computed (tests wait for it before they signal)
             bar = _progress(scenario.ticks, scenario.name, backend) if progress else None
             while loop.run(100):
+                signals.check()  # a signal that a controller's `except BaseException` swallowed
                 if bar is not None:
                     bar.update(100)
     except (Diverged, ControllerError) as exc:
         loop.result.status, loop.result.error = "diverged", str(exc)
     except (Interrupted, KeyboardInterrupt) as exc:
-        loop.result.status = "interrupted"
-        loop.result.signum = getattr(exc, "signum", signal.SIGINT)
+        if loop.k <= scenario.ticks:  # else every tick was done: the signal is the caller's to act on
+            loop.result.status = "interrupted"
+            loop.result.signum = getattr(exc, "signum", signal.SIGINT)
     finally:
         loop.close()
         if bar is not None:
@@ -210,54 +215,6 @@ class _quiet_mujoco_warnings:
 
     def __exit__(self, *exc):
         self._mujoco.set_mju_user_warning(self._old)
-        return False
-
-
-SIGNALS = (signal.SIGINT, signal.SIGTERM)
-
-
-class _signals_as_exceptions:
-    """Within the block, SIGINT and SIGTERM raise Interrupted(signum) (the run loop stops cleanly)."""
-
-    def __enter__(self):
-        self._old = {}
-        try:
-            for sig in SIGNALS:
-                self._old[sig] = signal.signal(sig, self._raise)
-        except ValueError:  # not in the main thread: leave signals alone
-            pass
-        return self
-
-    @staticmethod
-    def _raise(signum, frame):
-        raise Interrupted(signum)
-
-    def __exit__(self, *exc):
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
-        return False
-
-
-class deferred_signals:
-    """Within the block, SIGINT and SIGTERM are only recorded (`.signum`): results being written
-    are not lost. The caller decides what to do afterwards (the CLI exits 128 + signum)."""
-
-    def __enter__(self):
-        self.signum = None
-        self._old = {}
-        try:
-            for sig in SIGNALS:
-                self._old[sig] = signal.signal(sig, self._record)
-        except ValueError:
-            pass
-        return self
-
-    def _record(self, signum, frame):
-        self.signum = signum
-
-    def __exit__(self, *exc):
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
         return False
 
 

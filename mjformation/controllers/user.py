@@ -200,47 +200,67 @@ def import_plugin(spec: str, base: Path | None, path: str) -> str:
     """Import a module that registers controllers: a .py file (relative to `base`) or a dotted name.
 
     Returns the spec as the resolved scenario keeps it: files as absolute paths, so that the
-    scenario.yaml of a run directory re-runs from anywhere.
+    scenario.yaml of a run directory re-runs from anywhere. A plugin whose import fails, or exits
+    (`sys.exit` at its top level), is invalid input: a ScenarioError naming the plugin.
     """
     if spec in _loaded:
         return spec
+    if spec.endswith(".py") or "/" in spec:
+        candidates = [Path(spec)] if Path(spec).is_absolute() else [p / spec for p in (base, Path.cwd()) if p]
+        file = next((c for c in candidates if c.is_file()), None)
+        if file is None:
+            raise ScenarioError(path, f"plugin file {spec!r} not found (looked in {', '.join(str(c.parent) for c in candidates)})")
+        spec = str(file.resolve())
+        if spec not in _loaded:
+            _loaded[spec] = _guarded_import(spec, path, lambda: _exec_file(Path(spec)))
+        return spec
+    _loaded[spec] = _guarded_import(spec, path, lambda: _import_dotted(spec, base))
+    return spec
+
+
+def _exec_file(file: Path):
+    """Execute a plugin file as a module of its own (removed again if its import fails)."""
+    mod_name = f"mjformation_plugin_{file.stem}_{abs(hash(str(file)))}"
+    module_spec = importlib.util.spec_from_file_location(mod_name, file)
+    module = importlib.util.module_from_spec(module_spec)
+    sys.modules[mod_name] = module
     try:
-        if spec.endswith(".py") or "/" in spec:
-            candidates = [Path(spec)] if Path(spec).is_absolute() else [p / spec for p in (base, Path.cwd()) if p]
-            file = next((c for c in candidates if c.is_file()), None)
-            if file is None:
-                raise ScenarioError(path, f"plugin file {spec!r} not found (looked in {', '.join(str(c.parent) for c in candidates)})")
-            file = file.resolve()
-            if str(file) in _loaded:
-                return str(file)
-            mod_name = f"mjformation_plugin_{file.stem}_{abs(hash(str(file)))}"
-            module_spec = importlib.util.spec_from_file_location(mod_name, file)
-            module = importlib.util.module_from_spec(module_spec)
-            sys.modules[mod_name] = module
-            module_spec.loader.exec_module(module)
-            spec = str(file)
-        else:
-            extra = [str(p) for p in (base, Path.cwd()) if p and str(p) not in sys.path]
-            sys.path[:0] = extra
-            try:
-                module = importlib.import_module(spec)
-            finally:
-                for p in extra:
-                    sys.path.remove(p)
+        module_spec.loader.exec_module(module)
+    except BaseException:
+        sys.modules.pop(mod_name, None)
+        raise
+    return module
+
+
+def _import_dotted(spec: str, base: Path | None):
+    """Import a plugin by module name, from `base` and the working directory too."""
+    extra = [str(p) for p in (base, Path.cwd()) if p and str(p) not in sys.path]
+    sys.path[:0] = extra
+    try:
+        return importlib.import_module(spec)
+    finally:
+        for p in extra:
+            sys.path.remove(p)
+
+
+def _guarded_import(spec: str, path: str, load):
+    """`load()`, with anything the plugin's code raises or exits with (SystemExit included) made
+    one ScenarioError that names the plugin and its line; a stop signal passes through."""
+    try:
+        return load()
     except ScenarioError:
         raise
-    except Exception as exc:  # a broken plugin is the user's input: one clear line
-        raise ScenarioError(path, f"cannot import plugin {spec!r}: {type(exc).__name__}: {exc}") from None
-    _loaded[spec] = module
-    return spec
+    except (Exception, SystemExit) as exc:  # a broken plugin is the user's input: one clear line
+        raise ScenarioError(path, f"cannot import plugin {spec!r}: {_describe(exc)}") from None
 
 
 def find_entry_point(kind: str) -> bool:
     """Load `kind` from the `mjformation.controllers` entry points, if an installed package has it."""
     for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
         if ep.name == kind:
-            ep.load()  # importing the module registers it (or the object is registered here)
+            where = f"entry point {ep.name!r} ({ep.value})"
+            obj = _guarded_import(where, "controller.type", ep.load)  # importing the module registers it
             if kind not in REGISTRY:
-                register_controller(kind)(ep.load())
+                register_controller(kind)(obj)
             return True
     return False
