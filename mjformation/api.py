@@ -15,6 +15,7 @@ from pathlib import Path
 
 from . import results, scenario as _scenario
 from . import signals
+from .signals import Interrupted  # noqa: F401  (what a signal before the simulation raises)
 from .simulate import Result, simulate
 
 
@@ -34,13 +35,26 @@ class Outcome:
     metrics: dict
     late_signal: int | None = None  # SIGINT/SIGTERM that arrived after the tick loop had ended
 
+    @property
+    def stop_note(self) -> str:
+        """Where the run stood for a signal: `at t=… s; partial results in DIR` (it stopped the
+        tick loop) or `after the run completed; results in DIR` (it came later)."""
+        r = self.result
+        if r.status == "interrupted":
+            text, kept = f"at t={r.ticks_completed * r.scenario.control_dt:.2f} s", "partial results"
+        else:
+            text, kept = f"after the run {'diverged' if r.status == 'diverged' else 'completed'}", "results"
+        return text if self.path is None else f"{text}; {kept} in {self.path}"
+
 
 def run(sc, backend: str = "kinematic", out=None, overwrite: bool = False, progress: bool = False,
         write: bool = True) -> Outcome:
     """Run a scenario; write its directory (SPEC §8.3) unless write=False. Never loses results:
     diverged and interrupted runs are written with their status, and a signal while they are
     written waits until the directory is in place (`late_signal`). A signal before the simulation
-    starts raises Interrupted: nothing simulated, nothing written."""
+    starts raises Interrupted: nothing simulated, nothing written. Called from interruptible code
+    (signals.py), a signal is raised as Interrupted once the run is written; code that reads the
+    signal from the Outcome instead calls this in a `signals.protected()` block and `take()`s it."""
     with signals.protected() as guard:
         target = results.plan(sc.name, backend, out, overwrite) if write else None
         result = simulate(sc, backend, progress=progress)
@@ -49,9 +63,10 @@ def run(sc, backend: str = "kinematic", out=None, overwrite: bool = False, progr
         else:
             path = results.write(result, target)
             outcome = Outcome(result, path, results.load(path).metrics)
-        late = guard.take()  # handed to the caller in the outcome
+        late = signals.pending()
         if late is not None and result.status != "interrupted":
             outcome.late_signal = late
+        guard.stage = outcome.stop_note
         return outcome
 
 

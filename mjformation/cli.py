@@ -128,11 +128,13 @@ def _size(text: str) -> tuple[int, int]:
     return w, h
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run one command; returns its exit code. Without `argv` it is the process's own command
-    (the console script, `python -m mjformation`): SIGINT and SIGTERM then stay ignored after it
-    returns, while the interpreter shuts down."""
-    with signals.command(program=argv is None) as command:
+def main(argv: list[str] | None = None, *, program: bool | None = None) -> int:
+    """Run one command; returns its exit code (a usage error or --help raises SystemExit, as
+    argparse does). `program`: this command is the process's own (the console script,
+    `python -m mjformation`; by default, when `argv` is None, i.e. read from sys.argv): SIGINT and
+    SIGTERM then stay ignored after it returns, while the interpreter shuts down."""
+    with signals.command(program=argv is None if program is None else program) as command:
+        usage = False
         try:
             code, lines = _command(argv)
             command.settle()
@@ -142,8 +144,13 @@ def main(argv: list[str] | None = None) -> int:
         except KeyboardInterrupt:  # raised by user code itself: a signal is an Interrupted here
             command.settle()
             code, lines = 128 + 2, ["interrupted by SIGINT"]
+        except _ParserExit as exc:
+            command.settle()
+            code, lines, usage = exc.status, [exc.message.rstrip("\n")] if exc.message else [], True
         for line in lines:
             print(line, file=sys.stderr)
+        if usage:
+            raise SystemExit(code)
     return code
 
 
@@ -156,12 +163,9 @@ def _command(argv) -> tuple[int, list[str]]:
     from .sweep import SweepError
 
     parser = _parser()
-    try:
-        args = parser.parse_args(argv)
-        if isinstance(getattr(args, "out", None), str) and not args.out.strip():
-            parser.error("argument --out: an empty path (it would mean the current directory)")
-    except _ParserExit as exc:
-        return exc.status, [exc.message.rstrip("\n")] if exc.message else []
+    args = parser.parse_args(argv)
+    if isinstance(getattr(args, "out", None), str) and not args.out.strip():
+        parser.error("argument --out: an empty path (it would mean the current directory)")
     try:
         return _dispatch(args)
     except (ScenarioError, RunDirError, InputError, RenderError, SweepError) as exc:
@@ -239,16 +243,16 @@ def _run(args) -> tuple[int, list[str]]:
     from . import api
 
     sc = api.load(args.scenario, args.sets)
-    outcome = api.run(sc, backend=args.backend, out=args.out, overwrite=args.overwrite,
-                      progress=not args.quiet and sys.stderr.isatty())
+    with signals.protected() as block:  # a signal during the run is read from its outcome
+        outcome = api.run(sc, backend=args.backend, out=args.out, overwrite=args.overwrite,
+                          progress=not args.quiet and sys.stderr.isatty())
+        block.take()
     print(outcome.path)
     result = outcome.result
     if result.status == "interrupted":
-        return 128 + int(result.signum), [
-            f"interrupted at t={result.ticks_completed * sc.control_dt:.2f} s; partial results in {outcome.path}"]
+        return 128 + int(result.signum), [f"interrupted {outcome.stop_note}"]
     if outcome.late_signal is not None:
-        ended = "diverged" if result.status == "diverged" else "completed"
-        return 128 + int(outcome.late_signal), [f"interrupted after the run {ended}; results in {outcome.path}"]
+        return 128 + int(outcome.late_signal), [f"interrupted {outcome.stop_note}"]
     if result.status == "diverged":
         return EXIT_DIVERGED, [f"error: {result.error}; partial results in {outcome.path}"]
     if args.plots:

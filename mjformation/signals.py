@@ -7,8 +7,9 @@ Code says what a signal may do while it runs, with two kinds of region:
   done (the run loop keeps its completed ticks).
 - `protected()`: a stop signal is only recorded. Choosing and writing a run directory: work that
   must finish. When the block ends inside an interruptible region, a recorded signal is raised
-  there, the earliest safe point; an owner that hands the signal on in its return value instead
-  (api.run's `Outcome`) says so with `take()`.
+  there, the earliest safe point, with the block's `stage` (what it had done: "after the run
+  completed; results in DIR") for the one line of the message. A caller that handles the signal
+  itself instead (the command line's `run` reads it from api.run's `Outcome`) says so with `take()`.
 
 A region entered after a signal was recorded raises at once if it is interruptible: a command that
 was asked to stop starts no new work. Only the first signal raises by itself; later ones are
@@ -99,13 +100,19 @@ def check() -> None:
 
 
 class _Region:
-    """A block of code and what a stop signal does in it; see the module's docstring."""
+    """A block of code and what a stop signal does in it; see the module's docstring.
+
+    The handler may raise in the middle of this bookkeeping too (entering or leaving an
+    interruptible block): a block therefore closes itself and every block opened inside it
+    (by depth), so that one left half-entered or half-closed cannot outlive its enclosing one.
+    """
 
     def __init__(self, interruptible: bool):
         self.interruptible = interruptible
+        self.stage: str | None = None  # said by an Interrupted raised at the block's end
         self._active = False
+        self._depth = 0
         self._taken: int | None = None
-        self._took = False
 
     def __enter__(self):
         self._active = threading.current_thread() is threading.main_thread()
@@ -113,6 +120,7 @@ class _Region:
             return self
         if not _state.regions:
             _install()
+        self._depth = len(_state.regions)
         _state.regions.append(self)
         if self.interruptible and _state.signum is not None:
             self._leave()
@@ -125,26 +133,27 @@ class _Region:
         signum = _state.signum
         outer = self._leave()
         if (exc_type is None and not self.interruptible and outer is not None and outer.interruptible
-                and signum is not None and not (self._took and self._taken == signum)):
-            raise Interrupted(signum)
+                and signum is not None and signum != self._taken):
+            raise Interrupted(signum, self.stage)
         return False
 
     def take(self) -> int | None:
         """The signal recorded so far, which the caller hands on itself: the block's end does not
         raise it (a signal arriving after this call still is)."""
-        self._took, self._taken = True, _state.signum
+        self._taken = _state.signum
         return self._taken
 
     def _leave(self, ignore: bool = False):
-        """Close this region; returns the enclosing one (None if this was the outermost)."""
-        if _state.regions and _state.regions[-1] is self:
-            _state.regions.pop()
-        else:
-            _state.regions.remove(self)
+        """Close this region; returns the enclosing one (None if this was the outermost, whose
+        end puts the previous handlers back, or SIG_IGN with `ignore`)."""
+        before = _state.signum
+        del _state.regions[self._depth:]
         if _state.regions:
             return _state.regions[-1]
         _uninstall(ignore)
-        _state.signum = None
+        arrived, _state.signum = _state.signum, None
+        if arrived is not None and before is None and not ignore:
+            signal.raise_signal(arrived)  # it came as the last region closed: the previous handler's now
         return None
 
 

@@ -49,18 +49,21 @@ class Result:
 def simulate(scenario, backend: str = "kinematic", progress: bool = False) -> Result:
     """Run `scenario` on `backend` and return its Result. Divergence and a stop signal during the
     tick loop end the run early, with the ticks completed (status `diverged` / `interrupted`); a
-    signal while the world is being built raises Interrupted: nothing was simulated."""
+    signal before the first tick is complete (while the world is built, say) raises Interrupted:
+    there is nothing to keep."""
     with signals.protected():  # cleaning up and returning the partial run are never interrupted
         try:
             with signals.interruptible(), np.errstate(all="ignore"):  # the initial measurement may
                 loop = Loop(scenario, backend)                         # overflow too (pose_noise=1e308)
+            result = _run_loop(loop, scenario, backend, progress)
         except Interrupted as exc:
             raise Interrupted(exc.signum, f"before the {backend} simulation started") from None
-        return _run_loop(loop, scenario, backend, progress)
+        return result
 
 
 def _run_loop(loop: "Loop", scenario, backend: str, progress: bool) -> Result:
-    """Drive `loop` to its end, a divergence or a stop signal; returns its (partial) Result."""
+    """Drive `loop` to its end, a divergence or a stop signal; returns its (partial) Result, or
+    raises Interrupted if the signal came before the first tick was complete."""
     bar = None
     start = time.perf_counter()
     # overflow to inf/NaN is detected and reported as divergence; numpy's own warnings would only
@@ -77,9 +80,11 @@ def _run_loop(loop: "Loop", scenario, backend: str, progress: bool) -> Result:
     except (Diverged, ControllerError) as exc:
         loop.result.status, loop.result.error = "diverged", str(exc)
     except (Interrupted, KeyboardInterrupt) as exc:
+        signum = getattr(exc, "signum", signal.SIGINT)
+        if loop.k == 0:
+            raise Interrupted(signum) from None
         if loop.k <= scenario.ticks:  # else every tick was done: the signal is the caller's to act on
-            loop.result.status = "interrupted"
-            loop.result.signum = getattr(exc, "signum", signal.SIGINT)
+            loop.result.status, loop.result.signum = "interrupted", signum
     finally:
         loop.close()
         if bar is not None:

@@ -9,7 +9,12 @@ No test depends on how fast the machine is: each moment is one the test controls
 script (WRAPPER) stops the real command at a chosen point — an import during start-up, a patched
 phase function, an exit handler — by creating `reached-<pid>` and waiting for `release`; the tick
 loop stops in the gate controller of tests/_gate.py. The test waits for `reached-*`, sends the
-signal, releases, and looks at what the process did.
+signal, releases, and looks at what the process did. Each phase is also hit by a second signal
+while the process exits (Ctrl-C pressed twice): the first decides the outcome.
+
+Then: the same for `compare` and `render --ghosts auto` (a signal recorded while a run is written,
+or in a ghost run, stops what would come after it), a plugin whose import exits, and the
+mechanism of mjformation/signals.py itself, in process.
 """
 
 from __future__ import annotations
@@ -114,9 +119,11 @@ def _env():
     return env
 
 
-def _signal_at(tmp_path: Path, moments: list[tuple[str, int]], backend: str, scenario: Path | None = None):
-    """Run `mjformation run` through WRAPPER; at each (phase, signum) of `moments`, in order, wait
-    for the phase, send the signal and release it. "loop" is the gate controller's tick LOOP_TICK.
+def _signal_at(tmp_path: Path, moments: list[tuple[str, int]], backend: str = "kinematic",
+               scenario: Path | None = None, command: list | None = None):
+    """Run a command (default `mjformation run SCENARIO --backend B --out RUN --quiet`) through
+    WRAPPER; at each (phase, signum) of `moments`, in order, wait for the phase, send the signal
+    and release it. "loop" is the gate controller's tick LOOP_TICK (in every run of the command).
     Returns (returncode, stdout, stderr lines, run directory)."""
     gate_dir, moments_dir = tmp_path / "gate", tmp_path / "moments"
     phases = [phase for phase, _ in moments]
@@ -127,9 +134,10 @@ def _signal_at(tmp_path: Path, moments: list[tuple[str, int]], backend: str, sce
     wrapper = tmp_path / "wrapper.py"
     wrapper.write_text(WRAPPER)
     out = tmp_path / "run"
+    if command is None:
+        command = ["run", scenario, "--backend", backend, "--out", out, "--quiet"]
     proc = subprocess.Popen(
-        [sys.executable, str(wrapper), str(moments_dir), ",".join(p for p in phases if p != "loop"), "run",
-         str(scenario), "--backend", backend, "--out", str(out), "--quiet"],
+        [sys.executable, str(wrapper), str(moments_dir), ",".join(p for p in phases if p != "loop"), *map(str, command)],
         cwd=tmp_path, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         for phase, signum in moments:
@@ -145,8 +153,8 @@ def _signal_at(tmp_path: Path, moments: list[tuple[str, int]], backend: str, sce
 
 
 def _assert_no_transients(tmp_path: Path, out: Path) -> None:
-    """Nothing hidden beside the run directory (a `.run.partial-PID`, a probe) and nothing in it."""
-    left = [p.name for p in tmp_path.iterdir() if p.name.startswith(".")]  # (the test's own: gate, moments)
+    """Nothing hidden beside the run directory (a `.run.partial-PID`, a probe), only results in it."""
+    left = [p.name for p in tmp_path.iterdir() if p.name.startswith(".")]
     assert not left, left
     if out.exists():
         assert {p.name for p in out.iterdir()} == set(results.RESULT_FILES)
@@ -192,6 +200,17 @@ def test_a_signal_in_the_tick_loop_writes_the_ticks_done(tmp_path, signum, backe
     assert (rc, err) == (128 + signum, [f"interrupted at t={LOOP_TICK * 0.05:.2f} s; partial results in {out}"])
     assert stdout.strip() == str(out)
     _assert_run(out, "interrupted", LOOP_TICK)
+    _assert_no_transients(tmp_path, out)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("signum", SIGNALS, ids=_name)
+def test_a_signal_before_the_first_tick_is_done_keeps_nothing(tmp_path, signum, backend):
+    """Stopped inside the controller at tick 0: no tick is complete, so there is no run to write."""
+    scenario = gate_scenario(tmp_path / "s.yaml", tmp_path / "gate", at=0)
+    rc, stdout, err, out = _signal_at(tmp_path, [("loop", signum), ("exit", signum)], backend, scenario=scenario)
+    assert (rc, err) == (128 + signum, [f"interrupted by {_name(signum)} before the {backend} simulation started"])
+    assert stdout == "" and not out.exists()
     _assert_no_transients(tmp_path, out)
 
 
@@ -247,11 +266,49 @@ def test_a_controller_that_catches_everything_cannot_swallow_a_stop(tmp_path, si
     scenario = gate_scenario(tmp_path / "s.yaml", tmp_path / "gate", at=LOOP_TICK, duration=50.0)  # 1,001 ticks
     text = scenario.read_text().replace(str(ROOT / "tests" / "_gate.py"), "swallow.py").replace("type: gate", "type: swallow")
     scenario.write_text(text)
-    rc, stdout, err, out = _signal_at(tmp_path, [("loop", signum)], "kinematic", scenario=scenario)
+    rc, stdout, err, out = _signal_at(tmp_path, [("loop", signum)], scenario=scenario)
     assert rc == 128 + signum and len(err) == 1 and err[0].startswith("interrupted at t="), (rc, err)
     run = results.load(out)
     assert run.metrics["status"] == "interrupted"
     assert LOOP_TICK < run.metrics["ticks_completed"] < run.metrics["ticks_total"] == 1001
+
+
+# --- other verbs: a signal recorded while a run was written stops what comes after it ---------------
+
+
+@pytest.mark.parametrize("signum", SIGNALS, ids=_name)
+def test_compare_stops_after_the_run_being_written_not_after_the_report(tmp_path, signum):
+    """`compare` runs both backends, then writes its report: a signal while the kinematic run is
+    written keeps that run and starts neither the physics run nor the report."""
+    scenario = gate_scenario(tmp_path / "s.yaml", tmp_path / "gate", at=-1)
+    report = tmp_path / "report"
+    rc, stdout, err, _ = _signal_at(tmp_path, [("writing", signum)], command=[
+        "compare", scenario, "--out", report, "--no-video", "--quiet"])
+    assert (rc, err) == (128 + signum, [
+        f"interrupted by {_name(signum)} after the run completed; results in {report / 'kinematic'}"])
+    assert sorted(p.name for p in report.iterdir()) == ["kinematic"]
+    _assert_run(report / "kinematic", "complete", 21)
+
+
+@pytest.mark.parametrize("signum", SIGNALS, ids=_name)
+def test_render_stops_when_its_ghost_run_is_interrupted(tmp_path, signum):
+    """`render --ghosts auto` simulates the kinematic run first: a signal there ends the command,
+    rather than a video drawn with the ghosts of a run cut short."""
+    gate_dir = tmp_path / "gate"
+    scenario = gate_scenario(tmp_path / "s.yaml", gate_dir, at=LOOP_TICK)
+    release(gate_dir)  # the physics run itself passes its gate
+    run = tmp_path / "run"
+    rc, _, err = run_cli(["run", scenario, "--backend", "physics", "--out", run, "--quiet"], cwd=tmp_path)
+    assert rc == 0, err
+    (gate_dir / "release").unlink()
+    for reached in gate_dir.glob("reached-*"):
+        reached.unlink()
+    video = tmp_path / "v" / "video.mp4"
+    rc, stdout, err, _ = _signal_at(tmp_path, [("loop", signum)], scenario=scenario, command=[
+        "render", run, "--ghosts", "auto", "--out", video, "--size", "64x48", "--quiet"])
+    assert (rc, err) == (128 + signum, [f"interrupted by {_name(signum)}"])
+    assert stdout == "" and not video.exists()
+    assert not video.parent.exists() or not list(video.parent.iterdir())
 
 
 # --- a plugin that exits while it is imported ----------------------------------------------------
