@@ -15,7 +15,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from . import results, scenario as _scenario
-from .simulate import Result, deferred_signals, simulate
+from . import signals
+from .signals import Interrupted  # noqa: F401  (what a signal before the simulation raises)
+from .simulate import Result, simulate
 
 
 def load(source, overrides: list[str] = ()) -> _scenario.Scenario:
@@ -32,23 +34,41 @@ class Outcome:
     result: Result
     path: Path | None
     metrics: dict
-    late_signal: int | None = None  # SIGINT/SIGTERM that arrived while results were being written
+    late_signal: int | None = None  # SIGINT/SIGTERM that arrived after the tick loop had ended
+
+    @property
+    def stop_note(self) -> str:
+        """Where the run stood for a signal: `at t=… s; partial results in DIR` (it stopped the
+        tick loop) or `after the run completed; results in DIR` (it came later)."""
+        r = self.result
+        if r.status == "interrupted":
+            text, kept = f"at t={r.ticks_completed * r.scenario.control_dt:.2f} s", "partial results"
+        else:
+            text, kept = f"after the run {'diverged' if r.status == 'diverged' else 'completed'}", "results"
+        return text if self.path is None else f"{text}; {kept} in {self.path}"
 
 
 def run(sc, backend: str = "kinematic", out=None, overwrite: bool = False, progress: bool = False,
         write: bool = True) -> Outcome:
     """Run a scenario; write its directory (SPEC §8.3) unless write=False. Never loses results:
-    diverged and interrupted runs are written with their status."""
-    target = results.plan(sc.name, backend, out, overwrite) if write else None
-    with deferred_signals() as late:  # a signal between the loop and the rename must not lose the run
+    diverged and interrupted runs are written with their status, and a signal while they are
+    written waits until the directory is in place (`late_signal`). A signal before the simulation
+    starts raises Interrupted: nothing simulated, nothing written. Called from interruptible code
+    (signals.py), a signal is raised as Interrupted once the run is written; code that reads the
+    signal from the Outcome instead calls this in a `signals.protected()` block and `take()`s it."""
+    with signals.protected() as guard:
+        target = results.plan(sc.name, backend, out, overwrite) if write else None
         result = simulate(sc, backend, progress=progress)
         if target is None:
-            return Outcome(result, None, results.metrics_of(result))
-        path = results.write(result, target)
-    outcome = Outcome(result, path, results.load(path).metrics)
-    if late.signum is not None and result.status == "complete":
-        outcome.late_signal = late.signum  # the run finished; the caller was asked to stop anyway
-    return outcome
+            outcome = Outcome(result, None, results.metrics_of(result))
+        else:
+            path = results.write(result, target)
+            outcome = Outcome(result, path, results.load(path).metrics)
+        late = signals.pending()
+        if late is not None and result.status != "interrupted":
+            outcome.late_signal = late
+        guard.stage = outcome.stop_note
+        return outcome
 
 
 def load_run(path) -> results.Run:
