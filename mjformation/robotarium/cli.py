@@ -21,7 +21,7 @@ from pathlib import Path
 
 from .. import results
 from ..schema import ScenarioError
-from ..simulate import deferred_signals
+from .. import signals
 from .session import Settings, check_settings
 
 EXIT_OK, EXIT_INPUT, EXIT_FAILED = 0, 2, 3
@@ -120,9 +120,13 @@ def _run_one(script: Path, args, settings: Settings, backend: str, target) -> tu
         status, error = "diverged", session.error or run.error
     else:
         status, error = "complete", None
-    with deferred_signals():  # a signal while the directory is written must not lose it
+    with signals.protected() as block:  # a signal while the directory is written must not lose it
         path = write(r.result(status, error), target, r.robotarium_metrics())
+        late = block.take()
     print(path)
+    if late is not None and status == "complete":
+        print(f"interrupted after the script completed; results in {path}", file=sys.stderr)
+        return 128 + int(late), path
     if status == "interrupted":
         print(f"interrupted at t={r.iterations * r.time_step:.2f} s; partial results in {path}", file=sys.stderr)
         return 128 + int(run.signum or signal.SIGINT), path

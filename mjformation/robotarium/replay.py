@@ -19,7 +19,7 @@ from typing import Literal
 
 import numpy as np
 
-from ..controllers import register
+from ..controllers.registry import ControllerType, register
 from ..schema import ScenarioError, join, option, parse_number
 from .constants import REPLAY_TYPE as TYPE
 
@@ -81,7 +81,6 @@ def command_rows(cmd: np.ndarray, dt: float, names) -> dict:
     return out
 
 
-@register(TYPE, ReplayConfig, uses_graph=False)
 class Replay:
     """The recorded raw commands of a Robotarium script, every robot, open loop."""
 
@@ -102,3 +101,6 @@ class Replay:
 
     def __call__(self, state, k: int) -> np.ndarray:
         return self.cmd[k]
+
+
+REPLAY = register(ControllerType(TYPE, ReplayConfig, Replay, uses_graph=False, doc=(Replay.__doc__ or "").strip()))

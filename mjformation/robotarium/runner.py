@@ -28,7 +28,8 @@ from pathlib import Path
 import numpy as np
 
 from ..schema import ScenarioError
-from ..simulate import Interrupted
+from .. import signals
+from ..signals import Interrupted
 from .robotarium import _CONTEXT, Robotarium, RunContext
 from .session import Settings
 
@@ -75,28 +76,6 @@ class replaced_robotarium:
                 parent.robotarium = self._parent_attr
             elif getattr(parent, "robotarium", None) is not None:
                 del parent.robotarium
-        return False
-
-
-class _signals_raise:
-    """SIGINT and SIGTERM raise Interrupted(signum) wherever the script is."""
-
-    def __enter__(self):
-        self._old = {}
-        try:
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                self._old[sig] = signal.signal(sig, self._raise)
-        except ValueError:  # not the main thread
-            pass
-        return self
-
-    @staticmethod
-    def _raise(signum, frame):
-        raise Interrupted(signum)
-
-    def __exit__(self, *exc):
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
         return False
 
 
@@ -159,7 +138,7 @@ def run_script(path, args=(), backend: str = "physics", seed: int = 0, settings:
     _prepare_matplotlib()
     outcome, error, signum = "finished", None, None
     try:
-        with replaced_robotarium(), _signals_raise():
+        with replaced_robotarium(), signals.interruptible():  # a stop signal raises where the script is
             try:
                 runpy.run_path(str(script), run_name="__main__")
             except SystemExit as exc:
