@@ -374,7 +374,7 @@ def test_the_stamp_shortens_a_long_scenario_name_to_fit_the_frame(tmp_path):
     from mjformation import results
     from mjformation.render import FrameRenderer
 
-    long_name = "x" * 200
+    long_name = "x" * 128  # the longest name a scenario may have, far wider than a 160-pixel frame
     sc = api.load(EX1, ["duration=0.2", f"name={long_name}"])
     out = api.run(sc, out=tmp_path / "run")
     with FrameRenderer(results.load(out.path), width=160, height=120, fps=5) as fr:

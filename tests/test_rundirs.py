@@ -150,7 +150,7 @@ def test_a_failure_mid_way_through_the_plots_writes_none_of_them(runs, tmp_path,
     def broken(runs_):
         raise ValueError("this figure cannot be drawn")
 
-    monkeypatch.setitem(plots.PLOTS, "trajectories", broken)  # the 4th of 4
+    monkeypatch.setitem(plots.GENERIC_PLOTS, "trajectories", broken)  # the 4th of 4
     with pytest.raises(ValueError, match="cannot be drawn"):
         plots.write_plots([runs["kin"]], tmp_path / "p")
     assert _listing(tmp_path) == []
@@ -419,9 +419,10 @@ def test_reading_a_run_back_never_imports_its_plugin(tmp_path, run_cli):
                        (["plot", tmp_path / "run", "--out", tmp_path / "plots"], tmp_path / "plots" / "headings.png"),
                        (["export", tmp_path / "run", "--format", "csv"], tmp_path / "run" / "export" / "robots.csv")):
         rc, _, err = run_cli(argv, cwd=tmp_path)
-        assert rc == 0 and err == "", (argv[0], err)
+        # nothing but a note that the plugin is not loaded (generic figures and overlays only)
+        assert rc == 0 and all(ln.startswith("note: ") for ln in err.splitlines()), (argv[0], err)
         assert made.is_file() and not (plug / "imported").exists(), argv[0]
     (plug / "spin.py").rename(plug / "moved.py")
     rc, _, err = run_cli(["render", tmp_path / "run", "--size", "64x48", "--quiet", "--out", tmp_path / "v.mp4"],
                          cwd=tmp_path)
-    assert rc == 0 and err == "" and (tmp_path / "v.mp4").is_file(), err
+    assert rc == 0 and all(ln.startswith("note: ") for ln in err.splitlines()) and (tmp_path / "v.mp4").is_file(), err
