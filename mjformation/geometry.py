@@ -37,16 +37,20 @@ def pair_geometry(pose, f_idx, l_idx, d_min: float = 0.0):
     pose = np.asarray(pose, dtype=float)
     f_idx = np.asarray(f_idx, dtype=int)
     l_idx = np.asarray(l_idx, dtype=int)
-    pf = pose[..., f_idx, :]
-    pl = pose[..., l_idx, :]
-    dx = pl[..., 0] - pf[..., 0]
-    dy = pl[..., 1] - pf[..., 1]
+    return relative_geometry(pose[..., f_idx, :], pose[..., l_idx, :], d_min)
+
+
+def relative_geometry(p_f, p_l, d_min: float = 0.0):
+    """`pair_geometry` of given per-pair poses: the followers' p_f and the leaders' p_l, (..., P, 3)
+    each (e.g. a follower's own pose and its leader's as received). Returns (D, phi, alpha, beta)."""
+    dx = p_l[..., 0] - p_f[..., 0]
+    dy = p_l[..., 1] - p_f[..., 1]
     D = np.hypot(dx, dy)
     if d_min > 0.0:
         D = np.maximum(D, d_min)
     phi = np.arctan2(dy, dx)
-    alpha = wrap(pf[..., 2] - phi)
-    beta = wrap(pl[..., 2] - phi)
+    alpha = wrap(p_f[..., 2] - phi)
+    beta = wrap(p_l[..., 2] - phi)
     return D, phi, alpha, beta
 
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..geometry import pair_errors, pair_geometry, pair_slots, wrap
+from ..geometry import pair_errors, pair_geometry, pair_slots, relative_geometry, wrap
 from ..graph import Graph
 from ..metrics import FLOOR_ANGLE, FLOOR_DISTANCE, convergence_time
 from ..schema import ScenarioError, option
@@ -67,12 +67,7 @@ def lphi_law(pose, v_l, f, l, D_d, alpha_d, k_v, k_w, cos_eps, d_min):
 
 def lphi_pairs(p_f, p_l, v_l, D_d, alpha_d, k_v, k_w, cos_eps, d_min):
     """`lphi_law` on per-pair poses: the follower's own p_f (P, 3), the leader's p_l (P, 3) as received."""
-    dx = p_l[:, 0] - p_f[:, 0]
-    dy = p_l[:, 1] - p_f[:, 1]
-    D = np.maximum(np.hypot(dx, dy), d_min)
-    phi = np.arctan2(dy, dx)
-    alpha = wrap(p_f[:, 2] - phi)
-    beta = wrap(p_l[:, 2] - phi)
+    D, _, alpha, beta = relative_geometry(p_f, p_l, d_min)  # d_min > 0: D = max(|p_l − p_f|, d_min)
     e_D = D_d - D
     e_alpha = wrap(alpha_d - alpha)
     cos_a = np.cos(alpha)
