@@ -84,7 +84,7 @@ def main(argv=None):
     imgs = [fr.render(frames[k]).copy() for k in range(n)]
     fr.close()
 
-    mediapy = render._ffmpeg()
+    mediapy = render.ffmpeg()
     t = time.perf_counter()
     mediapy.write_video(tmp / "enc.mp4", imgs, fps=30, codec="h264", crf=23, encoded_format="yuv420p",
                         ffmpeg_args=["-preset", "veryfast", "-movflags", "+faststart"])

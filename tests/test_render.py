@@ -191,7 +191,7 @@ def test_rendered_robots_stay_inside_and_match_projection(ex1_kin_full):
 
 def test_trails_and_ghosts_only_when_asked(ex1_phys, ex1_kin):
     run = load(ex1_phys)
-    gp, gt = render._ghost_source(run, "auto")
+    gp, gt = render.ghost_source(run, "auto")
     kw = dict(width=W, height=H, text=False, labels=False, edges=False)
     i = -1  # the last frame: 2 s of trail
     with render.FrameRenderer(run, trails=False, **kw) as fr:
@@ -208,8 +208,8 @@ def test_trails_and_ghosts_only_when_asked(ex1_phys, ex1_kin):
     assert (np.abs(trails.astype(int) - plain).max(axis=2) > 30).sum() > 20
     assert (np.abs(ghosts.astype(int) - plain).max(axis=2) > 10).sum() > 20
     # "auto" on a kinematic run: it is its own ideal, no ghosts; a run dir as the ghost source works
-    assert render._ghost_source(load(ex1_kin), "auto") is None
-    pose, _ = render._ghost_source(run, ex1_kin)
+    assert render.ghost_source(load(ex1_kin), "auto") is None
+    pose, _ = render.ghost_source(run, ex1_kin)
     assert np.array_equal(pose, load(ex1_kin).arrays["pose"])
 
 
@@ -274,7 +274,7 @@ def test_no_gl_context_is_a_render_error(ex1_kin, monkeypatch, tmp_path):
         def __init__(self, *a, **k):
             raise RuntimeError("Cannot initialize a headless EGL display")
 
-    monkeypatch.setattr(render, "_gl_context_class", lambda: NoGL)
+    monkeypatch.setattr(render.gl, "gl_context_class", lambda: NoGL)
     with pytest.raises(RenderError, match="render the video later") as info:
         render.render_run(ex1_kin, tmp_path / "v.mp4", width=W, height=H)
     assert "EGL display" in str(info.value) and isinstance(info.value, RuntimeError)
