@@ -121,6 +121,11 @@ def suggest(word: str, choices) -> str:
 # --- building dataclasses from plain data ---------------------------------------------------------
 
 
+def shorten(text: Any, limit: int = 60) -> Any:
+    """A user's string cut for an error message (a 10 MB name must not become a 10 MB line)."""
+    return text if not isinstance(text, str) or len(text) <= limit else f"{text[:limit]}…"
+
+
 def _is_optional(tp) -> tuple[bool, Any]:
     if get_origin(tp) in (Union, types.UnionType):
         args = [a for a in get_args(tp) if a is not type(None)]

@@ -102,7 +102,7 @@ def test_merge_keys_give_the_same_scenario_as_written_out(tmp_path):
 
 def test_merge_precedence_own_keys_then_earlier_sources():
     text = "a: &a {x: 1, y: 1}\nb: &b {y: 2, z: 2}\nc: {<<: [*a, *b], z: 3}\n"
-    assert yaml.load(text, Loader=scenario_mod._Loader)["c"] == {"x": 1, "y": 1, "z": 3}
+    assert yaml.load(text, Loader=scenario_mod.Loader)["c"] == {"x": 1, "y": 1, "z": 3}
 
 
 @pytest.mark.parametrize("text, problem", [
@@ -120,12 +120,12 @@ def test_chained_merges_keep_each_key_once(tmp_path):
     """Each level merges the one below twice: without de-duplication the last mapping would hold
     2^40 pairs (a merge bomb); with it, each holds its distinct keys."""
     lines = ["a0: &a0 {k: 0}"] + [f"a{i}: &a{i} {{<<: [*a{i - 1}, *a{i - 1}], j{i}: {i}}}" for i in range(1, 41)]
-    data = yaml.load("\n".join(lines), Loader=scenario_mod._Loader)
+    data = yaml.load("\n".join(lines), Loader=scenario_mod.Loader)
     assert len(data["a40"]) == 41 and data["a40"]["j1"] == 1
 
 
 def test_wide_merges_stop_at_the_budget(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr(scenario_mod, "MAX_MERGED", 1_000)
+    monkeypatch.setattr(scenario_mod.yamlio, "MAX_MERGED", 1_000)
     keys = ", ".join(f"k{i}: {i}" for i in range(100))
     text = f"base: &b {{{keys}}}\nm: [{', '.join(['{<<: *b}'] * 11)}]\n"
     rc, err = _validate(capsys, _write(tmp_path / "bomb.yaml", text))
@@ -194,7 +194,7 @@ def test_a_directory_is_refused(tmp_path, capsys):
 
 
 def test_files_above_the_size_cap_are_refused(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr(scenario_mod, "MAX_FILE_BYTES", 400)
+    monkeypatch.setattr(scenario_mod.yamlio, "MAX_FILE_BYTES", 400)
     path = write_yaml(tmp_path / "ok.yaml", small_consensus())
     assert path.stat().st_size < 400 and _validate(capsys, path)[0] == 0
     path.write_text(path.read_text() + "#" * 400 + "\n")
@@ -207,7 +207,7 @@ def test_a_file_that_reports_size_zero_is_still_read_within_the_cap(monkeypatch)
     """/proc files are regular files of size 0 whose content is generated as they are read: the
     read itself is bounded, not only the size that stat reports."""
     assert os.stat("/proc/self/status").st_size == 0
-    monkeypatch.setattr(scenario_mod, "MAX_FILE_BYTES", 20)
+    monkeypatch.setattr(scenario_mod.yamlio, "MAX_FILE_BYTES", 20)
     with pytest.raises(ScenarioError, match="is larger than 20 bytes"):
         scenario_mod.read_yaml("/proc/self/status")
 

@@ -1,16 +1,14 @@
-"""Scenario files (SPEC §8.1): YAML → a validated, typed `Scenario`, and back.
+"""The scenario format as typed dataclasses (SPEC §8.1), and the checks across their keys.
 
-The dataclasses below are the schema: their fields, types, defaults and `doc` strings are what
-`mjformation schema` prints. Validation happens once, here, at the boundary; everything downstream
-can trust a `Scenario`.
+Their fields, types, defaults and `doc` strings are the schema: what `schema.build` validates
+and what `mjformation schema` prints. A `Scenario` is validated once, when it is built; everything
+downstream can trust it. `to_dict` / `to_yaml` write it back as the resolved scenario.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import os
 import re
-import stat
 from contextvars import ContextVar
 from dataclasses import dataclass
 from functools import cached_property
@@ -20,14 +18,14 @@ from typing import Any, Literal
 import numpy as np
 import yaml
 
-from . import controllers
-from .channel import CommunicationSpec, ticks_of
-from .controllers.user import FreeConfig, build_free_config, find_entry_point, import_plugin
-from .geometry import footprints_overlap
-from .graph import Graph, GraphError, validate as validate_graph
-from .robot import DEFAULT_PRESET, PRESETS, FleetLimits, Preset
-from .ticks import whole_ratio
-from .schema import ScenarioError, build, convert, join, option, parse_number, suggest, to_plain
+from .. import controllers
+from ..channel import CommunicationSpec, ticks_of
+from ..controllers.user import FreeConfig, build_free_config, find_entry_point, import_plugin
+from ..geometry import footprints_overlap
+from ..graph import Graph, GraphError, validate as validate_graph
+from ..robot import DEFAULT_PRESET, PRESETS, FleetLimits, Preset
+from ..ticks import whole_ratio
+from ..schema import ScenarioError, build, convert, join, option, parse_number, shorten, suggest, to_plain
 
 SCHEMA_VERSION = 1
 NAME_RE = re.compile(r"[A-Za-z0-9_-]+")
@@ -214,15 +212,17 @@ class PhysicsSpec:
                                 "truth it would have no effect (set physics.sensing: odometry)")
 
 
-_BASE_DIR: ContextVar[Path | None] = ContextVar("scenario_base_dir", default=None)
-_READ_BACK: ContextVar[bool] = ContextVar("scenario_read_back", default=False)  # see read_back()
+# set while a file is loaded (its directory: where relative plugin paths start) and while a run is
+# read back (no plugin or entry point is imported): `load` and `read_back`
+BASE_DIR: ContextVar[Path | None] = ContextVar("scenario_base_dir", default=None)
+READ_BACK: ContextVar[bool] = ContextVar("scenario_read_back", default=False)
 
 
 def _parse_plugins(value: Any, path: str) -> tuple[str, ...]:
     items = convert(tuple[str, ...], value, path)
-    if _READ_BACK.get():
+    if READ_BACK.get():
         return items
-    return tuple(import_plugin(spec, _BASE_DIR.get(), join(path, i)) for i, spec in enumerate(items))
+    return tuple(import_plugin(spec, BASE_DIR.get(), join(path, i)) for i, spec in enumerate(items))
 
 
 def _parse_robots(value: Any, path: str) -> tuple[RobotEntry, ...]:
@@ -239,7 +239,7 @@ def _parse_controller(value: Any, path: str):
         raise ScenarioError(join(path, "type"), f"is required (one of {', '.join(controllers.REGISTRY)})")
     if not isinstance(kind, str):
         raise ScenarioError(join(path, "type"), f"expected a controller name, got {kind!r}")
-    if kind not in controllers.REGISTRY and _READ_BACK.get():
+    if kind not in controllers.REGISTRY and READ_BACK.get():
         return build_free_config(value, path)
     if kind not in controllers.REGISTRY and not find_entry_point(kind):
         raise ScenarioError(
@@ -291,7 +291,7 @@ class Scenario:
         if self.schema != SCHEMA_VERSION:
             raise ScenarioError("schema", f"unsupported schema version {self.schema} (this is {SCHEMA_VERSION})")
         if not NAME_RE.fullmatch(self.name):
-            raise ScenarioError("name", f"{_shorten(self.name)!r} must match [A-Za-z0-9_-]+")
+            raise ScenarioError("name", f"{shorten(self.name)!r} must match [A-Za-z0-9_-]+")
         if len(self.name) > MAX_NAME_LEN:
             raise ScenarioError(
                 "name", f"{len(self.name)} characters: at most {MAX_NAME_LEN} (it names files and directories)"
@@ -503,309 +503,3 @@ def _represent_list(dumper, data):
 
 
 _Dumper.add_representer(list, _represent_list)
-
-
-# --- loading, overrides ---------------------------------------------------------------------------
-
-
-MAX_FILE_BYTES = 10_000_000  # a scenario of 10,000 robots is about 1 MB
-
-
-def read_yaml(path: str | Path) -> Any:
-    """Parse a scenario file: a regular file of at most MAX_FILE_BYTES, in UTF-8 (or UTF-16 with
-    its byte-order mark), standard YAML with anchors, aliases and merge keys, no duplicate keys."""
-    path = Path(path)
-    data = _read_bounded(path)
-    try:
-        return yaml.load(data, Loader=_Loader)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}" if mark else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ScenarioError(where, f"invalid YAML: {problem}", str(path)) from None
-    except (RecursionError, ValueError, OverflowError) as exc:
-        raise ScenarioError("", f"invalid YAML: {type(exc).__name__}: {str(exc)[:120]}", str(path)) from None
-
-
-def _read_bounded(path: Path) -> bytes:
-    """The bytes of a regular file, refusing devices, FIFOs and sockets (which never end or block
-    for ever) and files above MAX_FILE_BYTES before reading them."""
-    try:  # O_NONBLOCK: opening a FIFO must not wait for a writer; regular files ignore it
-        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0))
-    except FileNotFoundError:
-        raise ScenarioError("", "no such file", str(path)) from None
-    except OSError as exc:
-        raise ScenarioError("", f"cannot read: {exc.strerror or exc}", str(path)) from None
-    try:
-        info = os.fstat(fd)
-        if not stat.S_ISREG(info.st_mode):
-            raise ScenarioError("", f"is not a regular file ({_file_kind(info.st_mode)})", str(path))
-        if info.st_size > MAX_FILE_BYTES:
-            raise _too_big(path)
-        with os.fdopen(fd, "rb") as fh:
-            fd = None  # closed by fh
-            data = fh.read(MAX_FILE_BYTES + 1)  # bounded: a file may grow, or lie about its size
-    except OSError as exc:
-        raise ScenarioError("", f"cannot read: {exc.strerror or exc}", str(path)) from None
-    finally:
-        if fd is not None:
-            os.close(fd)
-    if len(data) > MAX_FILE_BYTES:
-        raise _too_big(path)
-    return data
-
-
-def _too_big(path: Path) -> ScenarioError:
-    return ScenarioError("", f"is larger than {MAX_FILE_BYTES:,} bytes: not a scenario file", str(path))
-
-
-def _file_kind(mode: int) -> str:
-    kinds = {stat.S_ISDIR: "a directory", stat.S_ISFIFO: "a FIFO", stat.S_ISCHR: "a character device",
-             stat.S_ISBLK: "a block device", stat.S_ISSOCK: "a socket"}
-    return next((name for test, name in kinds.items() if test(mode)), "not a plain file")
-
-
-MAX_NODES = 2_000_000  # a scenario of 100,000 robots has about 10^6 values
-MAX_MERGED = 1_000_000  # key-value pairs that merge keys may copy: about what a 10 MB file holds
-
-_MERGE_TAG = "tag:yaml.org,2002:merge"
-
-
-class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
-    """The safe loader (libyaml's when available: fast, and it refuses absurd nesting), with
-    standard merge keys (`<<: *defaults`), refusing duplicate keys: like unknown keys, a key
-    written twice is a mistake, not the last one's win. A key that a merge brings in is not a
-    duplicate: the mapping's own keys override merged ones, and earlier merge sources later ones."""
-
-    def __init__(self, stream):
-        super().__init__(stream)
-        self.merged_budget = MAX_MERGED  # over the whole document
-        self._flattened: set[int] = set()  # mapping nodes whose merges are resolved
-        self._flattening: set[int] = set()  # ... and those being resolved (a merge cycle)
-
-    def construct_mapping(self, node, deep=False):
-        if isinstance(node, yaml.MappingNode):
-            self.flatten_mapping(node)
-        return yaml.constructor.BaseConstructor.construct_mapping(self, node, deep=deep)
-
-    def flatten_mapping(self, node):
-        """Check `node`'s own keys for duplicates and resolve its merge keys in place: its own
-        pairs, then those of its merge sources that it does not override. A key is kept once,
-        however many sources repeat it, so chained merges cannot grow a mapping beyond its
-        distinct keys; all merges together copy at most MAX_MERGED pairs."""
-        if id(node) in self._flattened:
-            return
-        self._flattening.add(id(node))
-        own, sources = [], []
-        for key_node, value_node in node.value:
-            if key_node.tag == _MERGE_TAG:
-                sources.extend(self._merge_sources(node, value_node))
-            else:
-                if key_node.tag == "tag:yaml.org,2002:value":  # the `=` key: a plain string
-                    key_node.tag = "tag:yaml.org,2002:str"
-                own.append((key_node, value_node))
-        self._refuse_duplicates(own)
-        if sources:
-            node.value = self._merged(node, own, sources) + own  # constructed in order: own keys win
-        self._flattening.discard(id(node))
-        self._flattened.add(id(node))
-
-    def _merge_sources(self, node, value_node) -> list:
-        """The pair lists that a `<<:` value brings in, in order of precedence."""
-        listed = value_node.value if isinstance(value_node, yaml.SequenceNode) else [value_node]
-        out = []
-        for source in listed:
-            if not isinstance(source, yaml.MappingNode):
-                raise yaml.constructor.ConstructorError(
-                    "while constructing a mapping", node.start_mark,
-                    f"a merge key (<<) takes a mapping or a list of mappings, found a {source.id}",
-                    source.start_mark)
-            if id(source) in self._flattening:
-                raise yaml.constructor.ConstructorError(
-                    "while constructing a mapping", node.start_mark,
-                    "a mapping merges itself (<<: an alias of a mapping that contains it)", source.start_mark)
-            self.flatten_mapping(source)
-            out.append(source.value)
-        return out
-
-    def _merged(self, node, own, sources) -> list:
-        keys = {_node_key(k) for k, _ in own}
-        merged = []
-        for pairs in sources:
-            for key_node, value_node in pairs:
-                key = _node_key(key_node)
-                if key not in keys:
-                    keys.add(key)
-                    merged.append((key_node, value_node))
-        self.merged_budget -= len(merged)
-        if self.merged_budget < 0:
-            raise yaml.constructor.ConstructorError(
-                None, None, f"merge keys copy more than {MAX_MERGED:,} values (a YAML merge bomb?)", node.start_mark)
-        return merged
-
-    def _refuse_duplicates(self, pairs) -> None:
-        seen = set()
-        for key_node, _ in pairs:
-            key = self.construct_object(key_node)
-            try:
-                duplicate = key in seen
-            except TypeError:
-                continue  # an unhashable key: the constructor reports it
-            if duplicate:
-                raise yaml.constructor.ConstructorError(
-                    None, None, f"duplicate key {_shorten(key)!r}", key_node.start_mark)
-            seen.add(key)
-
-
-def _node_key(node) -> tuple:
-    """What identifies a mapping key at the node level: a scalar's tag and text, else the node."""
-    return (node.tag, node.value) if isinstance(node, yaml.ScalarNode) else ("", id(node))
-
-
-_Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _Loader.construct_mapping)
-
-
-def _shorten(text: Any, limit: int = 60) -> Any:
-    """A user's string cut for an error message (a 10 MB name must not become a 10 MB line)."""
-    return text if not isinstance(text, str) or len(text) <= limit else f"{text[:limit]}…"
-
-
-def from_dict(data: Any, overrides: list[str] = ()) -> Scenario:
-    """A validated Scenario from plain data (a parsed scenario file), after `--set` overrides."""
-    if not isinstance(data, dict):
-        raise ScenarioError("", "a scenario file must be a mapping of keys")
-    try:
-        data = _deep_copy(data)
-        for item in overrides:
-            apply_set(data, item)
-        return build(Scenario, data)
-    except RecursionError:
-        raise ScenarioError("", "the scenario is nested too deeply") from None
-
-
-def read_back(data: Any) -> Scenario:
-    """The Scenario of a finished run (its resolved scenario.yaml), validated like any other but
-    without importing a plugin or an entry point: reading a run back never runs user code. A user
-    controller's keys are then kept as given (a FreeConfig)."""
-    token = _READ_BACK.set(True)
-    try:
-        return from_dict(data)
-    finally:
-        _READ_BACK.reset(token)
-
-
-def load(path: str | Path, overrides: list[str] = ()) -> Scenario:
-    """Load and validate a scenario file; errors carry the file name."""
-    token = _BASE_DIR.set(Path(path).resolve().parent)
-    try:
-        return from_dict(read_yaml(path), overrides)
-    except ScenarioError as exc:
-        raise exc.in_file(str(path)) from None
-    finally:
-        _BASE_DIR.reset(token)
-
-
-def _deep_copy(x, budget: list | None = None):
-    """Copy parsed YAML, refusing alias bombs (shared nodes expand on copy: count every node)."""
-    budget = budget if budget is not None else [MAX_NODES]
-    budget[0] -= 1
-    if budget[0] < 0:
-        raise ScenarioError("", f"the scenario has more than {MAX_NODES:,} values (a YAML alias bomb?)")
-    if isinstance(x, dict):
-        return {k: _deep_copy(v, budget) for k, v in x.items()}
-    if isinstance(x, list):
-        return [_deep_copy(v, budget) for v in x]
-    return x
-
-
-def apply_set(data: dict, item: str) -> None:
-    """Apply one `--set path=value` (value read as YAML) to raw scenario data, in place.
-
-    List items are addressed by index (`robots.1.pose`) or, in lists of named entries, by name
-    (`robots.F1.pose`; l–φ pairs by follower name).
-    """
-    key, sep, raw = item.partition("=")
-    key = key.strip()
-    if not sep or not key:
-        raise ScenarioError("--set", f"expected path=value, got {item!r}")
-    try:
-        value = yaml.load(raw, Loader=_Loader) if raw.strip() else None
-    except (yaml.YAMLError, RecursionError, ValueError, OverflowError):
-        raise ScenarioError(f"--set {key}", f"cannot read value {raw[:60]!r} as YAML") from None
-    parts = key.split(".")
-    if "" in parts:
-        raise ScenarioError(f"--set {key}", "empty key in the path (a leading, trailing or doubled '.')")
-    node: Any = data
-    for depth, part in enumerate(parts):
-        last = depth == len(parts) - 1
-        where = ".".join(parts[: depth + 1])
-        if isinstance(node, dict):
-            if last:
-                node[part] = value
-            else:
-                node = node.setdefault(part, {})
-        elif isinstance(node, list):
-            idx = _list_index(node, part, where)
-            if last:
-                node[idx] = value
-            else:
-                node = node[idx]
-        else:
-            raise ScenarioError(f"--set {key}", f"{'.'.join(parts[:depth])} is not a mapping or list")
-
-
-def _list_index(items: list, part: str, where: str) -> int:
-    if re.fullmatch(r"-?[0-9]+", part):  # ASCII digits only: '١' (Arabic-Indic one) is a name, not 1
-        idx = int(part)
-        if not -len(items) <= idx < len(items):
-            raise ScenarioError(f"--set {where}", f"index {idx} is out of range (the list has {len(items)} items)")
-        return idx
-    for i, entry in enumerate(items):
-        if isinstance(entry, dict) and part in (entry.get("name"), entry.get("follower")):
-            return i
-    names = [e.get("name") or e.get("follower") for e in items if isinstance(e, dict)]
-    raise ScenarioError(f"--set {where}", f"no list item named {part!r}{suggest(part, [n for n in names if n])}")
-
-
-def reference_rows() -> list[tuple[str, str, str, str]]:
-    """Every key of the scenario format, generated from the dataclasses (for `mjformation schema`)."""
-    from .schema import reference
-
-    rows = []
-    for key, tp, default, doc in reference(Scenario):
-        if key == "controller":
-            rows.append((key, "mapping", default, doc))
-            for name, kind in controllers.REGISTRY.items():
-                rows.append((f"controller.type: {name}", "", "", kind.doc))
-                if kind.config is FreeConfig:  # a user controller without a config dataclass
-                    rows.append(("controller.<key>", "any", "", "free keys, passed to the controller as ctx.config"))
-                    continue
-                rows.extend(r for r in reference(kind.config, "controller") if r[0] != "controller.type")
-        elif key == "limits":
-            rows.append((key, "mapping | none (optional)", default, doc))
-            rows.extend(reference(Limits, "limits"))
-        else:
-            rows.append((key, tp, default, doc))
-    return rows
-
-
-def format_reference() -> str:
-    rows = reference_rows()
-    width = max(len(r[0]) for r in rows)
-    lines = [
-        "mjformation scenario keys (schema 1). Numbers may be expressions of pi, + - * / ( ).",
-        f"A scenario is a regular file of at most {MAX_FILE_BYTES:,} bytes, UTF-8 YAML: anchors, aliases and "
-        "merge keys (<<: *base) work; a key written twice is an error.",
-        "",
-    ]
-    for key, tp, default, doc in rows:
-        if key.startswith("controller.type:"):
-            lines.append("")
-            lines.append(f"{key}  —  {doc}")
-            continue
-        right = " · ".join(p for p in (tp, f"default {default}" if default not in ("", "required") else default, doc) if p)
-        lines.append(f"{key.ljust(width)}  {right}")
-    return "\n".join(lines) + "\n"
-
-
-__all__ = ["Scenario", "ScenarioError", "load", "from_dict", "apply_set", "format_reference"]
