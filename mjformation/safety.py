@@ -1,0 +1,318 @@
+"""The collision-avoidance safety filter: unicycle barrier certificates (Wang, Ames & Egerstedt).
+
+Between the controller's raw command and the wheel limits of SPEC §2 (controller → safety →
+limits → backend), the same code on both backends. Robot i is represented by its projected
+(look-ahead) point p̃_i = p_i + l (cos θ_i, sin θ_i), a single integrator for l > 0:
+
+    d/dt p̃_i = J_i u_i,   J_i = [[cos θ_i, −l sin θ_i], [sin θ_i, l cos θ_i]],   u_i = (v_i, w_i).
+
+A disc of radius ρ_i around p̃_i contains the robot's footprint when ρ_i ≥ R_i + l (R_i the
+radius of the circle around the axle midpoint that contains the footprint), the default. Barriers:
+
+    robot–robot     h_ij = |p̃_i − p̃_j|² − (ρ_i + ρ_j)²
+    robot–obstacle  h_io = (s_io + ρ_i)² − (2 ρ_i)²     s_io: signed distance from p̃_i to obstacle o
+
+(the obstacle meets the robot's disc like a mirror image of it across its surface, so h depends on
+the gap exactly as between two robots of radius ρ_i). Each tick the filter returns the command
+closest to the controller's û that keeps every barrier's rate above −α(h),
+
+    minimise   Σ_i (v_i − v̂_i)² + l² (w_i − ŵ_i)²       (= Σ |J_i (u_i − û_i)|²)
+    subject to ḣ ≥ −α(h) for every pair and obstacle in range,   α(h) = γ h  or  γ h³,
+
+a strictly convex QP with one linear inequality per pair, solved with Clarabel (sparse
+interior point). This is the certificate of the Robotarium's `create_unicycle_barrier_certificate`
+(rps), which solves the same problem in the projected points' velocities: with α cubic and
+ρ_i = (safety_radius_rps + l)/2 the commands agree (tests/test_safety.py).
+
+Cost grows with neighbours, not N²: a k-d tree finds the pairs and obstacles within range; beyond
+the default range no command within the robots' speed limits could violate the barrier, so those
+constraints cannot bind. If the controller's command already satisfies every constraint it is the
+solution and no QP is solved; otherwise only the groups of robots linked by constraints that
+contain a violated one are solved (the QP separates along them).
+
+Infeasible QP (possible only when a barrier is already negative: otherwise u = 0 is feasible):
+the filter solves the relaxed problem with one slack per constraint, ḣ ≥ −α(h) − s, s ≥ 0,
+penalised by SLACK_WEIGHT · Σ s² (the command that violates the constraints least, then the one
+closest to û), and counts the tick as infeasible. If the solver fails on that too, the robots of
+the problem get the zero command (stop). The output is always finite.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from .schema import ScenarioError, join, option
+
+ACTIVE_TOL = 1e-6  # m/s: a change of the projected point's velocity below this counts as unchanged
+SLACK_WEIGHT = 1e4  # penalty on the squared slack of the relaxed problem (per constraint, (m²/s)⁻²)
+DEFAULT_GAIN = 2.0  # γ of the linear class-K function (1/s)
+DEFAULT_PROJECTION = 0.05  # l (m)
+TIGHT_TOL = 1e-11  # Clarabel gap and feasibility tolerances of the first attempt
+
+
+# --- scenario keys --------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class SafetySpec:
+    safety_radius: float | None = option(
+        None, "radius ρ of each robot's safety disc around its projected point (m); default: the radius of "
+        "the circle around the axle midpoint containing the footprint, plus projection_distance")
+    gain: float = option(DEFAULT_GAIN, "γ: barrier rate, ḣ ≥ −γ h (linear) or −γ h³ (cubic)")
+    projection_distance: float = option(DEFAULT_PROJECTION, "l: how far ahead of the axle midpoint the projected point is (m)")
+    class_k: Literal["linear", "cubic"] = option("linear", "α(h) = γ h, or γ h³ (the Robotarium's choice)")
+    range: float | None = option(
+        None, "gap between safety discs (m) beyond which a pair or an obstacle is ignored; default: the gap beyond "
+        "which no command within the robots' speed limits can violate the barrier")
+    robots: tuple[str, ...] | None = option(
+        None, "robots whose commands the filter may change (default: all); the others are moving obstacles to them")
+
+    def check(self, path: str) -> None:
+        for key in ("safety_radius", "gain", "projection_distance", "range"):
+            value = getattr(self, key)
+            if value is not None and not value > 0:
+                raise ScenarioError(join(path, key), f"must be positive, got {value:g}")
+        if self.robots is not None and len(set(self.robots)) != len(self.robots):
+            raise ScenarioError(join(path, "robots"), "names a robot twice")
+
+
+# --- the certificate as pure functions ------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Barrier:
+    """The constants of one fleet's certificate.
+
+    radius (N,) ρ_i; projection l; gain γ; cubic (α = γ h³) or linear; reach: the largest gap
+    between safety discs at which a pair or an obstacle still interacts; filtered (N,) bool: the
+    robots whose command may change.
+    """
+
+    radius: np.ndarray
+    projection: float
+    gain: float
+    cubic: bool
+    reach: float
+    filtered: np.ndarray
+
+    def alpha(self, h: np.ndarray) -> np.ndarray:
+        return self.gain * (h * h * h if self.cubic else h)
+
+
+def projected_points(pose: np.ndarray, l: float) -> np.ndarray:
+    """p̃ = (x + l cos θ, y + l sin θ) for every robot: (N, 3) → (N, 2)."""
+    return np.column_stack([pose[:, 0] + l * np.cos(pose[:, 2]), pose[:, 1] + l * np.sin(pose[:, 2])])
+
+
+def point_rows(g: np.ndarray, theta: np.ndarray, l: float) -> np.ndarray:
+    """gᵀ J(θ) for gradients g (K, 2) of a barrier in p̃: the coefficients of (v, w), shape (K, 2)."""
+    c, s = np.cos(theta), np.sin(theta)
+    return np.column_stack([g[:, 0] * c + g[:, 1] * s, l * (g[:, 1] * c - g[:, 0] * s)])
+
+
+def quiet_reach(speed: float, radius: float, gain: float, cubic: bool) -> float:
+    """The gap g beyond which a pair of discs (radius ρ each, projected points moving at most
+    `speed` each) satisfies ḣ ≥ −α(h) for every such motion: the root of
+    2 d · 2·speed = α(d² − D²), d = D + g, D = 2ρ (largest over the two α choices' branch)."""
+    D = 2.0 * radius
+    S = 2.0 * speed
+    if not cubic:
+        return (S + np.sqrt(S * S + gain * gain * D * D)) / gain - D
+    lo, hi = D, D + 1.0
+    while 2.0 * hi * S > gain * (hi * hi - D * D) ** 3:
+        hi = D + 2.0 * (hi - D)
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if 2.0 * mid * S > gain * (mid * mid - D * D) ** 3 else (lo, mid)
+    return hi - D
+
+
+def point_speed(max_speed, track, l: float) -> np.ndarray:
+    """Largest speed of the projected point for a command within the wheel speed limit:
+    |v| + |w| b/2 ≤ v_max bounds |J u|² = v² + l² w² by max(v_max, 2 l v_max / b)²."""
+    max_speed = np.asarray(max_speed, dtype=float)
+    return np.maximum(max_speed, 2.0 * l * max_speed / np.asarray(track, dtype=float))
+
+
+@dataclass
+class Constraints:
+    """The rows of A u ≤ b over all robots (u = (v_0, w_0, v_1, ...)): row r touches robot
+    i[r] with coefficients ai[r] and, for a pair, robot j[r] (−1 for an obstacle) with aj[r]."""
+
+    i: np.ndarray
+    j: np.ndarray
+    ai: np.ndarray
+    aj: np.ndarray
+    b: np.ndarray
+    h: np.ndarray
+
+
+def constraints(pose: np.ndarray, barrier: Barrier, obstacles=None, obstacle_tree=None) -> Constraints:
+    """Every constraint of the certificate at one tick, for pairs and obstacles within range.
+
+    Pair (i, j), e = p̃_i − p̃_j:  ḣ = 2eᵀ(J_i u_i − J_j u_j) ≥ −α(h)
+        ⇔  −2eᵀJ_i u_i + 2eᵀJ_j u_j ≤ α(h_ij).
+    Obstacle o, signed distance s and outward normal n at p̃_i:  ḣ = 2(s + ρ_i) nᵀJ_i u_i ≥ −α(h)
+        ⇔  −2(s + ρ_i) nᵀJ_i u_i ≤ α(h_io).
+    Pairs of two unfiltered robots are left out (nothing may change for them).
+    """
+    from scipy.spatial import cKDTree
+
+    l, rho, filt = barrier.projection, barrier.radius, barrier.filtered
+    theta = pose[:, 2]
+    pts = projected_points(pose, l)
+    n = len(pose)
+    if n >= 2:
+        pairs = cKDTree(pts).query_pairs(2.0 * float(rho.max()) + barrier.reach, output_type="ndarray")
+    else:
+        pairs = np.zeros((0, 2), dtype=np.intp)
+    pi, pj = pairs[:, 0].astype(np.intp), pairs[:, 1].astype(np.intp)
+    e = pts[pi] - pts[pj]
+    dist = np.hypot(e[:, 0], e[:, 1])
+    D = rho[pi] + rho[pj]
+    keep = (dist - D <= barrier.reach) & (filt[pi] | filt[pj])
+    pi, pj, e, D = pi[keep], pj[keep], e[keep], D[keep]
+    h_pair = np.einsum("ij,ij->i", e, e) - D * D
+    rows_i = point_rows(-2.0 * e, theta[pi], l)
+    rows_j = point_rows(2.0 * e, theta[pj], l)
+    parts = [(pi, pj, rows_i, rows_j, h_pair)]
+    if obstacles is not None and len(obstacles):
+        from .obstacles import candidate_pairs, signed_distance
+
+        idx = np.flatnonzero(filt)
+        oi, oo = candidate_pairs(np.column_stack([pts[idx], theta[idx]]), rho[idx] + barrier.reach, obstacles,
+                                 obstacle_tree)
+        oi = idx[oi]
+        sd, normal = signed_distance(pts[oi], obstacles, oo)
+        near = sd - rho[oi] <= barrier.reach
+        oi, sd, normal = oi[near], sd[near], normal[near]
+        radial = sd + rho[oi]
+        h_obs = radial * radial - 4.0 * rho[oi] ** 2
+        rows = point_rows(-2.0 * radial[:, None] * normal, theta[oi], l)
+        parts.append((oi, np.full(len(oi), -1, dtype=np.intp), rows, np.zeros_like(rows), h_obs))
+    i, j, ai, aj, h = (np.concatenate(x) for x in zip(*parts))
+    return Constraints(i, j, ai, aj, barrier.alpha(h), h)
+
+
+@dataclass
+class Filtered:
+    """The filter's answer at one tick: cmd (N, 2) the safe command; active (N,) where it
+    differs from the controller's (by more than ACTIVE_TOL in projected-point speed); correction
+    (N,) |J_i (u_i − û_i)| (m/s); infeasible: the QP had no solution (relaxed or stopped)."""
+
+    cmd: np.ndarray
+    active: np.ndarray
+    correction: np.ndarray
+    infeasible: bool
+
+
+def safe_command(pose: np.ndarray, cmd: np.ndarray, barrier: Barrier, obstacles=None, obstacle_tree=None) -> Filtered:
+    """The certificate's command for one tick: closest to `cmd` (N, 2) that keeps every barrier."""
+    pose = np.asarray(pose, dtype=float)
+    nominal = np.asarray(cmd, dtype=float)
+    out = nominal.copy()
+    n = len(nominal)
+    con = constraints(pose, barrier, obstacles, obstacle_tree)
+    infeasible = False
+    if len(con.i):
+        # rows in terms of the free robots only: an unfiltered robot's command is a constant
+        fi, fj = barrier.filtered[con.i], np.where(con.j >= 0, barrier.filtered[np.maximum(con.j, 0)], False)
+        lhs_i = np.einsum("ij,ij->i", con.ai, nominal[con.i])
+        lhs_j = np.where(con.j >= 0, np.einsum("ij,ij->i", con.aj, nominal[np.maximum(con.j, 0)]), 0.0)
+        b = con.b - np.where(fi, 0.0, lhs_i) - np.where(fj, 0.0, lhs_j)
+        slack = b - np.where(fi, lhs_i, 0.0) - np.where(fj, lhs_j, 0.0)  # b − A û over the free part
+        if (slack < 0).any():
+            solved, infeasible = _solve(con, fi, fj, b, slack < 0, nominal, barrier.projection, n)
+            out = solved
+    w = np.array([1.0, barrier.projection ** 2])
+    correction = np.sqrt(((out - nominal) ** 2 * w).sum(axis=1))
+    active = correction > ACTIVE_TOL
+    out[~active] = nominal[~active]
+    correction[~active] = 0.0
+    return Filtered(out, active, correction, infeasible)
+
+
+def _groups(con: Constraints, fi, fj, n: int) -> np.ndarray:
+    """Connected components of the free robots linked by constraints: label per robot (−1: not free)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    both = fi & fj
+    a, c = con.i[both], con.j[both]
+    graph = coo_matrix((np.ones(len(a)), (a, c)), shape=(n, n))
+    _, label = connected_components(graph, directed=False)
+    free = np.zeros(n, dtype=bool)
+    free[con.i[fi]] = True
+    free[con.j[fj]] = True
+    return np.where(free, label, -1)
+
+
+def _solve(con: Constraints, fi, fj, b, violated, nominal, l: float, n: int):
+    """Solve the QP over the groups of robots that hold a violated constraint; returns (cmd, infeasible)."""
+    from scipy.sparse import csc_matrix, diags
+
+    label = _groups(con, fi, fj, n)
+    bad = np.unique(np.concatenate([label[con.i[violated & fi]], label[con.j[violated & fj]]]))
+    robots = np.flatnonzero(np.isin(label, bad[bad >= 0]))
+    slot = np.full(n, -1, dtype=np.intp)
+    slot[robots] = np.arange(len(robots))
+    rows = np.flatnonzero((fi & (slot[con.i] >= 0)) | (fj & (slot[np.maximum(con.j, 0)] >= 0) & (con.j >= 0)))
+    m, nv = len(rows), 2 * len(robots)
+    ri, rj = con.i[rows], con.j[rows]
+    use_i, use_j = fi[rows], fj[rows]
+    r_idx = np.arange(m)
+    coo_r = np.concatenate([np.repeat(r_idx[use_i], 2), np.repeat(r_idx[use_j], 2)])
+    coo_c = np.concatenate([(2 * slot[ri[use_i]][:, None] + [0, 1]).ravel(), (2 * slot[rj[use_j]][:, None] + [0, 1]).ravel()])
+    coo_v = np.concatenate([con.ai[rows][use_i].ravel(), con.aj[rows][use_j].ravel()])
+    A = csc_matrix((coo_v, (coo_r, coo_c)), shape=(m, nv))
+    weight = np.tile([1.0, l * l], len(robots))
+    P = diags(weight, format="csc")
+    q = -weight * nominal[robots].ravel()
+    x = _clarabel(P, q, A, b[rows])
+    infeasible = x is None
+    if infeasible:  # relaxed: A u − s ≤ b, −s ≤ 0, + SLACK_WEIGHT Σ s²
+        from scipy.sparse import bmat, identity
+
+        eye = identity(m, format="csc")
+        P2 = bmat([[P, None], [None, SLACK_WEIGHT * eye]], format="csc")
+        q2 = np.concatenate([q, np.zeros(m)])
+        A2 = bmat([[A, -eye], [None, -eye]], format="csc")
+        x = _clarabel(P2, q2, A2, np.concatenate([b[rows], np.zeros(m)]))
+        x = None if x is None else x[:nv]
+    out = nominal.copy()
+    out[robots] = 0.0 if x is None else x.reshape(-1, 2)
+    return out, infeasible
+
+
+def _clarabel(P, q, A, b) -> np.ndarray | None:
+    """Clarabel's solution of min ½xᵀPx + qᵀx s.t. Ax ≤ b, or None if it has none (or fails).
+
+    Solved to TIGHT_TOL first (the interior point's solution is then within about 1e-7 of the
+    exact one in v and w); where the solver stalls at that precision (it reports insufficient
+    progress or runs out of iterations), again at Clarabel's default tolerances (1e-8).
+    """
+    for tol in (TIGHT_TOL, None):
+        status, x = _clarabel_once(P, q, A, b, tol)
+        if status in ("Solved", "AlmostSolved") and x is not None:
+            return x
+        if status in ("PrimalInfeasible", "AlmostPrimalInfeasible", "DualInfeasible", "AlmostDualInfeasible"):
+            return None
+    return None
+
+
+def _clarabel_once(P, q, A, b, tol):
+    import clarabel
+
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    if tol is not None:
+        settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = tol
+    try:
+        sol = clarabel.DefaultSolver(P, q, A, b, [clarabel.NonnegativeConeT(len(b))], settings).solve()
+    except Exception:  # noqa: BLE001 — a solver failure is answered by the fallback, never a crash
+        return "Error", None
+    x = np.asarray(sol.x, dtype=float)
+    return str(sol.status), (x if np.isfinite(x).all() else None)

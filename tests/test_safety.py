@@ -1,0 +1,203 @@
+"""The safety filter's certificate (mjformation.safety) as pure functions.
+
+- against an independent reference: the Robotarium's `create_unicycle_barrier_certificate` (rps,
+  solved by cvxopt) on random fleet states with the same parameters;
+- the QP is skipped when the controller's command is already safe, and the range cut-off drops
+  only constraints that cannot bind;
+- infeasible problems: relaxed, then stop; never a NaN.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mjformation import safety
+from mjformation.obstacles import Obstacle, ObstacleSet
+from mjformation.safety import Barrier, constraints, point_speed, projected_points, quiet_reach, safe_command
+
+# rps's certificate as this project's: pair distance D = safety_radius_rps + l, so ρ = D/2 per robot
+RPS_RADIUS, RPS_L, RPS_GAIN = 0.12, 0.05, 100.0
+# Both solvers minimise the change of the projected points' velocity J (u − û); they agree on it to
+# TOL m/s (cvxopt at 1e-12, Clarabel at 1e-11; measured ≤ 7e-7 m/s), that is |Δv| ≤ TOL and
+# |Δw| ≤ TOL / l. A constraint that is active with a tiny multiplier (α(h) ≈ 1e-4 with the cubic
+# α) is where an interior point stops furthest from the exact vertex.
+TOL = 1e-6
+
+
+def _fleet(rng, n, spread, min_distance, l):
+    """Random poses whose projected points are at least `min_distance` apart (barriers ≥ 0)."""
+    while True:
+        pose = np.column_stack([rng.uniform(-spread, spread, (n, 2)), rng.uniform(-np.pi, np.pi, n)])
+        p = projected_points(pose, l)
+        d = np.hypot(*(p[:, None] - p[None]).transpose(2, 0, 1)) + np.eye(n) * 1e9
+        if d.min() > min_distance:
+            return pose
+
+
+def _si_to_uni(dxi, pose, l):
+    c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+    return np.column_stack([c * dxi[:, 0] + s * dxi[:, 1], (-s * dxi[:, 0] + c * dxi[:, 1]) / l])
+
+
+@pytest.fixture
+def rps_certificate():
+    bc = pytest.importorskip("rps.utilities.barrier_certificates")
+    from cvxopt import solvers
+
+    saved = dict(solvers.options)
+    cert = bc.create_unicycle_barrier_certificate(barrier_gain=RPS_GAIN, safety_radius=RPS_RADIUS,
+                                                  projection_distance=RPS_L, magnitude_limit=0.2)
+    # rps loosens cvxopt to 1e-2 for speed; the comparison needs both solvers at their best
+    solvers.options.update(reltol=1e-12, abstol=1e-12, feastol=1e-12, maxiters=200)
+    yield cert
+    solvers.options.clear()
+    solvers.options.update(saved)
+
+
+def test_matches_robotarium_certificate(rps_certificate):
+    """Same commands as rps on 150 random fleets of 2–8 robots, about half the robots corrected.
+
+    The commands' projected-point speeds stay below rps's magnitude_limit 0.2 (which rps clips
+    before its QP); rps also caps |w| at π after it, so the comparison caps ours the same way.
+    """
+    rng = np.random.default_rng(7)
+    D = RPS_RADIUS + RPS_L
+    changed = total = 0
+    worst = 0.0
+    for _ in range(150):
+        n = int(rng.integers(2, 9))
+        pose = _fleet(rng, n, 0.4, D, RPS_L)
+        dxi = rng.normal(size=(n, 2))
+        dxi *= (rng.uniform(0.0, 0.199, n) / np.linalg.norm(dxi, axis=1))[:, None]
+        cmd = _si_to_uni(dxi, pose, RPS_L)
+        ref = rps_certificate(cmd.T.copy(), pose.T.copy()).T
+        barrier = Barrier(np.full(n, D / 2), RPS_L, RPS_GAIN, True,
+                          quiet_reach(0.2, D / 2, RPS_GAIN, True), np.ones(n, dtype=bool))
+        out = safe_command(pose, cmd, barrier)
+        ours = out.cmd.copy()
+        ours[:, 1] = np.clip(ours[:, 1], -np.pi, np.pi)
+        np.testing.assert_allclose(ours[:, 0], ref[:, 0], rtol=0, atol=TOL)
+        np.testing.assert_allclose(ours[:, 1], ref[:, 1], rtol=0, atol=TOL / RPS_L)
+        worst = max(worst, float(np.max(np.hypot(ours[:, 0] - ref[:, 0], RPS_L * (ours[:, 1] - ref[:, 1])))))
+        changed += int(out.active.sum())
+        total += n
+    assert worst <= TOL
+    assert 0.3 < changed / total < 0.8  # the constraints were really exercised
+
+
+def _p3dx_barrier(n, gain=2.0, cubic=False, l=0.05, reach=None, filtered=None):
+    rho = np.full(n, 0.2975 + l)
+    speed = float(point_speed(1.2, 0.33, l))
+    reach = quiet_reach(speed, float(rho.min()), gain, cubic) if reach is None else reach
+    return Barrier(rho, l, gain, cubic, reach, np.ones(n, dtype=bool) if filtered is None else filtered)
+
+
+def test_safe_command_is_kept_without_solving(monkeypatch):
+    """Robots far apart (or moving apart): the controller's command is returned exactly, no QP."""
+    monkeypatch.setattr(safety, "_clarabel", lambda *a: pytest.fail("no QP should be solved"))
+    pose = np.array([[0.0, 0.0, 0.0], [0.9, 0.0, np.pi], [5.0, 5.0, 0.0]])
+    cmd = np.array([[-0.5, 0.1], [-0.5, 0.0], [1.0, 0.3]])  # the first two back away from each other
+    out = safe_command(pose, cmd, _p3dx_barrier(3))
+    assert np.array_equal(out.cmd, cmd) and not out.active.any() and not out.infeasible
+
+
+def test_head_on_pair_is_slowed_to_the_barrier_rate():
+    """Two robots driving at each other on a line: by symmetry each projected point may close at
+    α(h)/(4|e|) (closed form of the one-constraint QP), and nothing else changes."""
+    l, gain = 0.05, 2.0
+    barrier = _p3dx_barrier(2, gain=gain, l=l)
+    pose = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, np.pi]])
+    cmd = np.array([[1.0, 0.0], [1.0, 0.0]])
+    out = safe_command(pose, cmd, barrier)
+    e = 1.0 - 2 * l
+    h = e * e - (2 * barrier.radius[0]) ** 2
+    np.testing.assert_allclose(out.cmd, [[gain * h / (4 * e), 0.0]] * 2, atol=1e-9)
+    assert out.active.all()
+    np.testing.assert_allclose(out.correction, 1.0 - gain * h / (4 * e), atol=1e-9)
+
+
+def test_range_cut_off_drops_only_constraints_that_cannot_bind():
+    """With the default range, random fleets with commands within the speed limits get the same
+    commands as with every pair in range."""
+    rng = np.random.default_rng(3)
+    for cubic, gain in ((False, 2.0), (True, 20.0)):
+        near = far = 0
+        for _ in range(60):
+            n = 12
+            pose = _fleet(rng, n, 3.0, 2 * 0.3475, 0.05)
+            wheel = rng.uniform(-1.0, 1.0, (n, 2)) * (1.2 / 0.0975)  # wheel speeds within ω_max
+            cmd = np.column_stack([0.0975 * wheel.sum(1) / 2, 0.0975 * (wheel[:, 0] - wheel[:, 1]) / 0.33])
+            cut = _p3dx_barrier(n, gain, cubic)
+            everything = _p3dx_barrier(n, gain, cubic, reach=100.0)
+            a, b = safe_command(pose, cmd, cut), safe_command(pose, cmd, everything)
+            np.testing.assert_allclose(a.cmd, b.cmd, atol=1e-7)
+            near += len(constraints(pose, cut).i)
+            far += len(constraints(pose, everything).i)
+        assert near < 0.6 * far  # the cut-off really dropped pairs
+
+
+def test_unfiltered_robot_is_a_moving_obstacle():
+    """Only robot 0 is filtered: robot 1 keeps its command and robot 0 gives way alone."""
+    barrier = _p3dx_barrier(2, filtered=np.array([True, False]))
+    pose = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, np.pi]])
+    cmd = np.array([[1.0, 0.0], [1.0, 0.0]])
+    out = safe_command(pose, cmd, barrier)
+    e = 1.0 - 0.1
+    h = e * e - (2 * barrier.radius[0]) ** 2
+    assert np.array_equal(out.cmd[1], cmd[1])
+    np.testing.assert_allclose(out.cmd[0], [barrier.gain * h / (2 * e) - 1.0, 0.0], atol=1e-9)
+
+
+def test_obstacle_barrier_closed_form():
+    """A robot driving straight at a wall (box side facing it) may approach at the rate the barrier
+    allows: ḣ = 2(s + ρ) ṡ ≥ −γ h with h = (s + ρ)² − (2ρ)², s the gap of its projected point."""
+    l, gain = 0.05, 2.0
+    barrier = _p3dx_barrier(1, gain=gain, l=l)
+    rho = barrier.radius[0]
+    wall = ObstacleSet.of([Obstacle(shape="box", center=(1.5, 0.0), size=(0.4, 3.0))])
+    pose = np.array([[0.4, 0.0, 0.0]])
+    out = safe_command(pose, np.array([[1.0, 0.0]]), barrier, wall)
+    s = 1.3 - (0.4 + l)
+    h = (s + rho) ** 2 - 4 * rho**2
+    np.testing.assert_allclose(out.cmd, [[gain * h / (2 * (s + rho)), 0.0]], atol=1e-9)
+
+
+def test_infeasible_problem_is_relaxed_and_finite():
+    """Robot 0 already inside the safety distance of two unfiltered robots on either side: no
+    command satisfies both barriers. The relaxed answer is finite, flagged, and violates the
+    constraints less than the controller's command."""
+    barrier = _p3dx_barrier(3, filtered=np.array([True, False, False]))
+    pose = np.array([[0.0, 0.0, 0.0], [0.55, 0.0, np.pi], [-0.65, 0.0, 0.0]])  # on one line
+    cmd = np.array([[0.8, 0.5], [0.0, 0.0], [0.0, 0.0]])
+    out = safe_command(pose, cmd, barrier)
+    assert out.infeasible and np.isfinite(out.cmd).all()
+    con = constraints(pose, barrier)
+
+    def violation(u):
+        lhs = np.einsum("ij,ij->i", con.ai, u[con.i]) + np.einsum("ij,ij->i", con.aj, u[np.maximum(con.j, 0)])
+        return float(np.sum(np.maximum(lhs - con.b, 0.0) ** 2))
+
+    assert violation(out.cmd) < 0.5 * violation(cmd)
+    assert np.array_equal(out.cmd[1:], cmd[1:])
+
+
+def test_solver_failure_stops_the_robots_of_the_problem(monkeypatch):
+    """If Clarabel fails on the strict and the relaxed problem, those robots get (0, 0); a robot
+    outside the problem keeps its command."""
+    monkeypatch.setattr(safety, "_clarabel_once", lambda *a: ("NumericalError", None))
+    pose = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, np.pi], [8.0, 0.0, 0.0]])
+    cmd = np.array([[1.0, 0.0], [1.0, 0.0], [0.7, 0.1]])
+    out = safe_command(pose, cmd, _p3dx_barrier(3))
+    assert out.infeasible
+    assert np.array_equal(out.cmd, [[0.0, 0.0], [0.0, 0.0], [0.7, 0.1]])
+
+
+def test_quiet_reach_is_the_root():
+    """At the default range the bound holds with equality, inside it fails (both class-K forms)."""
+    for cubic, gain in ((False, 2.0), (True, 100.0)):
+        g = quiet_reach(1.2, 0.35, gain, cubic)
+        d, D, S = 0.7 + g, 0.7, 2.4
+        alpha = (lambda h: gain * h**3) if cubic else (lambda h: gain * h)
+        assert 2 * d * S == pytest.approx(alpha(d * d - D * D), rel=1e-9)
+        assert 2 * (d - 1e-3) * S > alpha((d - 1e-3) ** 2 - D * D)
