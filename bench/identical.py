@@ -48,6 +48,9 @@ def main(argv=None) -> int:
                 api.run(api.load(scenario), backend, out=args.write / label, overwrite=True)
                 print(f"wrote {label}")
                 continue
+            if not (args.against / label).is_dir():  # a scenario added after the reference was written
+                print(f"{label}: no reference in {args.against}, skipped")
+                continue
             fresh = api.run(api.load(scenario), backend, write=False).result.arrays
             diff = differences(arrays_of(args.against / label), {k: np.asarray(v) for k, v in fresh.items()})
             failed += bool(diff)

@@ -11,6 +11,8 @@ import numpy as np
 
 from .channel import link_metrics
 from .geometry import pair_errors, pair_geometry, wrap
+from .obstacles import obstacle_metrics
+from .safety import safety_metrics
 
 FLOOR_DISTANCE = 1e-3  # m
 FLOOR_ANGLE = 1e-3  # rad
@@ -135,6 +137,10 @@ def _compute(result) -> dict:
     if links is not None:
         out["communication"] = links
     out.update(physics_metrics(result))
+    out.update(obstacle_metrics(result))
+    guard = safety_metrics(a, names)
+    if guard is not None:
+        out["safety"] = guard
     if "measured_pose" in a:  # odometry / noisy sensing: how far the estimate drifted from the truth
         drift = np.hypot(*(a["measured_pose"][:, :, :2] - pose[:, :, :2]).transpose(2, 0, 1))
         out["odometry_drift"] = {"final": {n: float(drift[-1, i]) for i, n in enumerate(names)},

@@ -14,6 +14,7 @@ question is a handful of array operations over (point, obstacle) or (robot, obst
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -33,7 +34,7 @@ class Obstacle:
     shape: Literal["box", "cylinder"] = option(doc="box (center, size, yaw) or cylinder (center, radius)")
     center: tuple[float, float] = option(doc="centre [x, y] (m)")
     size: tuple[float, float] | None = option(None, "box: side lengths [length, width] (m), length along `yaw`")
-    yaw: float = option(0.0, "box: heading of its length side (rad)")
+    yaw: float | None = option(None, "box: heading of its length side (rad); default 0")
     radius: float | None = option(None, "cylinder: radius (m)")
     name: str | None = option(None, "name in metrics and videos; default obstacle<index>")
 
@@ -50,7 +51,7 @@ class Obstacle:
                 raise ScenarioError(join(path, "radius"), "is required for a cylinder")
             if self.size is not None:
                 raise ScenarioError(join(path, "size"), "is for boxes (a cylinder has `radius`)")
-            if self.yaw != 0.0:
+            if self.yaw is not None:
                 raise ScenarioError(join(path, "yaw"), "is for boxes (a cylinder has no heading)")
             if self.radius <= 0:
                 raise ScenarioError(join(path, "radius"), f"must be positive, got {self.radius:g}")
@@ -93,7 +94,7 @@ class ObstacleSet:
         center = np.array([o.center for o in obstacles], dtype=float).reshape(-1, 2)
         half = np.array([np.divide(o.size, 2.0) if o.shape == "box" else (o.radius, o.radius) for o in obstacles],
                         dtype=float).reshape(-1, 2)
-        yaw = np.array([o.yaw for o in obstacles], dtype=float)
+        yaw = np.array([o.yaw or 0.0 for o in obstacles], dtype=float)
         return cls(names, kind, center, half, yaw)
 
     def __len__(self) -> int:
@@ -280,6 +281,24 @@ def starts_inside(pose: np.ndarray, size: np.ndarray, obs: ObstacleSet):
     return (int(i[hit[0]]), int(o[hit[0]])) if len(hit) else None
 
 
+def check_obstacles(obstacles) -> None:
+    """Scenario-level checks of `obstacles:` (each entry checked its own keys): unique names."""
+    check_names(obstacles)
+
+
+def obstacle_at_start(obstacles, pose: np.ndarray, size: np.ndarray, robot_names) -> None:
+    """Refuse (physics) an obstacle that touches or overlaps a robot's footprint at its start pose:
+    MuJoCo would push the two apart violently at the first step."""
+    if not obstacles:
+        return
+    obs = ObstacleSet.of(obstacles)
+    hit = starts_inside(pose, size, obs)
+    if hit is not None:
+        i, o = hit
+        raise ScenarioError(f"obstacles.{o}", f"{obs.names[o]} ({describe(obstacles[o])}) overlaps the start "
+                            f"footprint of {robot_names[i]}")
+
+
 def describe(ob) -> str:
     """A short human description of one obstacle (for error messages)."""
     if ob.shape == "box":
@@ -288,4 +307,112 @@ def describe(ob) -> str:
 
 
 __all__ = ["Obstacle", "ObstacleSet", "signed_distance", "footprint_clearance", "clearance_series",
-           "candidate_pairs", "starts_inside", "footprint_radius", "check_names", "HEIGHT"]
+           "candidate_pairs", "starts_inside", "footprint_radius", "check_names", "check_obstacles",
+           "obstacle_at_start", "HEIGHT"]
+
+
+# --- in the physics world, plots and metrics ------------------------------------------------------
+
+GEOM_PREFIX = "obstacle_"  # MuJoCo geom name of obstacle `name`: obstacle_<name>
+RGBA = (0.45, 0.45, 0.5, 1.0)
+CHASSIS_BITS = 2  # contype/conaffinity of the chassis boxes (models/robot.xml): obstacles touch only them
+
+
+def add_geoms(spec, obstacles) -> None:
+    """Static geoms on the world body, HEIGHT tall, that collide with the chassis boxes only."""
+    import mujoco
+
+    for name, ob in zip(check_names(obstacles), obstacles):
+        g = spec.worldbody.add_geom()
+        g.name = GEOM_PREFIX + name
+        (cx, cy) = (float(c) for c in ob.center)
+        if ob.shape == "box":
+            g.type = mujoco.mjtGeom.mjGEOM_BOX
+            g.size = [ob.size[0] / 2.0, ob.size[1] / 2.0, HEIGHT / 2.0]
+            yaw = float(ob.yaw or 0.0)
+            g.quat = [math.cos(yaw / 2.0), 0.0, 0.0, math.sin(yaw / 2.0)]
+        else:
+            g.type = mujoco.mjtGeom.mjGEOM_CYLINDER
+            g.size = [ob.radius, HEIGHT / 2.0, 0.0]
+        g.pos = [cx, cy, HEIGHT / 2.0]
+        g.contype, g.conaffinity = CHASSIS_BITS, CHASSIS_BITS
+        g.condim = 3
+        g.rgba = list(RGBA)
+
+
+def geom_obstacle_index(model, obstacles) -> np.ndarray:
+    """(ngeom,) obstacle index of every geom of a compiled world, −1 for the others."""
+    import mujoco
+
+    out = np.full(model.ngeom, -1, dtype=np.intp)
+    for k, name in enumerate(check_names(obstacles)):
+        gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, GEOM_PREFIX + name)
+        if gid < 0:
+            raise ValueError(f"world model lacks the geom of obstacle {name!r}: is it built by build_world?")
+        out[gid] = k
+    return out
+
+
+def robot_obstacle_contacts(geoms: np.ndarray, geom_robot: np.ndarray, geom_obstacle: np.ndarray, row: np.ndarray) -> int:
+    """Robot–obstacle pairs among MuJoCo's contacts (geom id pairs (ncon, 2)): writes each robot's
+    lowest-index touching obstacle into `row` (N,) (left −1 where none) and returns the pair count."""
+    if len(geoms) == 0:
+        return 0
+    rob, obs = geom_robot[geoms], geom_obstacle[geoms]
+    a = (rob[:, 0] >= 0) & (obs[:, 1] >= 0)
+    b = (rob[:, 1] >= 0) & (obs[:, 0] >= 0)
+    if not (a.any() or b.any()):
+        return 0
+    pairs = np.unique(np.concatenate([np.column_stack([rob[a, 0], obs[a, 1]]), np.column_stack([rob[b, 1], obs[b, 0]])]), axis=0)
+    first = np.unique(pairs[:, 0], return_index=True)[1]  # sorted by robot, then obstacle
+    row[pairs[first, 0]] = pairs[first, 1]
+    return len(pairs)
+
+
+def draw(ax, obstacles, **style) -> None:
+    """Draw scenario obstacles (resolved-scenario mappings or Obstacle objects) on matplotlib axes."""
+    from matplotlib.patches import Circle, Rectangle
+    from matplotlib.transforms import Affine2D
+
+    kw = {"facecolor": "0.6", "edgecolor": "0.3", "alpha": 0.6, "zorder": 1} | style
+    for i, ob in enumerate(obstacles or ()):
+        get = ob.get if isinstance(ob, dict) else (lambda k, d=None, o=ob: getattr(o, k, d))
+        (cx, cy) = (float(c) for c in get("center"))
+        if get("shape") == "box":
+            L, W = (float(c) for c in get("size"))
+            patch = Rectangle((cx - L / 2, cy - W / 2), L, W, **kw)
+            patch.set_transform(Affine2D().rotate_around(cx, cy, float(get("yaw", 0.0) or 0.0)) + ax.transData)
+        else:
+            patch = Circle((cx, cy), float(get("radius")), **kw)
+        patch.set_label("obstacles" if i == 0 else None)
+        ax.add_patch(patch)
+
+
+def obstacle_metrics(result) -> dict:
+    """metrics.json's obstacle entries: `min_clearance` (smallest footprint–obstacle gap: distance,
+    robot, obstacle, t) on both backends, and `obstacle_contacts` (ticks, first_t, pairs): MuJoCo's
+    chassis–obstacle contacts on physics, footprint overlap (gap 0) on the kinematic backend."""
+    sc, a = result.scenario, result.arrays
+    if not sc.obstacles or len(a["t"]) == 0:
+        return {}
+    obs = ObstacleSet.of(sc.obstacles)
+    size = np.array([(r.preset.length, r.preset.width) for r in sc.robots])
+    t, names = a["t"], list(sc.names)
+    pose = a["pose"]
+    ok = np.isfinite(pose).all(axis=(1, 2))
+    last = len(t) if ok.all() else int(np.argmin(ok))
+    gap, robot, obstacle, touching = clearance_series(pose[:last], size, obs)
+    out: dict = {"min_clearance": None}
+    if last:
+        k = int(np.argmin(gap))
+        out["min_clearance"] = {"distance": float(gap[k]), "robot": names[robot[k]], "obstacle": obs.names[obstacle[k]],
+                                "t": float(t[k])}
+    if "obstacle_contact_with" in a:
+        touching, ticks = a["obstacle_contact_with"], np.flatnonzero(a["obstacle_contacts"] > 0)
+    else:
+        ticks = np.flatnonzero((touching >= 0).any(axis=1))
+    ks, i = np.nonzero(touching >= 0)
+    pairs = sorted({(int(r), int(touching[k, r])) for k, r in zip(ks.tolist(), i.tolist())})
+    out["obstacle_contacts"] = {"ticks": int(len(ticks)), "first_t": float(t[ticks[0]]) if len(ticks) else None,
+                                "pairs": [[names[r], obs.names[o]] for r, o in pairs]}
+    return out

@@ -32,6 +32,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
+from . import obstacles
 from .channel import delivered_fraction
 from .geometry import pair_errors, pair_geometry, pair_indices
 from .results import output_dir, write_file
@@ -253,6 +254,7 @@ def plot_trajectories(runs) -> Figure:
     extent = float(np.ptp(finite, axis=0).max()) if finite.size else 1.0
     arrow = 0.06 * max(extent, 1e-6)
     leader_idx, _ = _leader(traces)
+    obstacles.draw(ax, _scenario(traces).get("obstacles"))
     for tr in traces:
         pose = np.asarray(tr.run.arrays["pose"], dtype=float)
         starts, ends, cs, ce = [], [], [], []

@@ -235,14 +235,16 @@ def safe_command(pose: np.ndarray, cmd: np.ndarray, barrier: Barrier, obstacles=
     return Filtered(out, active, correction, infeasible)
 
 
+GROUPS_FROM = 16  # free robots from which the QP is split into its independent groups first
+
+
 def _groups(con: Constraints, fi, fj, n: int) -> np.ndarray:
     """Connected components of the free robots linked by constraints: label per robot (−1: not free)."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
     both = fi & fj
-    a, c = con.i[both], con.j[both]
-    graph = coo_matrix((np.ones(len(a)), (a, c)), shape=(n, n))
+    graph = coo_matrix((np.ones(int(both.sum())), (con.i[both], con.j[both])), shape=(n, n))
     _, label = connected_components(graph, directed=False)
     free = np.zeros(n, dtype=bool)
     free[con.i[fi]] = True
@@ -250,37 +252,58 @@ def _groups(con: Constraints, fi, fj, n: int) -> np.ndarray:
     return np.where(free, label, -1)
 
 
-def _solve(con: Constraints, fi, fj, b, violated, nominal, l: float, n: int):
-    """Solve the QP over the groups of robots that hold a violated constraint; returns (cmd, infeasible)."""
-    from scipy.sparse import csc_matrix, diags
+def _csc(rows, cols, vals, shape):
+    """A scipy CSC matrix from (row, column, value) triplets without duplicates."""
+    from scipy.sparse import csc_matrix
 
-    label = _groups(con, fi, fj, n)
-    bad = np.unique(np.concatenate([label[con.i[violated & fi]], label[con.j[violated & fj]]]))
-    robots = np.flatnonzero(np.isin(label, bad[bad >= 0]))
+    order = np.lexsort((rows, cols))
+    indptr = np.zeros(shape[1] + 1, dtype=np.int64)
+    np.cumsum(np.bincount(cols, minlength=shape[1]), out=indptr[1:])
+    return csc_matrix((vals[order], rows[order].astype(np.int64), indptr), shape=shape)
+
+
+def _solve(con: Constraints, fi, fj, b, violated, nominal, l: float, n: int):
+    """Solve the QP over the robots it must change; returns (cmd, infeasible).
+
+    The objective is separable, so the QP splits into independent problems, one per group of free
+    robots linked by constraints; a group without a violated constraint keeps the controller's
+    command. Large problems are split first; small ones are solved whole.
+    """
+    free = np.zeros(n, dtype=bool)
+    free[con.i[fi]] = True
+    free[con.j[fj]] = True
+    if free.sum() >= GROUPS_FROM:
+        label = _groups(con, fi, fj, n)
+        bad = np.unique(np.concatenate([label[con.i[violated & fi]], label[con.j[violated & fj]]]))
+        free &= np.isin(label, bad)
+    robots = np.flatnonzero(free)
     slot = np.full(n, -1, dtype=np.intp)
     slot[robots] = np.arange(len(robots))
-    rows = np.flatnonzero((fi & (slot[con.i] >= 0)) | (fj & (slot[np.maximum(con.j, 0)] >= 0) & (con.j >= 0)))
+    jj = np.maximum(con.j, 0)
+    use_i, use_j = fi & (slot[con.i] >= 0), fj & (slot[jj] >= 0)
+    rows = np.flatnonzero(use_i | use_j)
     m, nv = len(rows), 2 * len(robots)
-    ri, rj = con.i[rows], con.j[rows]
-    use_i, use_j = fi[rows], fj[rows]
+    use_i, use_j = use_i[rows], use_j[rows]
+    ri, rj = con.i[rows], jj[rows]
     r_idx = np.arange(m)
-    coo_r = np.concatenate([np.repeat(r_idx[use_i], 2), np.repeat(r_idx[use_j], 2)])
-    coo_c = np.concatenate([(2 * slot[ri[use_i]][:, None] + [0, 1]).ravel(), (2 * slot[rj[use_j]][:, None] + [0, 1]).ravel()])
-    coo_v = np.concatenate([con.ai[rows][use_i].ravel(), con.aj[rows][use_j].ravel()])
-    A = csc_matrix((coo_v, (coo_r, coo_c)), shape=(m, nv))
+    A = _csc(np.concatenate([np.repeat(r_idx[use_i], 2), np.repeat(r_idx[use_j], 2)]),
+             np.concatenate([(2 * slot[ri[use_i]][:, None] + (0, 1)).ravel(), (2 * slot[rj[use_j]][:, None] + (0, 1)).ravel()]),
+             np.concatenate([con.ai[rows][use_i].ravel(), con.aj[rows][use_j].ravel()]), (m, nv))
     weight = np.tile([1.0, l * l], len(robots))
-    P = diags(weight, format="csc")
+    diag = np.arange(nv, dtype=np.int64)
+    P = _csc(diag, diag, weight, (nv, nv))
     q = -weight * nominal[robots].ravel()
     x = _clarabel(P, q, A, b[rows])
     infeasible = x is None
     if infeasible:  # relaxed: A u − s ≤ b, −s ≤ 0, + SLACK_WEIGHT Σ s²
-        from scipy.sparse import bmat, identity
-
-        eye = identity(m, format="csc")
-        P2 = bmat([[P, None], [None, SLACK_WEIGHT * eye]], format="csc")
-        q2 = np.concatenate([q, np.zeros(m)])
-        A2 = bmat([[A, -eye], [None, -eye]], format="csc")
-        x = _clarabel(P2, q2, A2, np.concatenate([b[rows], np.zeros(m)]))
+        ext = np.arange(nv, nv + m, dtype=np.int64)
+        P2 = _csc(np.concatenate([diag, ext]), np.concatenate([diag, ext]),
+                  np.concatenate([weight, np.full(m, SLACK_WEIGHT)]), (nv + m, nv + m))
+        Ac = A.tocoo()
+        A2 = _csc(np.concatenate([Ac.row, r_idx, m + r_idx]).astype(np.int64),
+                  np.concatenate([Ac.col, ext, ext]).astype(np.int64),
+                  np.concatenate([Ac.data, -np.ones(2 * m)]), (2 * m, nv + m))
+        x = _clarabel(P2, np.concatenate([q, np.zeros(m)]), A2, np.concatenate([b[rows], np.zeros(m)]))
         x = None if x is None else x[:nv]
     out = nominal.copy()
     out[robots] = 0.0 if x is None else x.reshape(-1, 2)
@@ -316,3 +339,89 @@ def _clarabel_once(P, q, A, b, tol):
         return "Error", None
     x = np.asarray(sol.x, dtype=float)
     return str(sol.status), (x if np.isfinite(x).all() else None)
+
+
+# --- the filter in the run loop -------------------------------------------------------------------
+
+
+def barrier_of(scenario) -> Barrier:
+    """The certificate's constants for a scenario with a `safety:` key."""
+    from .obstacles import footprint_radius
+
+    spec = scenario.safety
+    l = float(spec.projection_distance)
+    presets = [r.preset for r in scenario.robots]
+    if spec.safety_radius is not None:
+        radius = np.full(len(presets), float(spec.safety_radius))
+    else:
+        radius = footprint_radius([p.length for p in presets], [p.width for p in presets]) + l
+    cubic = spec.class_k == "cubic"
+    if spec.range is not None:
+        reach = float(spec.range)
+    else:  # the preset's speeds bound the command even under `limits: none` (see the README)
+        speed = float(point_speed([p.max_speed for p in presets], [p.track for p in presets], l).max())
+        reach = max(quiet_reach(speed, float(rho), float(spec.gain), cubic) for rho in (radius.min(), radius.max()))
+    names = scenario.names if spec.robots is None else spec.robots
+    filtered = np.isin(np.array(scenario.names), np.array(names))
+    return Barrier(radius, l, float(spec.gain), cubic, reach, filtered)
+
+
+class SafetyFilter:
+    """The certificate between the controller and the limits, with its per-tick records:
+
+      safe_cmd (N, 2)         the filter's command (what the limits receive)
+      safety_active (N,)      where it differs from the controller's raw command
+      safety_correction (N,)  by how much: |J_i (u_i − û_i)|, the projected point's velocity change (m/s)
+      safety_infeasible ()    the QP had no solution at this tick (relaxed, or stopped)
+
+    It reads the fleet state the controller reads (measured pose).
+    """
+
+    def __init__(self, scenario):
+        from scipy.spatial import cKDTree
+
+        from .obstacles import ObstacleSet
+
+        self.barrier = barrier_of(scenario)
+        self.n = len(scenario.robots)
+        obstacles = scenario.obstacles or ()
+        self.obstacles = ObstacleSet.of(obstacles) if obstacles else None
+        self.tree = cKDTree(self.obstacles.center) if self.obstacles is not None else None
+        self.last: Filtered | None = None
+
+    def series(self) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+        n, f8 = self.n, np.dtype(np.float64)
+        return {"safe_cmd": ((n, 2), f8), "safety_active": ((n,), np.dtype(bool)),
+                "safety_correction": ((n,), f8), "safety_infeasible": ((), np.dtype(bool))}
+
+    def __call__(self, k: int, state, raw: np.ndarray) -> np.ndarray:
+        self.last = safe_command(state.pose, raw, self.barrier, self.obstacles, self.tree)
+        return self.last.cmd
+
+    def record(self, k: int, out: dict[str, np.ndarray]) -> None:
+        f = self.last
+        out["safe_cmd"][k] = f.cmd
+        out["safety_active"][k] = f.active
+        out["safety_correction"][k] = f.correction
+        out["safety_infeasible"][k] = f.infeasible
+
+
+def make_safety(scenario) -> SafetyFilter | None:
+    """The scenario's safety filter, or None without a `safety:` key (the loop is then unchanged)."""
+    return SafetyFilter(scenario) if getattr(scenario, "safety", None) is not None else None
+
+
+def safety_metrics(arrays: dict, names) -> dict | None:
+    """metrics.json's `safety`: share of ticks the filter changed each robot's command, the largest
+    correction (m/s of the projected point, with robot and time), and the infeasible ticks."""
+    if "safety_active" not in arrays or len(arrays["t"]) == 0:
+        return None
+    active, corr, t = arrays["safety_active"], arrays["safety_correction"], arrays["t"]
+    k, i = np.unravel_index(int(np.argmax(corr)), corr.shape)
+    infeasible = np.flatnonzero(arrays["safety_infeasible"])
+    return {
+        "active_fraction": {"total": float(active.mean()), "per_robot": {str(n): float(active[:, j].mean()) for j, n in enumerate(names)}},
+        "largest_correction": {"value": float(corr[k, i]), "robot": str(names[i]), "t": float(t[k])},
+        "infeasible_ticks": int(len(infeasible)),
+        "first_infeasible_t": float(t[infeasible[0]]) if len(infeasible) else None,
+    }

@@ -23,7 +23,9 @@ from .channel import CommunicationSpec, ticks_of
 from .controllers.user import FreeConfig, build_free_config, find_entry_point, import_plugin
 from .geometry import footprints_overlap
 from .graph import Graph, GraphError, validate as validate_graph
+from .obstacles import Obstacle, check_obstacles, obstacle_at_start
 from .robot import DEFAULT_PRESET, PRESETS, FleetLimits, Preset
+from .safety import SafetySpec
 from .ticks import whole_ratio
 from .schema import ScenarioError, build, convert, join, option, parse_number, suggest, to_plain
 
@@ -274,6 +276,10 @@ class Scenario:
     communication: CommunicationSpec | None = option(
         None, "the radio between robots: delay, jitter, loss, bursts, link failures (default: perfect)"
     )
+    obstacles: tuple[Obstacle, ...] | None = option(None, "static obstacles: boxes and cylinders on the floor")
+    safety: SafetySpec | None = option(
+        None, "collision-avoidance filter between controller and limits (`safety: {}`: on, every default)"
+    )
 
     # -- validation across keys --
     def check(self, path: str) -> None:
@@ -323,6 +329,14 @@ class Scenario:
             self._check_pairs()
         self._check_physics()
         self._check_communication()
+        self._check_safety()
+
+    def _check_safety(self) -> None:
+        """Obstacle names, and the robots the safety filter applies to."""
+        check_obstacles(self.obstacles or ())
+        if self.safety is not None and self.safety.robots is not None:
+            for i, name in enumerate(self.safety.robots):
+                self._check_name(f"safety.robots.{i}", name)
 
     def _check_communication(self) -> None:
         comm = self.communication
@@ -405,6 +419,7 @@ class Scenario:
             raise ScenarioError(
                 f"robots.{j}.pose", f"{self.names[j]} starts overlapping {self.names[i]} (their footprints intersect)"
             )
+        obstacle_at_start(self.obstacles or (), pose, size, self.names)
 
     # -- derived quantities --
     @cached_property
@@ -481,7 +496,7 @@ class Scenario:
         """The fully resolved scenario as plain data; loading it gives an equal Scenario."""
         data = to_plain(self)
         order = ["schema", "name", "notes", "seed", "duration", "control_dt", "robot", "plugins", "limits", "robots",
-                 "leader", "graph", "controller", "physics", "communication"]
+                 "leader", "graph", "controller", "physics", "communication", "obstacles", "safety"]
         return {k: data[k] for k in order if k in data}
 
     def to_yaml(self) -> str:

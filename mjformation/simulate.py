@@ -20,6 +20,7 @@ from .channel import make_channel
 from .controllers import make_controller
 from .controllers.user import ControllerError
 from .robot import Limiter, wheel_speeds
+from .safety import make_safety
 from ._kernels import all_finite, log_tick
 from .schema import ScenarioError
 
@@ -102,10 +103,13 @@ class Loop:
         self.sim = make_backend(backend, scenario)
         self.channel = make_channel(scenario)
         self.controller = make_controller(scenario, self.channel)
+        self.safety = make_safety(scenario)  # None without `safety:`: then the loop is exactly as without it
         limits = scenario.fleet_limits
         self.limiter = Limiter(limits, scenario.control_dt)
         series.update(self.sim.series())
         series.update(self.channel.series())
+        if self.safety is not None:
+            series.update(self.safety.series())
         _check_memory(scenario, series)
         self.arrays = arrays = {"t": scenario.times.copy(), "names": np.array(scenario.names)}
         for name, (shape, dtype) in series.items():
@@ -122,15 +126,19 @@ class Loop:
             self.scenario, self.arrays, self.sim, self.channel, self.controller, self.limiter)
         pose, cmd_log, applied_log, vel_log, sat_log = a["pose"], a["cmd"], a["applied"], a["vel"], a["saturated"]
         T, n, state, omega_prev = sc.ticks, len(pose[0]), self.state, self.omega_prev
+        safety = self.safety
         k = self.k
         stop = min(k + count, T + 1)
         try:
             while k < stop:
                 raw = _check_command(controller(state, k), n, k, sc)
-                applied, omega, sat = limiter(raw, omega_prev)
+                # SPEC §5.3: controller → safety filter → limits → backend; `cmd` logs the raw command
+                applied, omega, sat = limiter(raw if safety is None else safety(k, state, raw), omega_prev)
                 log_tick(k, state.pose, state.vel, raw, applied, sat, pose, vel_log, cmd_log, applied_log, sat_log)
                 sim.record(k, a)
                 channel.record(k, a)
+                if safety is not None:
+                    safety.record(k, a)
                 k += 1  # tick k − 1 is complete: kept even if the backend diverges integrating past it
                 if k <= T:
                     state = sim.advance(applied, omega)

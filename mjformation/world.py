@@ -32,6 +32,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from mjformation import obstacles
 from mjformation.robot import Preset
 from mjformation.ticks import steps_per_tick
 
@@ -229,7 +230,7 @@ def _place_cameras(spec: mujoco.MjSpec, poses: np.ndarray) -> None:
 
 
 def build_world(scenario) -> mujoco.MjSpec:
-    """Compose the MuJoCo world of a scenario: arena, patches and one robot per scenario robot.
+    """Compose the MuJoCo world of a scenario: arena, patches, obstacles and one robot per scenario robot.
 
     Robot i is attached with the prefix "<name>/" (so "F1/chassis", "F1/wheel_left", ...), in
     scenario order, at its initial pose (x, y, θ) with the chassis frame (axle midpoint) at the
@@ -245,6 +246,7 @@ def build_world(scenario) -> mujoco.MjSpec:
     floor = world.geom("floor")
     floor.friction = [mu, WHEEL_FRICTION_TORSION, WHEEL_FRICTION_ROLLING]
     _add_patches(world, getattr(phys, "patches", ()) or ())
+    obstacles.add_geoms(world, getattr(scenario, "obstacles", None) or ())
     robot = load_robot_spec()
     robot.option.timestep = timestep  # same options in parent and child: no attach conflict
     _set_history(robot, steps_per_tick(float(scenario.control_dt), timestep))

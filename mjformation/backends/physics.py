@@ -36,6 +36,8 @@ interval [t_{k−1}, t_k):
   slip_long (N, 2)     longitudinal slip r_real ω − v_contact per wheel, v_contact = v ± w b/2 the
                        forward velocity of the wheel centre (right wheel at −b/2: v + w b/2)
   contacts ()          number of distinct robot–robot pairs in contact (chassis boxes touching)
+  obstacle_contacts (), obstacle_contact_with (N,)  with obstacles: robot–obstacle pairs in contact,
+                       and each robot's lowest-index touching obstacle (−1 if none)
   contact_with (N,)    for each robot the lowest index of another robot it touches, −1 if none.
                        Exact for the set of robots in contact and for every pair whenever no robot
                        touches more than one other; in a pile-up a pair (i, j) is only listed when
@@ -63,6 +65,7 @@ import math
 import mujoco
 import numpy as np
 
+from mjformation import obstacles
 from mjformation.world import WorldIndex, build_world, robot_physics_of
 
 from .. import _kernels
@@ -125,6 +128,8 @@ class PhysicsBackend(Backend):
         self._v_idx = np.concatenate([ix.free_v, ix.wheel_v], axis=1).T.copy()  # (8, N)
         self._chassis_geom = np.zeros(m.ngeom, dtype=bool)
         self._chassis_geom[ix.chassis_geom] = True
+        # obstacles: geom → obstacle index (None without obstacles: nothing more is recorded)
+        self._geom_obstacle = obstacles.geom_obstacle_index(m, scenario.obstacles) if scenario.obstacles else None
 
         # preallocated buffers and their views (no allocation on the hot path)
         z = np.zeros
@@ -205,6 +210,9 @@ class PhysicsBackend(Backend):
         if self.measured:
             out["true_pose"] = ((n, 3), f8)
             out["true_vel"] = ((n, 2), f8)
+        if self._geom_obstacle is not None:  # robot–obstacle contacts, recorded like robot–robot ones
+            out["obstacle_contacts"] = ((), i4)
+            out["obstacle_contact_with"] = ((n,), i4)
         return out
 
     def record(self, k: int, out: dict[str, np.ndarray]) -> None:
@@ -220,6 +228,11 @@ class PhysicsBackend(Backend):
                                self._force, ix.actuator, self._qpos, self._history, ix.torque_history,
                                ix.speed_history, self.nstep, self._h, *self._rows)
         self._contacts[k] = self._robot_contacts(k)
+        if self._geom_obstacle is not None:
+            row = out["obstacle_contact_with"][k]
+            row.fill(-1)
+            out["obstacle_contacts"][k] = obstacles.robot_obstacle_contacts(
+                self.data.contact.geom, self.index.geom_robot, self._geom_obstacle, row)
         if self._true_rows is not None:
             self._true_rows[0][k] = self.true_pose
             self._true_rows[1][k] = self.true_vel
