@@ -48,7 +48,7 @@ from .schema import ScenarioError, join, option
 
 ACTIVE_TOL = 1e-6  # m/s: a change of the projected point's velocity below this counts as unchanged
 SLACK_WEIGHT = 1e4  # penalty on the squared slack of the relaxed problem (per constraint, (m²/s)⁻²)
-DEFAULT_GAIN = 2.0  # γ of the linear class-K function (1/s)
+DEFAULT_GAIN = 1.0  # γ of the linear class-K function (1/s): low enough that the p3dx can brake (see README)
 DEFAULT_PROJECTION = 0.05  # l (m)
 TIGHT_TOL = 1e-11  # Clarabel gap and feasibility tolerances of the first attempt
 
