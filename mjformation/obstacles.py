@@ -18,6 +18,7 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
+import numba
 import numpy as np
 
 from .schema import ScenarioError, join, option
@@ -118,30 +119,44 @@ def signed_distance(points: np.ndarray, obs: ObstacleSet, idx: np.ndarray | None
       the direction from the nearest point of the box; inside, the normal of the nearest side.
       Cylinder: radial (along +x at the centre itself).
     """
-    points = np.asarray(points, dtype=float).reshape(-1, 2)
-    idx = np.arange(len(points)) if idx is None else np.asarray(idx, dtype=np.intp)
-    c, s = np.cos(obs.yaw[idx]), np.sin(obs.yaw[idx])
-    rel = points - obs.center[idx]
-    half = obs.half[idx]
-    # box, in its own frame: q = Rᵀ rel; d = |q| − half
-    qx, qy = c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]
-    dx, dy = np.abs(qx) - half[:, 0], np.abs(qy) - half[:, 1]
-    ox, oy = np.maximum(dx, 0.0), np.maximum(dy, 0.0)
-    outside = np.hypot(ox, oy)
-    inside = np.minimum(np.maximum(dx, dy), 0.0)
-    sd_box = outside + inside
-    sx, sy = np.where(qx < 0, -1.0, 1.0), np.where(qy < 0, -1.0, 1.0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        nx = np.where(outside > 0, sx * ox / np.where(outside > 0, outside, 1.0), np.where(dx >= dy, sx, 0.0))
-        ny = np.where(outside > 0, sy * oy / np.where(outside > 0, outside, 1.0), np.where(dx >= dy, 0.0, sy))
-    box_n = np.column_stack([c * nx - s * ny, s * nx + c * ny])
-    # cylinder
-    r = np.hypot(rel[:, 0], rel[:, 1])
-    sd_cyl = r - half[:, 0]
-    safe = np.where(r > 0, r, 1.0)
-    cyl_n = np.where((r > 0)[:, None], rel / safe[:, None], np.array([1.0, 0.0]))
-    is_box = obs.kind[idx] == BOX
-    return np.where(is_box, sd_box, sd_cyl), np.where(is_box[:, None], box_n, cyl_n)
+    points = np.ascontiguousarray(points, dtype=float).reshape(-1, 2)
+    idx = np.arange(len(points)) if idx is None else np.ascontiguousarray(idx, dtype=np.intp)
+    sd, normal = np.empty(len(points)), np.empty((len(points), 2))
+    _signed_distances(points, idx, obs.kind, obs.center, obs.half, np.cos(obs.yaw), np.sin(obs.yaw), sd, normal)
+    return sd, normal
+
+
+@numba.njit(cache=True, nogil=True)
+def _signed_distances(points, idx, kind, center, half, cyaw, syaw, sd, normal):
+    for k in range(points.shape[0]):
+        o = idx[k]
+        sd[k], normal[k, 0], normal[k, 1] = point_obstacle(points[k, 0], points[k, 1], kind[o], center[o, 0],
+                                                           center[o, 1], half[o, 0], half[o, 1], cyaw[o], syaw[o])
+
+
+@numba.njit(cache=True, nogil=True)
+def point_obstacle(px, py, kind, cx, cy, hx, hy, c, s):
+    """Signed distance and outward normal (sd, n_x, n_y) of one point to one obstacle: a box of half
+    sizes (hx, hy) turned by the yaw with cosine c and sine s, or (kind CYLINDER) a cylinder of radius hx."""
+    rx, ry = px - cx, py - cy
+    if kind == 1:  # cylinder of radius hx
+        r = math.sqrt(rx * rx + ry * ry)
+        if r > 0.0:
+            return r - hx, rx / r, ry / r
+        return -hx, 1.0, 0.0
+    qx, qy = c * rx + s * ry, -s * rx + c * ry
+    sx = -1.0 if qx < 0 else 1.0
+    sy = -1.0 if qy < 0 else 1.0
+    dx, dy = abs(qx) - hx, abs(qy) - hy
+    ox, oy = max(dx, 0.0), max(dy, 0.0)
+    out = math.sqrt(ox * ox + oy * oy)
+    if out > 0.0:
+        nx, ny, sd = sx * ox / out, sy * oy / out, out
+    elif dx >= dy:
+        nx, ny, sd = sx, 0.0, dx
+    else:
+        nx, ny, sd = 0.0, sy, dy
+    return sd, c * nx - s * ny, s * nx + c * ny
 
 
 def _rect_corners(pose: np.ndarray, half: np.ndarray) -> np.ndarray:

@@ -39,11 +39,14 @@ the problem get the zero command (stop). The output is always finite.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
+import numba
 import numpy as np
 
+from .obstacles import point_obstacle
 from .schema import ScenarioError, join, option
 
 ACTIVE_TOL = 1e-6  # m/s: a change of the projected point's velocity below this counts as unchanged
@@ -157,44 +160,93 @@ def constraints(pose: np.ndarray, barrier: Barrier, obstacles=None, obstacle_tre
         ⇔  −2eᵀJ_i u_i + 2eᵀJ_j u_j ≤ α(h_ij).
     Obstacle o, signed distance s and outward normal n at p̃_i:  ḣ = 2(s + ρ_i) nᵀJ_i u_i ≥ −α(h)
         ⇔  −2(s + ρ_i) nᵀJ_i u_i ≤ α(h_io).
-    Pairs of two unfiltered robots are left out (nothing may change for them).
+    Pairs of two unfiltered robots are left out (nothing may change for them). The candidates come
+    from k-d trees; the rows are written by compiled kernels (one call each, whatever N).
     """
     from scipy.spatial import cKDTree
 
     l, rho, filt = barrier.projection, barrier.radius, barrier.filtered
-    theta = pose[:, 2]
+    pose = np.ascontiguousarray(pose, dtype=float)
+    theta = np.ascontiguousarray(pose[:, 2])
     pts = projected_points(pose, l)
     n = len(pose)
     if n >= 2:
         pairs = cKDTree(pts).query_pairs(2.0 * float(rho.max()) + barrier.reach, output_type="ndarray")
     else:
         pairs = np.zeros((0, 2), dtype=np.intp)
-    pi, pj = pairs[:, 0].astype(np.intp), pairs[:, 1].astype(np.intp)
-    e = pts[pi] - pts[pj]
-    dist = np.hypot(e[:, 0], e[:, 1])
-    D = rho[pi] + rho[pj]
-    keep = (dist - D <= barrier.reach) & (filt[pi] | filt[pj])
-    pi, pj, e, D = pi[keep], pj[keep], e[keep], D[keep]
-    h_pair = np.einsum("ij,ij->i", e, e) - D * D
-    rows_i = point_rows(-2.0 * e, theta[pi], l)
-    rows_j = point_rows(2.0 * e, theta[pj], l)
-    parts = [(pi, pj, rows_i, rows_j, h_pair)]
+    cand_i = cand_o = np.zeros(0, dtype=np.intp)
     if obstacles is not None and len(obstacles):
-        from .obstacles import candidate_pairs, signed_distance
+        cand_i, cand_o = near_obstacles(pts, filt, float(rho.max()) + barrier.reach, obstacles, obstacle_tree)
+    size = len(pairs) + len(cand_i)
+    I, J = np.empty(size, dtype=np.intp), np.empty(size, dtype=np.intp)
+    AI, AJ, H = np.empty((size, 2)), np.empty((size, 2)), np.empty(size)
+    k = _pair_rows(pts, theta, np.ascontiguousarray(pairs, dtype=np.intp), rho, filt, l, barrier.reach, I, J, AI, AJ, H)
+    if len(cand_i):
+        o = obstacles
+        k = _obstacle_rows(pts, theta, cand_i, cand_o, o.kind, o.center, o.half, np.cos(o.yaw), np.sin(o.yaw),
+                           rho, l, barrier.reach, k, I, J, AI, AJ, H)
+    h = H[:k]
+    return Constraints(I[:k], J[:k], AI[:k], AJ[:k], barrier.alpha(h), h)
 
-        idx = np.flatnonzero(filt)
-        oi, oo = candidate_pairs(np.column_stack([pts[idx], theta[idx]]), rho[idx] + barrier.reach, obstacles,
-                                 obstacle_tree)
-        oi = idx[oi]
-        sd, normal = signed_distance(pts[oi], obstacles, oo)
-        near = sd - rho[oi] <= barrier.reach
-        oi, sd, normal = oi[near], sd[near], normal[near]
-        radial = sd + rho[oi]
-        h_obs = radial * radial - 4.0 * rho[oi] ** 2
-        rows = point_rows(-2.0 * radial[:, None] * normal, theta[oi], l)
-        parts.append((oi, np.full(len(oi), -1, dtype=np.intp), rows, np.zeros_like(rows), h_obs))
-    i, j, ai, aj, h = (np.concatenate(x) for x in zip(*parts))
-    return Constraints(i, j, ai, aj, barrier.alpha(h), h)
+
+def near_obstacles(pts: np.ndarray, filt: np.ndarray, radius: float, obstacles, tree=None):
+    """(robot, obstacle) candidates: filtered robots whose point is within `radius` + the
+    obstacle's bound of its centre. One k-d tree query over the obstacle centres for all robots,
+    asking for more neighbours until the last one asked for is out of range (so none is missed)."""
+    from scipy.spatial import cKDTree
+
+    tree = tree if tree is not None else cKDTree(obstacles.center)
+    idx = np.flatnonzero(filt)
+    m = len(obstacles)
+    reach = radius + float(obstacles.bound.max())
+    k = min(m, 4)
+    while True:
+        d, o = tree.query(pts[idx], k=np.arange(1, k + 1), distance_upper_bound=reach)
+        if k == m or not np.isfinite(d[:, -1]).any():
+            break
+        k = min(m, 2 * k)
+    row, col = np.nonzero(np.isfinite(d))
+    return np.ascontiguousarray(idx[row]), np.ascontiguousarray(o[row, col].astype(np.intp))
+
+
+@numba.njit(cache=True, nogil=True)
+def _pair_rows(pts, theta, pairs, rho, filt, l, reach, I, J, AI, AJ, H):
+    """Rows of the robot–robot constraints for candidate pairs within `reach`; returns their count."""
+    k = 0
+    for p in range(pairs.shape[0]):
+        i, j = pairs[p, 0], pairs[p, 1]
+        if not (filt[i] or filt[j]):
+            continue
+        ex, ey = pts[i, 0] - pts[j, 0], pts[i, 1] - pts[j, 1]
+        D = rho[i] + rho[j]
+        if math.sqrt(ex * ex + ey * ey) - D > reach:
+            continue
+        I[k], J[k], H[k] = i, j, ex * ex + ey * ey - D * D
+        c, s = math.cos(theta[i]), math.sin(theta[i])  # gradient −2e for robot i, times J_i
+        AI[k, 0], AI[k, 1] = -2.0 * (ex * c + ey * s), -2.0 * l * (ey * c - ex * s)
+        c, s = math.cos(theta[j]), math.sin(theta[j])  # +2e for robot j
+        AJ[k, 0], AJ[k, 1] = 2.0 * (ex * c + ey * s), 2.0 * l * (ey * c - ex * s)
+        k += 1
+    return k
+
+
+@numba.njit(cache=True, nogil=True)
+def _obstacle_rows(pts, theta, cand_i, cand_o, kind, center, half, cyaw, syaw, rho, l, reach, k, I, J, AI, AJ, H):
+    """Rows of the robot–obstacle constraints for candidates within `reach`, appended after row k."""
+    for p in range(cand_i.shape[0]):
+        i, o = cand_i[p], cand_o[p]
+        sd, nx, ny = point_obstacle(pts[i, 0], pts[i, 1], kind[o], center[o, 0], center[o, 1], half[o, 0],
+                                      half[o, 1], cyaw[o], syaw[o])
+        if sd - rho[i] > reach:
+            continue
+        radial = sd + rho[i]
+        I[k], J[k], H[k] = i, -1, radial * radial - 4.0 * rho[i] * rho[i]
+        gx, gy = -2.0 * radial * nx, -2.0 * radial * ny
+        c, s = math.cos(theta[i]), math.sin(theta[i])
+        AI[k, 0], AI[k, 1] = gx * c + gy * s, l * (gy * c - gx * s)
+        AJ[k, 0], AJ[k, 1] = 0.0, 0.0
+        k += 1
+    return k
 
 
 @dataclass
@@ -211,28 +263,48 @@ class Filtered:
 
 def safe_command(pose: np.ndarray, cmd: np.ndarray, barrier: Barrier, obstacles=None, obstacle_tree=None) -> Filtered:
     """The certificate's command for one tick: closest to `cmd` (N, 2) that keeps every barrier."""
-    pose = np.asarray(pose, dtype=float)
-    nominal = np.asarray(cmd, dtype=float)
-    out = nominal.copy()
+    nominal = np.ascontiguousarray(cmd, dtype=float)
     n = len(nominal)
     con = constraints(pose, barrier, obstacles, obstacle_tree)
-    infeasible = False
-    if len(con.i):
-        # rows in terms of the free robots only: an unfiltered robot's command is a constant
-        fi, fj = barrier.filtered[con.i], np.where(con.j >= 0, barrier.filtered[np.maximum(con.j, 0)], False)
-        lhs_i = np.einsum("ij,ij->i", con.ai, nominal[con.i])
-        lhs_j = np.where(con.j >= 0, np.einsum("ij,ij->i", con.aj, nominal[np.maximum(con.j, 0)]), 0.0)
-        b = con.b - np.where(fi, 0.0, lhs_i) - np.where(fj, 0.0, lhs_j)
-        slack = b - np.where(fi, lhs_i, 0.0) - np.where(fj, lhs_j, 0.0)  # b − A û over the free part
-        if (slack < 0).any():
-            solved, infeasible = _solve(con, fi, fj, b, slack < 0, nominal, barrier.projection, n)
-            out = solved
-    w = np.array([1.0, barrier.projection ** 2])
-    correction = np.sqrt(((out - nominal) ** 2 * w).sum(axis=1))
-    active = correction > ACTIVE_TOL
-    out[~active] = nominal[~active]
-    correction[~active] = 0.0
+    K = len(con.i)
+    fi, fj = np.empty(K, dtype=np.bool_), np.empty(K, dtype=np.bool_)
+    b, slack = np.empty(K), np.empty(K)
+    out, infeasible = nominal.copy(), False
+    if K and _free_rhs(con.i, con.j, con.ai, con.aj, con.b, barrier.filtered, nominal, fi, fj, b, slack):
+        out, infeasible = _solve(con, fi, fj, b, slack < 0, nominal, barrier.projection, n)
+    active, correction = np.empty(n, dtype=np.bool_), np.empty(n)
+    _finish(out, nominal, barrier.projection ** 2, ACTIVE_TOL, active, correction)
     return Filtered(out, active, correction, infeasible)
+
+
+@numba.njit(cache=True, nogil=True)
+def _free_rhs(I, J, AI, AJ, B, filt, nominal, fi, fj, b, slack):
+    """The rows over the free robots only: an unfiltered robot's command is a constant moved to the
+    right-hand side b; slack = b − A û over the free part. Returns whether any row is violated."""
+    violated = False
+    for k in range(I.shape[0]):
+        i, j = I[k], J[k]
+        lhs_i = AI[k, 0] * nominal[i, 0] + AI[k, 1] * nominal[i, 1]
+        lhs_j = AJ[k, 0] * nominal[j, 0] + AJ[k, 1] * nominal[j, 1] if j >= 0 else 0.0
+        fi[k], fj[k] = filt[i], j >= 0 and filt[j]
+        b[k] = B[k] - (0.0 if fi[k] else lhs_i) - (0.0 if fj[k] else lhs_j)
+        slack[k] = b[k] - (lhs_i if fi[k] else 0.0) - (lhs_j if fj[k] else 0.0)
+        violated |= slack[k] < 0.0
+    return violated
+
+
+@numba.njit(cache=True, nogil=True)
+def _finish(out, nominal, l2, tol, active, correction):
+    """correction = |J (u − û)| per robot; below `tol` the controller's command is kept exactly."""
+    for i in range(out.shape[0]):
+        dv, dw = out[i, 0] - nominal[i, 0], out[i, 1] - nominal[i, 1]
+        c = math.sqrt(dv * dv + l2 * dw * dw)
+        active[i] = c > tol
+        if active[i]:
+            correction[i] = c
+        else:
+            correction[i] = 0.0
+            out[i, 0], out[i, 1] = nominal[i, 0], nominal[i, 1]
 
 
 GROUPS_FROM = 16  # free robots from which the QP is split into its independent groups first
@@ -254,12 +326,60 @@ def _groups(con: Constraints, fi, fj, n: int) -> np.ndarray:
 
 def _csc(rows, cols, vals, shape):
     """A scipy CSC matrix from (row, column, value) triplets without duplicates."""
-    from scipy.sparse import csc_matrix
-
     order = np.lexsort((rows, cols))
     indptr = np.zeros(shape[1] + 1, dtype=np.int64)
     np.cumsum(np.bincount(cols, minlength=shape[1]), out=indptr[1:])
-    return csc_matrix((vals[order], rows[order].astype(np.int64), indptr), shape=shape)
+    return _csc_of(vals[order], rows[order].astype(np.int64), indptr, shape)
+
+
+def _csc_of(data, indices, indptr, shape):
+    from scipy.sparse import csc_matrix
+
+    return csc_matrix((data, indices, indptr), shape=shape)
+
+
+def _diagonal(weight):
+    idx = np.arange(len(weight) + 1, dtype=np.int64)
+    return _csc_of(np.asarray(weight, dtype=float), idx[:-1], idx, (len(weight), len(weight)))
+
+
+@numba.njit(cache=True, nogil=True)
+def _assemble(I, J, AI, AJ, fi, fj, slot, rows, indptr, indices, data):
+    """The QP's constraint matrix in CSC form, columns (v, w) of each free robot in slot order:
+    the constraint rows that touch a robot with a slot, numbered in order (their indices into the
+    constraint list go to `rows`). Returns the number of QP rows; nnz is indptr[-1]."""
+    nv = indptr.shape[0] - 1
+    count = np.zeros(nv, dtype=np.int64)
+    m = 0
+    for k in range(I.shape[0]):
+        a = slot[I[k]] if fi[k] else -1
+        c = slot[J[k]] if fj[k] else -1
+        if a < 0 and c < 0:
+            continue
+        rows[m] = k
+        m += 1
+        if a >= 0:
+            count[2 * a] += 1
+            count[2 * a + 1] += 1
+        if c >= 0:
+            count[2 * c] += 1
+            count[2 * c + 1] += 1
+    indptr[0] = 0
+    for col in range(nv):
+        indptr[col + 1] = indptr[col] + count[col]
+    fill = indptr[:-1].copy()
+    for r in range(m):  # rows in increasing order: sorted indices within every column
+        k = rows[r]
+        a = slot[I[k]] if fi[k] else -1
+        c = slot[J[k]] if fj[k] else -1
+        for robot, coef in ((a, AI), (c, AJ)):
+            if robot >= 0:
+                for d in range(2):
+                    col = 2 * robot + d
+                    indices[fill[col]] = r
+                    data[fill[col]] = coef[k, d]
+                    fill[col] += 1
+    return m
 
 
 def _solve(con: Constraints, fi, fj, b, violated, nominal, l: float, n: int):
@@ -279,26 +399,21 @@ def _solve(con: Constraints, fi, fj, b, violated, nominal, l: float, n: int):
     robots = np.flatnonzero(free)
     slot = np.full(n, -1, dtype=np.intp)
     slot[robots] = np.arange(len(robots))
-    jj = np.maximum(con.j, 0)
-    use_i, use_j = fi & (slot[con.i] >= 0), fj & (slot[jj] >= 0)
-    rows = np.flatnonzero(use_i | use_j)
-    m, nv = len(rows), 2 * len(robots)
-    use_i, use_j = use_i[rows], use_j[rows]
-    ri, rj = con.i[rows], jj[rows]
-    r_idx = np.arange(m)
-    A = _csc(np.concatenate([np.repeat(r_idx[use_i], 2), np.repeat(r_idx[use_j], 2)]),
-             np.concatenate([(2 * slot[ri[use_i]][:, None] + (0, 1)).ravel(), (2 * slot[rj[use_j]][:, None] + (0, 1)).ravel()]),
-             np.concatenate([con.ai[rows][use_i].ravel(), con.aj[rows][use_j].ravel()]), (m, nv))
+    nv = 2 * len(robots)
+    rows = np.empty(len(con.i), dtype=np.intp)
+    indptr, indices, data = np.empty(nv + 1, dtype=np.int64), np.empty(4 * len(con.i), dtype=np.int64), np.empty(4 * len(con.i))
+    m = _assemble(con.i, con.j, con.ai, con.aj, fi, fj, slot, rows, indptr, indices, data)
+    rows = rows[:m]
+    A = _csc_of(data[:indptr[-1]], indices[:indptr[-1]], indptr, (m, nv))
     weight = np.tile([1.0, l * l], len(robots))
-    diag = np.arange(nv, dtype=np.int64)
-    P = _csc(diag, diag, weight, (nv, nv))
+    P = _diagonal(weight)
     q = -weight * nominal[robots].ravel()
     x = _clarabel(P, q, A, b[rows])
     infeasible = x is None
     if infeasible:  # relaxed: A u − s ≤ b, −s ≤ 0, + SLACK_WEIGHT Σ s²
         ext = np.arange(nv, nv + m, dtype=np.int64)
-        P2 = _csc(np.concatenate([diag, ext]), np.concatenate([diag, ext]),
-                  np.concatenate([weight, np.full(m, SLACK_WEIGHT)]), (nv + m, nv + m))
+        r_idx = np.arange(m)
+        P2 = _diagonal(np.concatenate([weight, np.full(m, SLACK_WEIGHT)]))
         Ac = A.tocoo()
         A2 = _csc(np.concatenate([Ac.row, r_idx, m + r_idx]).astype(np.int64),
                   np.concatenate([Ac.col, ext, ext]).astype(np.int64),

@@ -201,3 +201,26 @@ def test_quiet_reach_is_the_root():
         alpha = (lambda h: gain * h**3) if cubic else (lambda h: gain * h)
         assert 2 * d * S == pytest.approx(alpha(d * d - D * D), rel=1e-9)
         assert 2 * (d - 1e-3) * S > alpha((d - 1e-3) ** 2 - D * D)
+
+
+def test_large_problems_split_into_groups_with_the_same_answer(monkeypatch):
+    """60 robots in several clusters: solving only the groups with a violated constraint gives
+    the commands of one QP over every free robot (the objective separates along the groups)."""
+    rng = np.random.default_rng(11)
+    centres = rng.uniform(-30, 30, (6, 2))
+    pose = np.concatenate([np.column_stack([c + rng.uniform(-1.5, 1.5, (10, 2)), rng.uniform(-np.pi, np.pi, 10)])
+                           for c in centres])
+    keep = [0]
+    for k in range(1, len(pose)):  # drop robots that start inside another's safety distance
+        p = projected_points(pose[keep + [k]], 0.05)
+        if np.hypot(*(p[:-1] - p[-1]).T).min() > 0.7:
+            keep.append(k)
+    pose = pose[keep]
+    cmd = np.column_stack([rng.uniform(-1, 1, len(pose)), rng.uniform(-2, 2, len(pose))])
+    barrier = _p3dx_barrier(len(pose))
+    assert len(pose) >= safety.GROUPS_FROM
+    split = safe_command(pose, cmd, barrier)
+    monkeypatch.setattr(safety, "GROUPS_FROM", 10**9)
+    whole = safe_command(pose, cmd, barrier)
+    assert split.active.any() and not split.active.all()
+    np.testing.assert_allclose(split.cmd, whole.cmd, atol=1e-7)
