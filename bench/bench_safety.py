@@ -5,8 +5,9 @@
 A dense fleet: N p3dx robots on a jittered grid 1.2 m apart (safety discs 0.695 m across), random
 headings, first-order consensus behind a leader at 1 m/s (the robots turn into each other while
 their headings converge), and N/10 posts among them. The run loop (`simulate.Loop`) runs with
-`safety: {}`; the filter's own calls are timed in place (perf_counter around each call), the rest
-of the tick is the loop's time minus the filter's. Reported per tick (µs): the filter, the rest,
+`safety: {}`; the filter's own calls are timed in place (CPU time of this process around each call,
+so that other jobs on a shared machine count less), the rest of the tick is the loop's CPU time
+minus the filter's. Reported per tick (µs): the filter, the rest,
 and how often the filter changed a command and solved a QP.
 """
 
@@ -39,7 +40,7 @@ def dense_scenario(n: int, seconds: float, seed: int = 0) -> dict:
 def measure(n: int, seconds: float, backend: str) -> dict:
     sc = api.load(dense_scenario(n, seconds))
     loop = Loop(sc, backend)
-    spent = [0.0, 0, 0]  # filter seconds, ticks with a QP, filter calls
+    spent = [0.0, 0, 0]  # filter CPU seconds, ticks with a QP, filter calls
     inner = loop.safety.__call__
     solve = safety._solve
 
@@ -48,19 +49,19 @@ def measure(n: int, seconds: float, backend: str) -> dict:
         return solve(*a)
 
     def timed(k, state, raw):
-        start = time.perf_counter()
+        start = time.process_time()
         out = inner(k, state, raw)
-        spent[0] += time.perf_counter() - start
+        spent[0] += time.process_time() - start
         spent[2] += 1
         return out
 
     loop.safety = _Call(loop.safety, timed)
     safety._solve = counted_solve
     try:
-        start = time.perf_counter()
+        start = time.process_time()
         while loop.run(100):
             pass
-        total = time.perf_counter() - start
+        total = time.process_time() - start
     finally:
         safety._solve = solve
         loop.close()

@@ -27,8 +27,8 @@ interior point). This is the certificate of the Robotarium's `create_unicycle_ba
 Cost grows with neighbours, not N²: a k-d tree finds the pairs and obstacles within range; beyond
 the default range no command within the robots' speed limits could violate the barrier, so those
 constraints cannot bind. If the controller's command already satisfies every constraint it is the
-solution and no QP is solved; otherwise only the groups of robots linked by constraints that
-contain a violated one are solved (the QP separates along them).
+solution and no QP is solved; otherwise Clarabel gets a working set of constraints, grown from
+the violated ones until its solution satisfies them all (constraint generation: exact).
 
 Infeasible QP (possible only when a barrier is already negative: otherwise u = 0 is feasible):
 the filter solves the relaxed problem with one slack per constraint, ḣ ≥ −α(h) − s, s ≥ 0,
@@ -307,21 +307,8 @@ def _finish(out, nominal, l2, tol, active, correction):
             out[i, 0], out[i, 1] = nominal[i, 0], nominal[i, 1]
 
 
-GROUPS_FROM = 16  # free robots from which the QP is split into its independent groups first
-
-
-def _groups(con: Constraints, fi, fj, n: int) -> np.ndarray:
-    """Connected components of the free robots linked by constraints: label per robot (−1: not free)."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    both = fi & fj
-    graph = coo_matrix((np.ones(int(both.sum())), (con.i[both], con.j[both])), shape=(n, n))
-    _, label = connected_components(graph, directed=False)
-    free = np.zeros(n, dtype=bool)
-    free[con.i[fi]] = True
-    free[con.j[fj]] = True
-    return np.where(free, label, -1)
+MAX_ROUNDS = 50  # constraint-generation rounds before the whole set is solved
+VIOLATION_TOL = 1e-10  # (m²/s) a constraint violated by less than this at a round's solution is not added
 
 
 def _csc(rows, cols, vals, shape):
@@ -383,46 +370,86 @@ def _assemble(I, J, AI, AJ, fi, fj, slot, rows, indptr, indices, data):
 
 
 def _solve(con: Constraints, fi, fj, b, violated, nominal, l: float, n: int):
-    """Solve the QP over the robots it must change; returns (cmd, infeasible).
+    """Solve the QP by constraint generation; returns (cmd, infeasible).
 
-    The objective is separable, so the QP splits into independent problems, one per group of free
-    robots linked by constraints; a group without a violated constraint keeps the controller's
-    command. Large problems are split first; small ones are solved whole.
+    Far more constraints are in range than bind, so Clarabel is given only a working set: first
+    the constraints the controller's command violates, then, each round, those the last solution
+    violates. A solution that satisfies every constraint is optimal for the whole problem (its
+    feasible set lies inside the working set's), and the working set only grows, so this ends;
+    after MAX_ROUNDS the whole set is solved. No solution for a working set means none for the
+    whole problem: then the relaxed problem over every constraint of the robots involved.
     """
+    work = violated.copy()
+    for _ in range(MAX_ROUNDS):
+        out = _solve_rows(con, fi, fj, b, work, nominal, l, n, relaxed=False)
+        if out is None:
+            break
+        residual = np.empty(len(b))
+        _residual(con.i, con.j, con.ai, con.aj, fi, fj, b, out, residual)
+        new = (residual < -VIOLATION_TOL) & ~work
+        if not new.any():
+            return out, False
+        work |= new
+    else:
+        out = _solve_rows(con, fi, fj, b, np.ones(len(b), dtype=bool), nominal, l, n, relaxed=False)
+        if out is not None:
+            return out, False
+    touched = np.zeros(n, dtype=bool)  # infeasible: relax every constraint of the robots involved
+    touched[con.i[work & fi]] = True
+    touched[con.j[work & fj]] = True
+    rows = (fi & touched[con.i]) | (fj & touched[np.maximum(con.j, 0)])
+    out = _solve_rows(con, fi, fj, b, rows, nominal, l, n, relaxed=True)
+    if out is None:  # the solver failed on the relaxed problem too: stop the robots involved
+        out = nominal.copy()
+        out[touched] = 0.0
+    return out, True
+
+
+def _solve_rows(con: Constraints, fi, fj, b, use, nominal, l: float, n: int, relaxed: bool):
+    """The QP over the constraints marked in `use` and the free robots they touch (the others keep
+    the controller's command): the full command array, or None if Clarabel finds no solution.
+    relaxed: one slack s ≥ 0 per constraint, A u − s ≤ b, SLACK_WEIGHT Σ s² added to the objective."""
     free = np.zeros(n, dtype=bool)
-    free[con.i[fi]] = True
-    free[con.j[fj]] = True
-    if free.sum() >= GROUPS_FROM:
-        label = _groups(con, fi, fj, n)
-        bad = np.unique(np.concatenate([label[con.i[violated & fi]], label[con.j[violated & fj]]]))
-        free &= np.isin(label, bad)
+    free[con.i[use & fi]] = True
+    free[con.j[use & fj]] = True
     robots = np.flatnonzero(free)
     slot = np.full(n, -1, dtype=np.intp)
     slot[robots] = np.arange(len(robots))
     nv = 2 * len(robots)
     rows = np.empty(len(con.i), dtype=np.intp)
     indptr, indices, data = np.empty(nv + 1, dtype=np.int64), np.empty(4 * len(con.i), dtype=np.int64), np.empty(4 * len(con.i))
-    m = _assemble(con.i, con.j, con.ai, con.aj, fi, fj, slot, rows, indptr, indices, data)
+    m = _assemble(con.i, con.j, con.ai, con.aj, fi & use, fj & use, slot, rows, indptr, indices, data)
     rows = rows[:m]
     A = _csc_of(data[:indptr[-1]], indices[:indptr[-1]], indptr, (m, nv))
     weight = np.tile([1.0, l * l], len(robots))
-    P = _diagonal(weight)
     q = -weight * nominal[robots].ravel()
-    x = _clarabel(P, q, A, b[rows])
-    infeasible = x is None
-    if infeasible:  # relaxed: A u − s ≤ b, −s ≤ 0, + SLACK_WEIGHT Σ s²
-        ext = np.arange(nv, nv + m, dtype=np.int64)
-        r_idx = np.arange(m)
-        P2 = _diagonal(np.concatenate([weight, np.full(m, SLACK_WEIGHT)]))
+    if not relaxed:
+        x = _clarabel(_diagonal(weight), q, A, b[rows])
+    else:
+        ext, r_idx = np.arange(nv, nv + m, dtype=np.int64), np.arange(m)
         Ac = A.tocoo()
         A2 = _csc(np.concatenate([Ac.row, r_idx, m + r_idx]).astype(np.int64),
                   np.concatenate([Ac.col, ext, ext]).astype(np.int64),
                   np.concatenate([Ac.data, -np.ones(2 * m)]), (2 * m, nv + m))
-        x = _clarabel(P2, np.concatenate([q, np.zeros(m)]), A2, np.concatenate([b[rows], np.zeros(m)]))
-        x = None if x is None else x[:nv]
+        x = _clarabel(_diagonal(np.concatenate([weight, np.full(m, SLACK_WEIGHT)])), np.concatenate([q, np.zeros(m)]),
+                      A2, np.concatenate([b[rows], np.zeros(m)]))
+    if x is None:
+        return None
     out = nominal.copy()
-    out[robots] = 0.0 if x is None else x.reshape(-1, 2)
-    return out, infeasible
+    out[robots] = x[:nv].reshape(-1, 2)
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _residual(I, J, AI, AJ, fi, fj, b, u, out):
+    """out = b − A u over the free part of every constraint (negative: violated)."""
+    for k in range(I.shape[0]):
+        r = b[k]
+        if fi[k]:
+            r -= AI[k, 0] * u[I[k], 0] + AI[k, 1] * u[I[k], 1]
+        if fj[k]:
+            r -= AJ[k, 0] * u[J[k], 0] + AJ[k, 1] * u[J[k], 1]
+        out[k] = r
 
 
 def _clarabel(P, q, A, b) -> np.ndarray | None:

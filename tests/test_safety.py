@@ -203,9 +203,9 @@ def test_quiet_reach_is_the_root():
         assert 2 * (d - 1e-3) * S > alpha((d - 1e-3) ** 2 - D * D)
 
 
-def test_large_problems_split_into_groups_with_the_same_answer(monkeypatch):
-    """60 robots in several clusters: solving only the groups with a violated constraint gives
-    the commands of one QP over every free robot (the objective separates along the groups)."""
+def test_constraint_generation_gives_the_whole_problems_answer(monkeypatch):
+    """Up to 60 robots in clusters: the working-set rounds give the commands of one QP over every
+    constraint in range, with far fewer constraints given to the solver."""
     rng = np.random.default_rng(11)
     centres = rng.uniform(-30, 30, (6, 2))
     pose = np.concatenate([np.column_stack([c + rng.uniform(-1.5, 1.5, (10, 2)), rng.uniform(-np.pi, np.pi, 10)])
@@ -218,9 +218,18 @@ def test_large_problems_split_into_groups_with_the_same_answer(monkeypatch):
     pose = pose[keep]
     cmd = np.column_stack([rng.uniform(-1, 1, len(pose)), rng.uniform(-2, 2, len(pose))])
     barrier = _p3dx_barrier(len(pose))
-    assert len(pose) >= safety.GROUPS_FROM
+    sizes = []
+    solve = safety._clarabel
+
+    def counted(P, q, A, b):
+        sizes.append(A.shape[0])
+        return solve(P, q, A, b)
+
+    monkeypatch.setattr(safety, "_clarabel", counted)
     split = safe_command(pose, cmd, barrier)
-    monkeypatch.setattr(safety, "GROUPS_FROM", 10**9)
+    rounds = list(sizes)
+    monkeypatch.setattr(safety, "MAX_ROUNDS", 0)  # straight to the whole set
     whole = safe_command(pose, cmd, barrier)
+    assert len(constraints(pose, barrier).i) == sizes[-1] > 3 * max(rounds)
     assert split.active.any() and not split.active.all()
     np.testing.assert_allclose(split.cmd, whole.cmd, atol=1e-7)
