@@ -7,8 +7,8 @@ headings, first-order consensus behind a leader at 1 m/s (the robots turn into e
 their headings converge), and N/10 posts among them. The run loop (`simulate.Loop`) runs with
 `safety: {}`; the filter's own calls are timed in place (CPU time of this process around each call,
 so that other jobs on a shared machine count less), the rest of the tick is the loop's CPU time
-minus the filter's. Reported per tick (µs): the filter, the rest,
-and how often the filter changed a command and solved a QP.
+minus the filter's. Reported per tick (µs): the filter, the rest, how often the filter changed a
+command (robot-ticks) and solved a QP (ticks), and the filter's cost on ticks without and with a QP.
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ def dense_scenario(n: int, seconds: float, seed: int = 0) -> dict:
 def measure(n: int, seconds: float, backend: str) -> dict:
     sc = api.load(dense_scenario(n, seconds))
     loop = Loop(sc, backend)
-    spent = [0.0, 0, 0]  # filter CPU seconds, ticks with a QP, filter calls
+    spent = [0.0, 0, 0, 0.0]  # filter CPU seconds, ticks with a QP, filter calls, CPU seconds of QP ticks
     inner = loop.safety.__call__
     solve = safety._solve
 
@@ -49,10 +49,13 @@ def measure(n: int, seconds: float, backend: str) -> dict:
         return solve(*a)
 
     def timed(k, state, raw):
-        start = time.process_time()
+        start, solves = time.process_time(), spent[1]
         out = inner(k, state, raw)
-        spent[0] += time.process_time() - start
+        took = time.process_time() - start
+        spent[0] += took
         spent[2] += 1
+        if spent[1] > solves:
+            spent[3] += took
         return out
 
     loop.safety = _Call(loop.safety, timed)
@@ -67,7 +70,9 @@ def measure(n: int, seconds: float, backend: str) -> dict:
         loop.close()
     ticks = sc.ticks + 1
     a = loop.arrays
+    quiet = ticks - spent[1]
     return {"n": n, "filter_us": 1e6 * spent[0] / ticks, "rest_us": 1e6 * (total - spent[0]) / ticks,
+            "no_qp_us": 1e6 * (spent[0] - spent[3]) / max(quiet, 1), "qp_us": 1e6 * spent[3] / max(spent[1], 1),
             "active": float(a["safety_active"].mean()), "qp_ticks": spent[1] / ticks,
             "contacts": int(a["contacts"].sum()) if "contacts" in a else None}
 
@@ -85,18 +90,30 @@ class _Call:
         return getattr(self._inner, name)
 
 
+def _warm_up(backend: str) -> None:
+    """Load every compiled kernel and the solver once (numba reads its cache at a function's first
+    call, which takes far longer than a call): a short run, then a head-on pair that needs a QP."""
+    api.run(api.load(dense_scenario(5, 0.05)), backend, write=False)
+    sc = api.load({**dense_scenario(2, 0.05), "robots": [{"name": "R0", "pose": [0, 0, 0]}, {"name": "R1", "pose": [1, 0, 3.14]}]})
+    filt = safety.SafetyFilter(sc)
+    out = safety.safe_command(np.array([[0.0, 0.0, 0.0], [1.0, 0.0, np.pi]]), np.array([[1.0, 0.0], [1.0, 0.0]]),
+                              filt.barrier, filt.obstacles, filt.tree)
+    assert out.active.all()
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, nargs="+", default=[5, 50, 500])
     ap.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per fleet")
     ap.add_argument("--backend", default="kinematic", choices=["kinematic", "physics"])
     args = ap.parse_args()
-    api.run(api.load(dense_scenario(5, 0.05)), args.backend, write=False)  # warm-up: compiled kernels, imports
-    print(f"{'N':>5} {'filter µs/tick':>15} {'rest µs/tick':>13} {'filter/rest':>12} {'active':>7} {'QP ticks':>9}")
+    _warm_up(args.backend)
+    print(f"{'N':>5} {'filter µs/tick':>15} {'rest µs/tick':>13} {'filter/rest':>12} {'active':>7} {'QP ticks':>9} "
+          f"{'µs no QP':>9} {'µs QP':>7}")
     for n in args.n:
         r = measure(n, args.seconds, args.backend)
         print(f"{n:>5} {r['filter_us']:>15.0f} {r['rest_us']:>13.0f} {r['filter_us'] / r['rest_us']:>12.2f} "
-              f"{r['active']:>7.3f} {r['qp_ticks']:>9.2f}")
+              f"{r['active']:>7.3f} {r['qp_ticks']:>9.2f} {r['no_qp_us']:>9.0f} {r['qp_us']:>7.0f}")
 
 
 if __name__ == "__main__":

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Literal
 
 import numba
@@ -101,9 +102,21 @@ class ObstacleSet:
     def __len__(self) -> int:
         return len(self.kind)
 
-    @property
+    @cached_property
     def bound(self) -> np.ndarray:
         return np.where(self.kind == BOX, np.hypot(self.half[:, 0], self.half[:, 1]), self.half[:, 0])
+
+    @cached_property
+    def bound_max(self) -> float:
+        return float(self.bound.max()) if len(self) else 0.0
+
+    @cached_property
+    def cos_yaw(self) -> np.ndarray:
+        return np.cos(self.yaw)
+
+    @cached_property
+    def sin_yaw(self) -> np.ndarray:
+        return np.sin(self.yaw)
 
 
 def signed_distance(points: np.ndarray, obs: ObstacleSet, idx: np.ndarray | None = None):
@@ -122,7 +135,7 @@ def signed_distance(points: np.ndarray, obs: ObstacleSet, idx: np.ndarray | None
     points = np.ascontiguousarray(points, dtype=float).reshape(-1, 2)
     idx = np.arange(len(points)) if idx is None else np.ascontiguousarray(idx, dtype=np.intp)
     sd, normal = np.empty(len(points)), np.empty((len(points), 2))
-    _signed_distances(points, idx, obs.kind, obs.center, obs.half, np.cos(obs.yaw), np.sin(obs.yaw), sd, normal)
+    _signed_distances(points, idx, obs.kind, obs.center, obs.half, obs.cos_yaw, obs.sin_yaw, sd, normal)
     return sd, normal
 
 

@@ -54,6 +54,8 @@ SLACK_WEIGHT = 1e4  # penalty on the squared slack of the relaxed problem (per c
 DEFAULT_GAIN = 1.0  # γ of the linear class-K function (1/s): low enough that the p3dx can brake (see README)
 DEFAULT_PROJECTION = 0.05  # l (m)
 TIGHT_TOL = 1e-11  # Clarabel gap and feasibility tolerances of the first attempt
+BRUTE_FORCE_ROBOTS = 48  # up to this many robots every pair is checked in one compiled loop, beyond a k-d tree
+BRUTE_FORCE_OBSTACLE_PAIRS = 4096  # up to this many robot × obstacle pairs likewise
 
 
 # --- scenario keys --------------------------------------------------------------------------------
@@ -110,16 +112,11 @@ def projected_points(pose: np.ndarray, l: float) -> np.ndarray:
     return np.column_stack([pose[:, 0] + l * np.cos(pose[:, 2]), pose[:, 1] + l * np.sin(pose[:, 2])])
 
 
-def point_rows(g: np.ndarray, theta: np.ndarray, l: float) -> np.ndarray:
-    """gᵀ J(θ) for gradients g (K, 2) of a barrier in p̃: the coefficients of (v, w), shape (K, 2)."""
-    c, s = np.cos(theta), np.sin(theta)
-    return np.column_stack([g[:, 0] * c + g[:, 1] * s, l * (g[:, 1] * c - g[:, 0] * s)])
-
-
 def quiet_reach(speed: float, radius: float, gain: float, cubic: bool) -> float:
     """The gap g beyond which a pair of discs (radius ρ each, projected points moving at most
-    `speed` each) satisfies ḣ ≥ −α(h) for every such motion: the root of
-    2 d · 2·speed = α(d² − D²), d = D + g, D = 2ρ (largest over the two α choices' branch)."""
+    `speed` each) satisfies ḣ ≥ −α(h) for every such motion: |ḣ| ≤ 2d · 2·speed, so g is the
+    root of 2d · 2·speed = α(d² − D²) with d = D + g, D = 2ρ. An obstacle (h of the same form in
+    the gap, one moving point) is quiet beyond the same gap."""
     D = 2.0 * radius
     S = 2.0 * speed
     if not cubic:
@@ -160,31 +157,44 @@ def constraints(pose: np.ndarray, barrier: Barrier, obstacles=None, obstacle_tre
         ⇔  −2eᵀJ_i u_i + 2eᵀJ_j u_j ≤ α(h_ij).
     Obstacle o, signed distance s and outward normal n at p̃_i:  ḣ = 2(s + ρ_i) nᵀJ_i u_i ≥ −α(h)
         ⇔  −2(s + ρ_i) nᵀJ_i u_i ≤ α(h_io).
-    Pairs of two unfiltered robots are left out (nothing may change for them). The candidates come
-    from k-d trees; the rows are written by compiled kernels (one call each, whatever N).
+    Pairs of two unfiltered robots are left out (nothing may change for them). Candidates come from
+    k-d trees (a small fleet checks every pair in one compiled loop instead); compiled kernels
+    write the rows (one call each, whatever N).
     """
-    from scipy.spatial import cKDTree
-
     l, rho, filt = barrier.projection, barrier.radius, barrier.filtered
     pose = np.ascontiguousarray(pose, dtype=float)
     theta = np.ascontiguousarray(pose[:, 2])
     pts = projected_points(pose, l)
     n = len(pose)
-    if n >= 2:
-        pairs = cKDTree(pts).query_pairs(2.0 * float(rho.max()) + barrier.reach, output_type="ndarray")
+    m = 0 if obstacles is None else len(obstacles)
+    if n <= BRUTE_FORCE_ROBOTS:  # a few robots: every pair, in one compiled loop
+        size = n * (n - 1) // 2
+        pairs = None
     else:
-        pairs = np.zeros((0, 2), dtype=np.intp)
-    cand_i = cand_o = np.zeros(0, dtype=np.intp)
-    if obstacles is not None and len(obstacles):
+        from scipy.spatial import cKDTree
+
+        pairs = cKDTree(pts).query_pairs(2.0 * float(rho.max()) + barrier.reach, output_type="ndarray")
+        size = len(pairs)
+    cand_i = cand_o = None
+    if m and n * m > BRUTE_FORCE_OBSTACLE_PAIRS:
         cand_i, cand_o = near_obstacles(pts, filt, float(rho.max()) + barrier.reach, obstacles, obstacle_tree)
-    size = len(pairs) + len(cand_i)
+        size += len(cand_i)
+    elif m:
+        size += n * m
     I, J = np.empty(size, dtype=np.intp), np.empty(size, dtype=np.intp)
     AI, AJ, H = np.empty((size, 2)), np.empty((size, 2)), np.empty(size)
-    k = _pair_rows(pts, theta, np.ascontiguousarray(pairs, dtype=np.intp), rho, filt, l, barrier.reach, I, J, AI, AJ, H)
-    if len(cand_i):
+    if pairs is None:
+        k = _all_pair_rows(pts, theta, rho, filt, l, barrier.reach, I, J, AI, AJ, H)
+    else:
+        k = _pair_rows(pts, theta, np.ascontiguousarray(pairs, dtype=np.intp), rho, filt, l, barrier.reach, I, J, AI, AJ, H)
+    if m:
         o = obstacles
-        k = _obstacle_rows(pts, theta, cand_i, cand_o, o.kind, o.center, o.half, np.cos(o.yaw), np.sin(o.yaw),
-                           rho, l, barrier.reach, k, I, J, AI, AJ, H)
+        if cand_i is None:
+            k = _all_obstacle_rows(pts, theta, filt, o.kind, o.center, o.half, o.cos_yaw, o.sin_yaw, o.bound, rho, l,
+                                   barrier.reach, k, I, J, AI, AJ, H)
+        else:
+            k = _obstacle_rows(pts, theta, cand_i, cand_o, o.kind, o.center, o.half, o.cos_yaw, o.sin_yaw,
+                               rho, l, barrier.reach, k, I, J, AI, AJ, H)
     h = H[:k]
     return Constraints(I[:k], J[:k], AI[:k], AJ[:k], barrier.alpha(h), h)
 
@@ -198,7 +208,7 @@ def near_obstacles(pts: np.ndarray, filt: np.ndarray, radius: float, obstacles, 
     tree = tree if tree is not None else cKDTree(obstacles.center)
     idx = np.flatnonzero(filt)
     m = len(obstacles)
-    reach = radius + float(obstacles.bound.max())
+    reach = radius + obstacles.bound_max
     k = min(m, 4)
     while True:
         d, o = tree.query(pts[idx], k=np.arange(1, k + 1), distance_upper_bound=reach)
@@ -210,42 +220,79 @@ def near_obstacles(pts: np.ndarray, filt: np.ndarray, radius: float, obstacles, 
 
 
 @numba.njit(cache=True, nogil=True)
+def _pair_row(i, j, pts, theta, rho, filt, l, reach, k, I, J, AI, AJ, H):
+    """Write the robot–robot constraint of pair (i, j) into row k if it is in range; the next row."""
+    if not (filt[i] or filt[j]):
+        return k
+    ex, ey = pts[i, 0] - pts[j, 0], pts[i, 1] - pts[j, 1]
+    D = rho[i] + rho[j]
+    if math.sqrt(ex * ex + ey * ey) - D > reach:
+        return k
+    I[k], J[k], H[k] = i, j, ex * ex + ey * ey - D * D
+    c, s = math.cos(theta[i]), math.sin(theta[i])  # gradient −2e for robot i, times J_i
+    AI[k, 0], AI[k, 1] = -2.0 * (ex * c + ey * s), -2.0 * l * (ey * c - ex * s)
+    c, s = math.cos(theta[j]), math.sin(theta[j])  # +2e for robot j
+    AJ[k, 0], AJ[k, 1] = 2.0 * (ex * c + ey * s), 2.0 * l * (ey * c - ex * s)
+    return k + 1
+
+
+@numba.njit(cache=True, nogil=True)
 def _pair_rows(pts, theta, pairs, rho, filt, l, reach, I, J, AI, AJ, H):
-    """Rows of the robot–robot constraints for candidate pairs within `reach`; returns their count."""
+    """Robot–robot rows of the candidate pairs (from a k-d tree); returns the row count."""
     k = 0
     for p in range(pairs.shape[0]):
-        i, j = pairs[p, 0], pairs[p, 1]
-        if not (filt[i] or filt[j]):
-            continue
-        ex, ey = pts[i, 0] - pts[j, 0], pts[i, 1] - pts[j, 1]
-        D = rho[i] + rho[j]
-        if math.sqrt(ex * ex + ey * ey) - D > reach:
-            continue
-        I[k], J[k], H[k] = i, j, ex * ex + ey * ey - D * D
-        c, s = math.cos(theta[i]), math.sin(theta[i])  # gradient −2e for robot i, times J_i
-        AI[k, 0], AI[k, 1] = -2.0 * (ex * c + ey * s), -2.0 * l * (ey * c - ex * s)
-        c, s = math.cos(theta[j]), math.sin(theta[j])  # +2e for robot j
-        AJ[k, 0], AJ[k, 1] = 2.0 * (ex * c + ey * s), 2.0 * l * (ey * c - ex * s)
-        k += 1
+        k = _pair_row(pairs[p, 0], pairs[p, 1], pts, theta, rho, filt, l, reach, k, I, J, AI, AJ, H)
     return k
 
 
 @numba.njit(cache=True, nogil=True)
+def _all_pair_rows(pts, theta, rho, filt, l, reach, I, J, AI, AJ, H):
+    """Robot–robot rows over every pair (small fleets); returns the row count."""
+    k = 0
+    for i in range(pts.shape[0]):
+        for j in range(i + 1, pts.shape[0]):
+            k = _pair_row(i, j, pts, theta, rho, filt, l, reach, k, I, J, AI, AJ, H)
+    return k
+
+
+@numba.njit(cache=True, nogil=True)
+def _obstacle_row(i, o, pts, theta, kind, center, half, cyaw, syaw, rho, l, reach, k, I, J, AI, AJ, H):
+    """Write the constraint of robot i against obstacle o into row k if it is in range; the next row."""
+    sd, nx, ny = point_obstacle(pts[i, 0], pts[i, 1], kind[o], center[o, 0], center[o, 1], half[o, 0],
+                                half[o, 1], cyaw[o], syaw[o])
+    if sd - rho[i] > reach:
+        return k
+    radial = sd + rho[i]
+    I[k], J[k], H[k] = i, -1, radial * radial - 4.0 * rho[i] * rho[i]
+    gx, gy = -2.0 * radial * nx, -2.0 * radial * ny
+    c, s = math.cos(theta[i]), math.sin(theta[i])
+    AI[k, 0], AI[k, 1] = gx * c + gy * s, l * (gy * c - gx * s)
+    AJ[k, 0], AJ[k, 1] = 0.0, 0.0
+    return k + 1
+
+
+@numba.njit(cache=True, nogil=True)
 def _obstacle_rows(pts, theta, cand_i, cand_o, kind, center, half, cyaw, syaw, rho, l, reach, k, I, J, AI, AJ, H):
-    """Rows of the robot–obstacle constraints for candidates within `reach`, appended after row k."""
+    """Robot–obstacle rows of the candidates (from a k-d tree), appended after row k."""
     for p in range(cand_i.shape[0]):
-        i, o = cand_i[p], cand_o[p]
-        sd, nx, ny = point_obstacle(pts[i, 0], pts[i, 1], kind[o], center[o, 0], center[o, 1], half[o, 0],
-                                      half[o, 1], cyaw[o], syaw[o])
-        if sd - rho[i] > reach:
+        k = _obstacle_row(cand_i[p], cand_o[p], pts, theta, kind, center, half, cyaw, syaw, rho, l, reach,
+                          k, I, J, AI, AJ, H)
+    return k
+
+
+@numba.njit(cache=True, nogil=True)
+def _all_obstacle_rows(pts, theta, filt, kind, center, half, cyaw, syaw, bound, rho, l, reach, k, I, J, AI, AJ, H):
+    """Robot–obstacle rows over every filtered robot and obstacle (few of them), appended after row k;
+    a pair whose centres are farther apart than the reach plus the obstacle's bound is skipped."""
+    for i in range(pts.shape[0]):
+        if not filt[i]:
             continue
-        radial = sd + rho[i]
-        I[k], J[k], H[k] = i, -1, radial * radial - 4.0 * rho[i] * rho[i]
-        gx, gy = -2.0 * radial * nx, -2.0 * radial * ny
-        c, s = math.cos(theta[i]), math.sin(theta[i])
-        AI[k, 0], AI[k, 1] = gx * c + gy * s, l * (gy * c - gx * s)
-        AJ[k, 0], AJ[k, 1] = 0.0, 0.0
-        k += 1
+        for o in range(kind.shape[0]):
+            dx, dy = pts[i, 0] - center[o, 0], pts[i, 1] - center[o, 1]
+            far = rho[i] + reach + bound[o]
+            if dx * dx + dy * dy > far * far:
+                continue
+            k = _obstacle_row(i, o, pts, theta, kind, center, half, cyaw, syaw, rho, l, reach, k, I, J, AI, AJ, H)
     return k
 
 

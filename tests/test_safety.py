@@ -233,3 +233,24 @@ def test_constraint_generation_gives_the_whole_problems_answer(monkeypatch):
     assert len(constraints(pose, barrier).i) == sizes[-1] > 3 * max(rounds)
     assert split.active.any() and not split.active.all()
     np.testing.assert_allclose(split.cmd, whole.cmd, atol=1e-7)
+
+
+def test_k_d_tree_and_every_pair_give_the_same_constraints(monkeypatch):
+    """The spatial queries (k-d trees) find exactly the constraints the all-pairs loops find."""
+    rng = np.random.default_rng(4)
+    pose = _fleet(rng, 30, 4.0, 0.7, 0.05)
+    obs = ObstacleSet.of([Obstacle(shape="cylinder", center=tuple(rng.uniform(-4, 4, 2)), radius=0.2) for _ in range(10)]
+                         + [Obstacle(shape="box", center=tuple(rng.uniform(-4, 4, 2)), size=(0.5, 0.3), yaw=1.0)
+                            for _ in range(10)])
+    barrier = _p3dx_barrier(30, filtered=rng.uniform(size=30) < 0.8)
+
+    def rows(c):
+        order = np.lexsort((c.b, c.j, c.i))  # an obstacle row has j = −1: told apart by b
+        return np.column_stack([c.i[order], c.j[order], c.ai[order], c.aj[order], c.b[order]])
+
+    every = rows(constraints(pose, barrier, obs))
+    monkeypatch.setattr(safety, "BRUTE_FORCE_ROBOTS", 0)
+    monkeypatch.setattr(safety, "BRUTE_FORCE_OBSTACLE_PAIRS", 0)
+    tree = rows(constraints(pose, barrier, obs))
+    assert len(every) > 50 and (every[:, 1] < 0).sum() > 5
+    np.testing.assert_allclose(tree, every, rtol=0, atol=1e-12)
