@@ -127,3 +127,26 @@ def test_paper_example2_layout_on_physics_touches_without_safety_and_not_with_it
     assert bare.arrays["contacts"].any()
     assert guarded.status == "complete" and not guarded.arrays["contacts"].any()
     assert not guarded.arrays["safety_infeasible"].any()
+
+
+def test_filter_on_no_robot_changes_nothing_but_is_recorded():
+    """`safety: {robots: []}`: every robot is only an obstacle to the others, so no command changes."""
+    run = simulate(_crossing(1, {"robots": []}), "kinematic")
+    a = run.arrays
+    assert np.array_equal(a["safe_cmd"], a["cmd"]) and not a["safety_active"].any()
+    assert _margin(a["pose"], barrier_of(_crossing(1, {}))) < 0  # they collide as without the filter
+
+
+def test_a_single_robot_passes_an_obstacle():
+    """One robot driving at a post on its line (slightly off-centre): it steers round it."""
+    data = small_consensus()
+    data.update(duration=8.0, control_dt=0.01, robots=[{"name": "L0", "pose": [0, 0, 0]}],
+                leader={"robot": "L0", "inputs": [[0, 0.6, 0.0]]}, graph={"edges": []})
+    data["obstacles"] = [{"shape": "cylinder", "center": [2.5, 0.05], "radius": 0.3, "name": "post"}]
+    bare = api.run(api.load(data), "kinematic", write=False)
+    data["safety"] = {}
+    safe = api.run(api.load(data), "kinematic", write=False)
+    assert bare.metrics["obstacle_contacts"]["ticks"] > 0
+    assert safe.metrics["obstacle_contacts"]["ticks"] == 0 and safe.metrics["min_clearance"]["distance"] > 0.01
+    # it got past: its rear (0.2275 m behind the axle) beyond the post's far side at x = 2.8 m
+    assert safe.result.arrays["pose"][-1, 0, 0] - 0.2275 > 2.8
