@@ -43,6 +43,7 @@ import numpy as np
 import scipy.io
 import yaml
 
+from .metrics import flatten
 from .results import check_output, check_place, controller_of, load, write_file, write_files
 
 FORMATS = ("csv", "mat")
@@ -200,17 +201,10 @@ def write_csv(run, out_dir) -> list[Path]:
     return write_files([(out_dir / name, _table_writer(header, columns)) for name, header, columns in tables])
 
 
-def _flatten_metrics(m, prefix: str = ""):
-    for key, value in m.items():
-        name = f"{prefix}{key}"
-        if isinstance(value, dict):
-            yield from _flatten_metrics(value, name + ".")
-        elif value is None:
-            yield name, ""
-        elif isinstance(value, (list, tuple)):
-            yield name, json.dumps(value)
-        else:
-            yield name, value
+def _flatten_metrics(m):
+    """(dotted key, cell) of every metric, provenance included: None empty, lists as JSON."""
+    for name, value in flatten(m).items():
+        yield name, "" if value is None else json.dumps(value) if isinstance(value, (list, tuple)) else value
 
 
 # --------------------------------------------------------------------------------------------- MAT

@@ -192,3 +192,29 @@ def json_safe(x):
     if isinstance(x, np.integer):
         return int(x)
     return x
+
+
+def flatten(tree: dict, prefix: str = "") -> dict:
+    """Nested dicts → {dotted.key: leaf}; lists, None and other leaves are kept as they are."""
+    out = {}
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            out.update(flatten(value, name + "."))
+        else:
+            out[name] = value
+    return out
+
+
+def flatten_metrics(metrics: dict) -> dict:
+    """A run's metrics as one table row {dotted.key: scalar}: provenance dropped, lists of names
+    joined ("F1-F2", pairs "F1-F2;F1-L"), None kept (an empty cell). Used by sweep.csv and the
+    comparison report's metrics table."""
+    return {key: _joined(value) if isinstance(value, (list, tuple)) else value
+            for key, value in flatten({k: v for k, v in metrics.items() if k != "provenance"}).items()}
+
+
+def _joined(names: list | tuple) -> str:
+    if all(isinstance(x, (list, tuple)) for x in names):
+        return ";".join("-".join(map(str, x)) for x in names)
+    return "-".join(map(str, names))

@@ -246,12 +246,13 @@ def _remove(path: Path) -> None:
             pass
 
 
-def write_files(files: Iterable[tuple[Path, Callable[[Path], Any]]]) -> list[Path]:
+def write_files(files: Iterable[tuple[Path, Callable[[Path], Any]]], fsync: bool = False) -> list[Path]:
     """Write several files all or none; returns their paths. `write(tmp)` writes each under its
     transient name (directories are made as needed), and once every one is written they are renamed
     into place. A failure anywhere (a full disk, an error in a writer, a signal) removes every
     transient and every directory made for them, leaving the files that were there as they were;
-    an OSError becomes one RunDirError line naming the file."""
+    an OSError becomes one RunDirError line naming the file. With `fsync`, each file's data reaches
+    the disk before the renames (for files that must survive a power cut, not only a kill)."""
     made: list[Path] = []
     pending: list[tuple[Path, Path]] = []
     path = None
@@ -262,6 +263,8 @@ def write_files(files: Iterable[tuple[Path, Callable[[Path], Any]]]) -> list[Pat
             tmp = transient(path, "partial", keep_suffix=True)
             pending.append((tmp, path))
             write(tmp)
+            if fsync:
+                _fsync(tmp)
         for tmp, path in pending:
             os.replace(tmp, path)
     except BaseException as exc:
@@ -278,9 +281,17 @@ def write_files(files: Iterable[tuple[Path, Callable[[Path], Any]]]) -> list[Pat
     return [final for _, final in pending]
 
 
-def write_file(path, write: Callable[[Path], Any]) -> Path:
+def write_file(path, write: Callable[[Path], Any], fsync: bool = False) -> Path:
     """One file, written as `write_files` writes several."""
-    return write_files([(Path(path), write)])[0]
+    return write_files([(Path(path), write)], fsync)[0]
+
+
+def _fsync(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def _free_name(base: Path, stamp: str) -> Path:

@@ -443,11 +443,10 @@ def run_cli(args) -> int:
 
 def main(argv=None) -> int:
     """`python -m mjformation.table1` is `mjformation table1` (same arguments, errors and exit codes)."""
-    import sys
+    from .command import run_verb
+    from .sweep import SweepError
 
-    from .cli import main as cli_main
-
-    return cli_main(["table1", *(sys.argv[1:] if argv is None else argv)])
+    return run_verb("table1", add_arguments, run_cli, argv, errors=(SweepError,))
 
 
 if __name__ == "__main__":

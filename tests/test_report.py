@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from mjformation import report
-from mjformation.sweep import flatten
+from mjformation.metrics import flatten_metrics as flatten
 
 ROOT = Path(__file__).resolve().parents[1]
 SCEN = ROOT / "scenarios"

@@ -121,9 +121,22 @@ def test_the_cycle_finder_finds_a_cycle_through_a_lazy_import(tmp_path):
     assert cycles(graph) == [["pkg.a", "pkg.b", "pkg.sub.c"]]
 
 
-def test_no_import_cycle_runs_through_the_controllers():
-    found = [c for c in cycles(import_graph()) if any(m.startswith("mjformation.controllers") for m in c)]
-    assert found == [], found
+def test_the_package_has_no_import_cycle():
+    assert cycles(import_graph()) == []
+
+
+@pytest.mark.parametrize("module", ["mjformation.sweep", "mjformation.report", "mjformation.table1"])
+def test_a_verb_run_as_a_module_does_not_import_the_command_line(module):
+    """`python -m mjformation.sweep` and the like parse and run their verb themselves: the command
+    line calls them, never the reverse."""
+    graph = import_graph()
+    reach, todo = set(), [m for m in graph if m == module or m.startswith(module + ".")]
+    while todo:
+        m = todo.pop()
+        if m not in reach:
+            reach.add(m)
+            todo += graph.get(m, ())
+    assert "mjformation.cli" not in reach
 
 
 @pytest.mark.parametrize("module", sorted(m for m in module_names() if m.startswith("mjformation.controllers")))
