@@ -31,9 +31,9 @@ def run_verb(verb: str, add_arguments: Callable, run_cli: Callable[..., int], ar
     from .schema import ScenarioError
     from .simulate import Interrupted
 
-    parser = Parser(prog=f"mjformation {verb}")
-    add_arguments(parser)
-    args = parser.parse_args(argv)
+    parser = Parser(prog="mjformation")  # the verb as a subcommand: the messages of `mjformation VERB`
+    add_arguments(parser.add_subparsers(dest="verb", required=True).add_parser(verb))
+    args = parser.parse_args([verb, *(sys.argv[1:] if argv is None else argv)])
     if isinstance(getattr(args, "out", None), str) and not args.out.strip():
         parser.error("argument --out: an empty path (it would mean the current directory)")
     try:

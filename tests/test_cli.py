@@ -217,3 +217,29 @@ def test_absurd_pose_noise_overflows_silently_to_one_divergence_line(tmp_path):
                           "--out", out, "--quiet", "--set", "physics.pose_noise=1e308", "--set", "duration=1"], cwd=tmp_path)
     assert rc == 3 and err.count("\n") == 1 and err.startswith("error: controller 'consensus' returned a non-finite"), err
     assert json.loads((out / "metrics.json").read_text())["status"] == "diverged"
+
+
+@pytest.mark.parametrize("module,verb,args", [
+    ("sweep", "sweep", []),
+    ("sweep", "sweep", ["no_such_scenario", "--param", "seed=1", "--out", "s"]),
+    ("sweep", "sweep", ["paper_example1_consensus", "--param", "controller.k_heading=1,2", "--out", " "]),
+    ("report", "compare", ["no_such_scenario"]),
+    ("table1", "table1", ["--out", "t", "--friction", "a"]),
+])
+def test_a_verb_run_as_a_module_answers_as_the_verb(tmp_path, module, verb, args):
+    """`python -m mjformation.sweep ARGS` is `mjformation sweep ARGS`: the same line, the same exit
+    code, nothing written; a bundled scenario's name is looked up the same way."""
+    import os
+    import subprocess
+    import sys
+
+    from conftest import ROOT, run_cli
+
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    env.pop("PYTHONWARNINGS", None)
+    proc = subprocess.run([sys.executable, "-m", f"mjformation.{module}", *args], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, timeout=300)
+    code, out, err = run_cli([verb, *args], tmp_path)
+    assert (proc.returncode, proc.stdout, proc.stderr) == (code, out, err) and code == 2, proc.stderr
+    assert len(err.splitlines()) == 1 and err.startswith("error: ")
+    assert os.listdir(tmp_path) == []
