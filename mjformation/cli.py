@@ -15,36 +15,17 @@ from __future__ import annotations
 import sys
 
 from . import signals
-
-EXIT_OK, EXIT_BUG, EXIT_INPUT, EXIT_DIVERGED = 0, 1, 2, 3
+from .command import EXIT_DIVERGED, EXIT_INPUT, EXIT_OK, Parser, execute, input_error, parse, resolve_scenario
 
 
 class InputError(ValueError):
     """Invalid input found by the command line itself (not by a scenario)."""
 
 
-class _ParserExit(Exception):
-    """argparse has finished (help printed, or a usage error): its exit status and message."""
-
-    def __init__(self, status: int, message: str | None):
-        super().__init__(message)
-        self.status, self.message = status, message
-
-
 def _parser():
     import argparse
 
-    class _Parser(argparse.ArgumentParser):
-        """argparse, with a usage error as the one `error:` line of SPEC §8.2 (exit 2) instead of
-        the usage text; its verbs' parsers are of this class too. Its message is printed by main."""
-
-        def error(self, message: str):
-            self.exit(EXIT_INPUT, f"error: {self.prog}: {message} (see {self.prog} --help)")
-
-        def exit(self, status: int = 0, message: str | None = None):
-            raise _ParserExit(status, message)
-
-    p = _Parser(
+    p = Parser(
         prog="mjformation",
         description="Formation controllers for differential-drive robots: exact kinematic unicycle vs MuJoCo physics.",
     )
@@ -140,48 +121,23 @@ def main(argv: list[str] | None = None, *, program: bool | None = None) -> int:
     argparse does). `program`: this command is the process's own (the console script,
     `python -m mjformation`; by default, when `argv` is None, i.e. read from sys.argv): SIGINT and
     SIGTERM then stay ignored after it returns, while the interpreter shuts down."""
-    with signals.command(program=argv is None if program is None else program) as command:
-        usage = False
-        try:
-            code, lines = _command(argv)
-            command.settle()
-        except signals.Interrupted as exc:
-            command.settle()
-            code, lines = 128 + exc.signum, [exc.message]
-        except KeyboardInterrupt:  # raised by user code itself: a signal is an Interrupted here
-            command.settle()
-            code, lines = 128 + 2, ["interrupted by SIGINT"]
-        except _ParserExit as exc:
-            command.settle()
-            code, lines, usage = exc.status, [exc.message.rstrip("\n")] if exc.message else [], True
-        for line in lines:
-            print(line, file=sys.stderr)
-        if usage:
-            raise SystemExit(code)
-    return code
+    return execute(lambda: _command(argv), program=argv is None if program is None else program)
 
 
 def _command(argv) -> tuple[int, list[str]]:
     """Parse and dispatch; the exit code and the lines for stderr. Errors of the input become
     one `error:` line; a bug propagates (exit 1, traceback)."""
     from .render import RenderError
-    from . import resources
     from .results import RunDirError
     from .schema import ScenarioError
     from .sweep import SweepError
 
-    parser = _parser()
-    args = parser.parse_args(argv)
-    if isinstance(getattr(args, "out", None), str) and not args.out.strip():
-        parser.error("argument --out: an empty path (it would mean the current directory)")
+    args = parse(_parser(), argv)
     try:
-        if getattr(args, "scenario", None) is not None:
-            args.scenario = resources.resolve_scenario(args.scenario)  # a file, else a bundled name
+        resolve_scenario(args)
         return _dispatch(args)
     except (ScenarioError, RunDirError, InputError, RenderError, SweepError) as exc:
-        if isinstance(exc, ScenarioError) and not exc.file and getattr(args, "scenario", None):
-            exc = exc.in_file(args.scenario)  # found after loading (physics-only checks, a controller's first answer)
-        return EXIT_INPUT, [f"error: {exc}"]
+        return input_error(exc, args)  # found after loading too (physics-only checks, a controller's first answer)
     except ValueError as exc:  # invalid options found by the API (render sizes, plot runs, ...)
         if args.verb in ("render", "plot", "export", "view"):
             return EXIT_INPUT, [f"error: {exc}"]

@@ -1,0 +1,108 @@
+"""Running one command line: the parser's one-line usage errors, the signal region of a whole
+invocation, and the exit codes of SPEC §8.2. `cli.main` runs every verb through it, and
+`python -m mjformation.sweep` (report, table1) runs its one verb through it, without `cli`.
+
+An invocation is interruptible until its exit code is decided (`signals.command`); its messages
+for stderr are collected and printed once, so that a signal cannot add a second line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Callable
+
+from . import signals
+
+EXIT_OK, EXIT_BUG, EXIT_INPUT, EXIT_DIVERGED = 0, 1, 2, 3
+
+
+class ParserExit(Exception):
+    """argparse has finished (help printed, or a usage error): its exit status and message."""
+
+    def __init__(self, status: int, message: str | None):
+        super().__init__(message)
+        self.status, self.message = status, message
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse, with a usage error as the one `error:` line of SPEC §8.2 (exit 2) instead of the
+    usage text; its verbs' parsers are of this class too. Its message is printed by `execute`."""
+
+    def error(self, message: str):
+        self.exit(EXIT_INPUT, f"error: {self.prog}: {message} (see {self.prog} --help)")
+
+    def exit(self, status: int = 0, message: str | None = None):
+        raise ParserExit(status, message)
+
+
+def execute(work: Callable[[], tuple[int, list[str]]], program: bool) -> int:
+    """Run `work()` (exit code and stderr lines) as one invocation; returns the exit code (a usage
+    error or --help raises SystemExit, as argparse does). `program`: the invocation is the
+    process's own, so SIGINT and SIGTERM stay ignored after it, while the interpreter shuts down."""
+    with signals.command(program=program) as command:
+        usage = False
+        try:
+            code, lines = work()
+            command.settle()
+        except signals.Interrupted as exc:
+            command.settle()
+            code, lines = 128 + exc.signum, [exc.message]
+        except KeyboardInterrupt:  # raised by user code itself: a signal is an Interrupted here
+            command.settle()
+            code, lines = 128 + 2, ["interrupted by SIGINT"]
+        except ParserExit as exc:
+            command.settle()
+            code, lines, usage = exc.status, [exc.message.rstrip("\n")] if exc.message else [], True
+        for line in lines:
+            print(line, file=sys.stderr)
+        if usage:
+            raise SystemExit(code)
+    return code
+
+
+def parse(parser: argparse.ArgumentParser, argv: list[str] | None):
+    """`parser.parse_args(argv)`, refusing an empty `--out` (a usage error)."""
+    args = parser.parse_args(argv)
+    if isinstance(getattr(args, "out", None), str) and not args.out.strip():
+        parser.error("argument --out: an empty path (it would mean the current directory)")
+    return args
+
+
+def resolve_scenario(args) -> None:
+    """A SCENARIO argument that is not a file names a bundled scenario (a ScenarioError if neither)."""
+    from . import resources
+
+    if getattr(args, "scenario", None) is not None:
+        args.scenario = resources.resolve_scenario(args.scenario)
+
+
+def input_error(exc: Exception, args) -> tuple[int, list[str]]:
+    """Invalid input as its one `error:` line (a ScenarioError found after loading names the file)."""
+    from .schema import ScenarioError
+
+    if isinstance(exc, ScenarioError) and not exc.file and getattr(args, "scenario", None):
+        exc = exc.in_file(args.scenario)
+    return EXIT_INPUT, [f"error: {exc}"]
+
+
+def run_verb(verb: str, add_arguments: Callable, run_cli: Callable[..., int], argv: list[str] | None = None,
+             errors: tuple[type[Exception], ...] = ()) -> int:
+    """`mjformation VERB ARGV...` for one verb given by its module: the same parsing, messages and
+    exit codes; a ScenarioError, RunDirError or one of `errors` is one `error:` line and 2."""
+
+    def work() -> tuple[int, list[str]]:
+        from .results import RunDirError
+        from .schema import ScenarioError
+
+        parser = Parser(prog="mjformation")  # the verb as a subcommand: the messages of `mjformation VERB`
+        add_arguments(parser.add_subparsers(dest="verb", required=True).add_parser(verb))
+        args = None
+        try:
+            args = parse(parser, [verb, *(sys.argv[1:] if argv is None else argv)])
+            resolve_scenario(args)
+            return run_cli(args), []
+        except (ScenarioError, RunDirError, *errors) as exc:
+            return input_error(exc, args)
+
+    return execute(work, program=argv is None)
