@@ -15,7 +15,7 @@ from __future__ import annotations
 import sys
 
 from . import signals
-from .command import EXIT_DIVERGED, EXIT_INPUT, EXIT_OK, Parser, execute, input_error, parse, resolve_scenario
+from .command import EXIT_DIVERGED, EXIT_INPUT, EXIT_OK, execute, input_error, make_parser, parse, resolve_scenario
 
 
 class InputError(ValueError):
@@ -25,7 +25,7 @@ class InputError(ValueError):
 def _parser():
     import argparse
 
-    p = Parser(
+    p = make_parser(
         prog="mjformation",
         description="Formation controllers for differential-drive robots: exact kinematic unicycle vs MuJoCo physics.",
     )

@@ -8,7 +8,6 @@ for stderr are collected and printed once, so that a signal cannot add a second 
 
 from __future__ import annotations
 
-import argparse
 import sys
 from typing import Callable
 
@@ -25,15 +24,21 @@ class ParserExit(Exception):
         self.status, self.message = status, message
 
 
-class Parser(argparse.ArgumentParser):
-    """argparse, with a usage error as the one `error:` line of SPEC §8.2 (exit 2) instead of the
-    usage text; its verbs' parsers are of this class too. Its message is printed by `execute`."""
+def make_parser(**kwargs):
+    """An argparse parser whose usage error is the one `error:` line of SPEC §8.2 (exit 2) instead
+    of the usage text; its verbs' parsers are of its class too. Its message is printed by `execute`.
+    (argparse is imported here, not at the top: `cli` imports this module before main has put the
+    signal handling in place.)"""
+    import argparse
 
-    def error(self, message: str):
-        self.exit(EXIT_INPUT, f"error: {self.prog}: {message} (see {self.prog} --help)")
+    class Parser(argparse.ArgumentParser):
+        def error(self, message: str):
+            self.exit(EXIT_INPUT, f"error: {self.prog}: {message} (see {self.prog} --help)")
 
-    def exit(self, status: int = 0, message: str | None = None):
-        raise ParserExit(status, message)
+        def exit(self, status: int = 0, message: str | None = None):
+            raise ParserExit(status, message)
+
+    return Parser(**kwargs)
 
 
 def execute(work: Callable[[], tuple[int, list[str]]], program: bool) -> int:
@@ -61,7 +66,7 @@ def execute(work: Callable[[], tuple[int, list[str]]], program: bool) -> int:
     return code
 
 
-def parse(parser: argparse.ArgumentParser, argv: list[str] | None):
+def parse(parser, argv: list[str] | None):
     """`parser.parse_args(argv)`, refusing an empty `--out` (a usage error)."""
     args = parser.parse_args(argv)
     if isinstance(getattr(args, "out", None), str) and not args.out.strip():
@@ -95,7 +100,7 @@ def run_verb(verb: str, add_arguments: Callable, run_cli: Callable[..., int], ar
         from .results import RunDirError
         from .schema import ScenarioError
 
-        parser = Parser(prog="mjformation")  # the verb as a subcommand: the messages of `mjformation VERB`
+        parser = make_parser(prog="mjformation")  # the verb as a subcommand: the messages of `mjformation VERB`
         add_arguments(parser.add_subparsers(dest="verb", required=True).add_parser(verb))
         args = None
         try:
