@@ -121,10 +121,14 @@ class Channel:
     (N, m) — e.g. (θ, s) for consensus — and returns the payload each link's receiver uses (E, m),
     in link order (`src`, `dst`). The returned array is the channel's own buffer, overwritten by
     the next exchange (copy it to keep it): nothing is allocated per tick.
+
+    `spec` is a validated `CommunicationSpec` (delay and jitter whole ticks, each failure on a
+    link: the scenario checks both); `dt`, `ticks`, `seed` and `names` are the scenario's
+    control_dt, tick count, seed and robot names, as `make_channel` passes them.
     """
 
-    def __init__(self, src: np.ndarray, dst: np.ndarray, spec: CommunicationSpec | None = None, *,
-                 dt: float = 0.01, ticks: int = 0, seed: int = 0, names=None):
+    def __init__(self, src: np.ndarray, dst: np.ndarray, spec: CommunicationSpec | None, *,
+                 dt: float, ticks: int, seed: int, names):
         self.src, self.dst = np.asarray(src, dtype=np.intp), np.asarray(dst, dtype=np.intp)
         self.spec, self.dt, self.T = spec, dt, ticks
         self.E = len(self.src)
@@ -135,8 +139,9 @@ class Channel:
         self._gathered, self._payload_shape = None, None  # ideal channel: the buffer of payload[src]
         if self.ideal:
             return
-        self.delay = ticks_of(spec.delay, dt, "communication.delay")
-        self.jitter = ticks_of(spec.jitter, dt, "communication.jitter")
+        # whole numbers of ticks and every failure a link: the scenario's validation checked both
+        self.delay = whole_ratio(spec.delay, dt, allow_zero=True)
+        self.jitter = whole_ratio(spec.jitter, dt, allow_zero=True)
         self.rng = np.random.default_rng([seed, RNG_STREAM])
         self.size = self.delay + self.jitter + 1  # ring buffer of arrival ticks
         self.down = self._down_table(names)
@@ -156,12 +161,8 @@ class Channel:
         index = {n: i for i, n in enumerate(names)}
         table = np.zeros((self.T + 1, self.E), dtype=bool)
         t = np.arange(self.T + 1) * self.dt
-        for i, f in enumerate(self.spec.failures):
-            where = f"communication.failures.{i}"
-            s, r = index.get(f.sender), index.get(f.receiver)
-            match = np.flatnonzero((self.src == s) & (self.dst == r)) if s is not None and r is not None else []
-            if len(match) == 0:
-                raise ScenarioError(where, f"{f.sender} -> {f.receiver} is not a link of the communication graph")
+        for f in self.spec.failures:
+            match = np.flatnonzero((self.src == index[f.sender]) & (self.dst == index[f.receiver]))
             table[:, match] |= ((t >= f.t_from - 1e-9) & (t < f.t_to - 1e-9))[:, None]
         return table
 

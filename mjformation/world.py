@@ -34,6 +34,7 @@ import numpy as np
 
 from mjformation.resources import model_path
 from mjformation.robot import Preset
+from mjformation.scenario import RobotOverride
 from mjformation.ticks import steps_per_tick
 
 ROBOT_XML = model_path("robot.xml")
@@ -90,17 +91,11 @@ class RobotPhysics:
     torque: float  # motor torque limit τ_max
 
 
-def robot_physics(name: str, preset: Preset, override=None, timestep: float = 0.002) -> RobotPhysics:
-    """Parameters of one robot from its preset, an optional override and the physics timestep."""
-    payload = float(getattr(override, "payload", 0.0) or 0.0)
-    err = float(getattr(override, "wheel_radius_error", 0.0) or 0.0)
-    torque = getattr(override, "motor_torque", None)
+def robot_physics(name: str, preset: Preset, override: RobotOverride, timestep: float) -> RobotPhysics:
+    """Parameters of one robot from its preset, its override (validated by the scenario; a default
+    `RobotOverride()` for a robot without one) and the physics timestep."""
     r, m = preset.wheel_radius, preset.mass
-    if payload < 0 or not math.isfinite(payload):
-        raise ValueError(f"robot {name}: payload must be a finite mass >= 0 kg, got {payload}")
-    if not -0.5 < err < 0.5:
-        raise ValueError(f"robot {name}: wheel_radius_error must lie in (-0.5, 0.5), got {err}")
-    r_real = r * (1.0 + err)
+    r_real = r * (1.0 + override.wheel_radius_error)
     scale_j = m * r * r / REF_MR2
     armature = ARMATURE_REF * scale_j
     kv, kp = KV_REF * scale_j, KP_REF * scale_j
@@ -109,12 +104,8 @@ def robot_physics(name: str, preset: Preset, override=None, timestep: float = 0.
     if kv > kv_cap:  # larger timesteps: keep the servo stable at the force limit
         kp *= kv_cap / kv
         kv = kv_cap
-    if torque is None:
-        torque = TORQUE_REF * m * r / REF_MR
-    torque = float(torque)
-    if not torque > 0 or not math.isfinite(torque):
-        raise ValueError(f"robot {name}: motor_torque must be a positive torque (N·m), got {torque}")
-    return RobotPhysics(name, preset, r, r_real, preset.track, m + payload, payload, kv, kp,
+    torque = TORQUE_REF * m * r / REF_MR if override.motor_torque is None else float(override.motor_torque)
+    return RobotPhysics(name, preset, r, r_real, preset.track, m + override.payload, override.payload, kv, kp,
                         armature, torque)
 
 
@@ -198,8 +189,6 @@ def _add_patches(spec: mujoco.MjSpec, patches) -> None:
     """Friction patches: thin boxes on the floor whose friction overrides the wheel's."""
     for i, patch in enumerate(patches):
         (cx, cy), (sx, sy), mu = patch.center, patch.size, float(patch.friction)
-        if not (sx > 0 and sy > 0) or not mu >= 0:
-            raise ValueError(f"physics.patches.{i}: size must be positive and friction >= 0")
         g = spec.worldbody.add_geom()
         g.name = f"patch{i}"
         g.type = mujoco.mjtGeom.mjGEOM_BOX
@@ -236,20 +225,17 @@ def build_world(scenario) -> mujoco.MjSpec:
     wheel-radius height. Returns the MjSpec (compile it with `spec.compile()`).
     """
     phys = scenario.physics
-    mu = float(getattr(phys, "friction", 1.0))
-    timestep = float(getattr(phys, "timestep", 0.002))
-    overrides = getattr(phys, "overrides", None) or {}
+    mu, timestep = float(phys.friction), float(phys.timestep)
     world = mujoco.MjSpec.from_file(str(ARENA_XML))
     world.copy_during_attach = True  # MuJoCo 4: set on the PARENT to attach one child many times
     world.option.timestep = timestep
     floor = world.geom("floor")
     floor.friction = [mu, WHEEL_FRICTION_TORSION, WHEEL_FRICTION_ROLLING]
-    _add_patches(world, getattr(phys, "patches", ()) or ())
+    _add_patches(world, phys.patches)
     robot = load_robot_spec()
     robot.option.timestep = timestep  # same options in parent and child: no attach conflict
     _set_history(robot, steps_per_tick(float(scenario.control_dt), timestep))
-    for rb in scenario.robots:
-        p = robot_physics(rb.name, rb.preset, overrides.get(rb.name), timestep)
+    for p, rb in zip(robot_physics_of(scenario), scenario.robots):
         _shape_robot(robot, p, mu)
         x, y, theta = (float(c) for c in rb.pose)
         frame = world.worldbody.add_frame()
@@ -265,9 +251,7 @@ def build_world(scenario) -> mujoco.MjSpec:
 def robot_physics_of(scenario) -> list[RobotPhysics]:
     """The RobotPhysics of every scenario robot, in scenario order (as build_world uses them)."""
     phys = scenario.physics
-    overrides = getattr(phys, "overrides", None) or {}
-    timestep = float(getattr(phys, "timestep", 0.002))
-    return [robot_physics(rb.name, rb.preset, overrides.get(rb.name), timestep)
+    return [robot_physics(rb.name, rb.preset, phys.overrides.get(rb.name) or RobotOverride(), float(phys.timestep))
             for rb in scenario.robots]
 
 

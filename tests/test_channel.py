@@ -33,7 +33,7 @@ def one_link(spec, ticks, seed=0, names=("A", "B")):
 
 
 def test_without_communication_the_channel_is_the_identity():
-    ch = Channel(np.array([0, 0, 1]), np.array([1, 2, 2]), None)
+    ch = Channel(np.array([0, 0, 1]), np.array([1, 2, 2]), None, dt=0.01, ticks=2, seed=0, names=["A", "B", "C"])
     payload = np.random.default_rng(1).normal(size=(3, 2))
     got = ch.exchange(0, payload)
     np.testing.assert_array_equal(got, payload[[0, 0, 1]])

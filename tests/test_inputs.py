@@ -67,8 +67,8 @@ def test_run_of_a_duplicate_edge_writes_nothing(tmp_path, capsys):
 
 def test_the_channel_refuses_a_link_listed_twice():
     with pytest.raises(ValueError, match="listed twice"):
-        Channel(np.array([0, 0]), np.array([1, 1]), CommunicationSpec(loss=0.5), ticks=10, names=["L0", "F1"])
-    Channel(np.array([0, 1]), np.array([1, 0]), CommunicationSpec(loss=0.5), ticks=10, names=["L0", "F1"])
+        Channel(np.array([0, 0]), np.array([1, 1]), CommunicationSpec(loss=0.5), dt=0.01, ticks=10, seed=0, names=["L0", "F1"])
+    Channel(np.array([0, 1]), np.array([1, 0]), CommunicationSpec(loss=0.5), dt=0.01, ticks=10, seed=0, names=["L0", "F1"])
 
 
 # --- YAML merge keys ---------------------------------------------------------------------------------

@@ -362,3 +362,13 @@ def test_state_read_is_exact_for_a_tilted_chassis():
     R = R.reshape(3, 3)
     assert be.true_pose[0, 2] == pytest.approx(math.atan2(R[1, 0], R[0, 0]), abs=1e-12)
     assert be.true_vel[0, 1] == pytest.approx((R @ omega)[2], abs=1e-12)
+
+
+def test_wheel_speed_is_one_row_per_robot_read_from_the_wheel_joints():
+    robots = [(f"R{i}", (0.0, 2.0 * i, 0.0), None, 0.3 + 0.1 * i) for i in range(5)]
+    be = PhysicsBackend(make_scenario(robots=robots, duration=0.1))
+    be.reset()
+    be.advance(np.zeros((5, 2)), np.tile([[4.0, 2.0]], (5, 1)))
+    got = be.wheel_speed()
+    assert got.shape == (5, 2)
+    np.testing.assert_array_equal(got, be.data.qvel[be.index.wheel_v])

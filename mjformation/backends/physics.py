@@ -112,14 +112,12 @@ class PhysicsBackend(Backend):
         self.pose0 = np.array([r.pose for r in scenario.robots], dtype=float).reshape(n, 3)
         self.speed0 = np.array([r.speed for r in scenario.robots], dtype=float)
         self.z0 = self.r_real.copy()  # rest height of the axle midpoint
-        self.sensing = getattr(phys, "sensing", "truth")
-        if self.sensing not in ("truth", "odometry"):
-            raise ValueError(f"physics.sensing must be 'truth' or 'odometry', got {self.sensing!r}")
-        self.pose_noise = float(getattr(phys, "pose_noise", 0.0) or 0.0)
-        self.encoder_noise = float(getattr(phys, "encoder_noise", 0.0) or 0.0)
-        self.latency = int(getattr(phys, "latency_ticks", 0) or 0)
+        self.sensing = phys.sensing  # the scenario's validated settings, read as they are
+        self.pose_noise = float(phys.pose_noise)
+        self.encoder_noise = float(phys.encoder_noise)
+        self.latency = int(phys.latency_ticks)
         self.measured = self.sensing != "truth" or self.pose_noise > 0
-        self.seed = int(getattr(scenario, "seed", 0) or 0)
+        self.seed = int(scenario.seed)
         self._rng = np.random.default_rng(self.seed)
 
         # index arrays, quantity-major: row j of Q is quantity j of every robot (one take each)
@@ -326,7 +324,7 @@ class PhysicsBackend(Backend):
     # --- accessors ---------------------------------------------------------------------------
     def wheel_speed(self) -> np.ndarray:
         """Wheel joint speeds (ω_R, ω_L) per robot at the current tick (N, 2), a copy."""
-        return self._V[:, 6:8].copy()
+        return self._wheel_vT.copy()
 
     def export_mjcf(self, path) -> None:
         """Write this backend's world as one MJCF file."""
