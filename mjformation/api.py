@@ -42,10 +42,11 @@ def run(sc, backend: str = "kinematic", out=None, overwrite: bool = False, progr
     target = results.plan(sc.name, backend, out, overwrite) if write else None
     with deferred_signals() as late:  # a signal between the loop and the rename must not lose the run
         result = simulate(sc, backend, progress=progress)
+        metrics = results.metrics_of(result)
         if target is None:
-            return Outcome(result, None, results.metrics_of(result))
-        path = results.write(result, target)
-    outcome = Outcome(result, path, results.load(path).metrics)
+            return Outcome(result, None, metrics)
+        path = results.write(result, target, metrics)
+    outcome = Outcome(result, path, metrics)
     if late.signum is not None and result.status == "complete":
         outcome.late_signal = late.signum  # the run finished; the caller was asked to stop anyway
     return outcome

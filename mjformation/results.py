@@ -330,12 +330,14 @@ def metrics_of(result) -> dict:
     return metrics.json_safe(data)
 
 
-def write(result, target: Target) -> Path:
-    """Write the run directory atomically; returns its final path. Where the disk fails (full, say),
-    everything written is removed, the transient and the directories made for it, and a
-    RunWriteError keeps the Result and its metrics."""
+def write(result, target: Target, metrics_: dict | None = None) -> Path:
+    """Write the run directory atomically; returns its final path. `metrics_`: what
+    `metrics_of(result)` gave, if the caller keeps it (as `api.run` does: metrics.json holds exactly
+    that mapping); computed here otherwise. Where the disk fails (full, say), everything written is
+    removed, the transient and the directories made for it, and a RunWriteError keeps the Result
+    and its metrics."""
     tmp = transient(target.path, "partial")
-    m = metrics_of(result)
+    m = metrics_of(result) if metrics_ is None else metrics_
     made: list[Path] = []
     try:
         if tmp.exists():

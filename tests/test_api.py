@@ -74,3 +74,14 @@ def test_load_accepts_a_dict_with_overrides():
     assert sc.ticks == 100 and sc.robots[1].pose == (2.0, 3.0, 0.0)
     out = mjf.run(sc, write=False)
     assert out.path is None and out.metrics["status"] == "complete"
+
+
+@pytest.mark.parametrize("backend", ["kinematic", "physics"])
+def test_run_returns_exactly_the_metrics_it_wrote(tmp_path, backend):
+    """Outcome.metrics is the mapping metrics.json holds, provenance included, without reading the run back."""
+    import mjformation.api as mjf
+
+    sc = mjf.load(str(ROOT / "scenarios/paper_example2_lphi.yaml"), ["duration=2"])
+    out = mjf.run(sc, backend=backend, out=tmp_path / "run")
+    assert out.metrics == json.loads((out.path / "metrics.json").read_text())
+    assert out.metrics == mjf.load_run(out.path).metrics
