@@ -122,6 +122,33 @@ HEALTHY, WARNED, UNHEALTHY = 0, 1, 2  # chassis_truth's verdicts
 
 
 @numba.njit(cache=True, nogil=True)
+def chassis_planar(qw, qx, qy, qz, vx, vy, wx, wy, wz):
+    """Yaw, its cosine and sine, and the unicycle velocity (v, w) of one chassis, from its
+    freejoint quaternion, world linear velocity (ẋ, ẏ) and body-frame angular velocity ω:
+      yaw = atan2(q_w q_z + q_x q_y, 1/2 − q_y² − q_z²)   (heading of the chassis x axis, wrapped)
+      v   = ẋ cos(yaw) + ẏ sin(yaw)
+      w   = ẑ_world · ω = ω_z + 2[(q_x q_z − q_w q_y) ω_x + (q_y q_z + q_w q_x) ω_y − (q_x² + q_y²) ω_z]
+    """
+    yaw = math.atan2(qw * qz + qx * qy, 0.5 - (qy * qy + qz * qz))
+    c, sn = math.cos(yaw), math.sin(yaw)
+    a = (qx * qz - qw * qy) * wx + (qy * qz + qw * qx) * wy
+    w = (a - (qx * qx + qy * qy) * wz) * 2.0 + wz
+    return yaw, c, sn, vx * c + vy * sn, w
+
+
+@numba.njit(cache=True, nogil=True)
+def chassis_state(qpos, qvel, free_q, free_v, pose, vel):
+    """The planar state of every chassis (`chassis_planar`): pose (N, 3) gets (x, y, yaw), yaw
+    wrapped, and vel (N, 2) gets (v, w); free_q (N, 7) and free_v (N, 6) index qpos and qvel."""
+    for i in range(pose.shape[0]):
+        q, u = free_q[i], free_v[i]
+        yaw, c, sn, v, w = chassis_planar(qpos[q[3]], qpos[q[4]], qpos[q[5]], qpos[q[6]],
+                                          qvel[u[0]], qvel[u[1]], qvel[u[3]], qvel[u[4]], qvel[u[5]])
+        pose[i, 0], pose[i, 1], pose[i, 2] = qpos[q[0]], qpos[q[1]], yaw
+        vel[i, 0], vel[i, 1] = v, w
+
+
+@numba.njit(cache=True, nogil=True)
 def chassis_truth(warnings, qpos, qvel, q_idx, v_idx, z0, tip_inv, ztol_inv, Q, V, H, tilt, C, S, pose, vel):
     """The true planar state of every chassis from MuJoCo's qpos/qvel, and its health.
 
@@ -129,9 +156,7 @@ def chassis_truth(warnings, qpos, qvel, q_idx, v_idx, z0, tip_inv, ztol_inv, Q, 
     x y z q_w q_x q_y q_z q_R q_L and V (8, N) ẋ ẏ ż ω_x ω_y ω_z (body) q̇_R q̇_L. With the products
     P_ij = q_i q_j of the chassis quaternion:
       tilt s = q_x² + q_y²    (up_z = 1 − 2s);  H = (s / s_max, |z − z0| / z_tol): healthy while ≤ 1
-      yaw   = atan2(P_wz + P_xy, 1/2 − P_yy − P_zz),  θ ← θ + wrap(yaw − θ)   (θ stays unwrapped)
-      v     = ẋ cos(yaw) + ẏ sin(yaw)
-      w     = ω_z + 2[(P_xz − P_wy) ω_x + (P_yz + P_wx) ω_y − s ω_z]   (world-z yaw rate)
+      yaw, v, w as `chassis_planar` gives them,  θ ← θ + wrap(yaw − θ)   (θ stays unwrapped)
     pose (N, 3) gets (x, y, θ), vel (N, 2) gets (v, w), C and S cos and sin of the yaw.
     Returns HEALTHY, or UNHEALTHY when a robot is tipped, off the floor or NaN.
     """
@@ -152,15 +177,11 @@ def chassis_truth(warnings, qpos, qvel, q_idx, v_idx, z0, tip_inv, ztol_inv, Q, 
         H[1, i] = abs(Q[2, i] - z0[i]) * ztol_inv[i]
         if not (H[0, i] <= 1.0 and H[1, i] <= 1.0):
             verdict = UNHEALTHY
-        yaw = math.atan2(qw * qz + qx * qy, 0.5 - (qy * qy + qz * qz))
+        yaw, c, sn, v, w = chassis_planar(qw, qx, qy, qz, V[0, i], V[1, i], V[3, i], V[4, i], V[5, i])
         pose[i, 2] += ((yaw - pose[i, 2]) + math.pi) % two_pi - math.pi
         pose[i, 0], pose[i, 1] = Q[0, i], Q[1, i]
-        c, sn = math.cos(yaw), math.sin(yaw)
         C[i], S[i] = c, sn
-        vel[i, 0] = V[0, i] * c + V[1, i] * sn
-        wz = V[5, i]
-        a = (qx * qz - qw * qy) * V[3, i] + (qy * qz + qw * qx) * V[4, i]
-        vel[i, 1] = (a - s * wz) * 2.0 + wz
+        vel[i, 0], vel[i, 1] = v, w
     return verdict
 
 

@@ -233,12 +233,9 @@ class FormationTask(control.Task):
         key = (d.time, self.tick, self._episode)
         if key == self._state_key:
             return self._state_cache
-        pose = ix.pose(d)
-        qw, qx, qy, qz = d.qpos[ix.free_q[:, 3:]].T
-        vx, vy, _, wx, wy, wz = d.qvel[ix.free_v].T
-        v = vx * np.cos(pose[:, 2]) + vy * np.sin(pose[:, 2])
-        w = wz + 2.0 * ((qx * qz - qw * qy) * wx + (qy * qz + qw * qx) * wy - (qx * qx + qy * qy) * wz)
-        self._state_cache = state = FleetState(pose, np.column_stack([v, w]))
+        state = FleetState(np.empty((ix.n, 3)), np.empty((ix.n, 2)))
+        _kernels.chassis_state(d.qpos, d.qvel, ix.free_q, ix.free_v, state.pose, state.vel)  # the backend's formulas
+        self._state_cache = state
         self._err_cache = self._errors(state)
         self._state_key = key
         return state

@@ -310,11 +310,9 @@ class PhysicsBackend(Backend):
         geoms = d.contact.geom
         if not _kernels.any_marked(self._chassis_geom, geoms):
             return 0
-        rob = self.index.geom_robot[geoms]
-        keep = (rob[:, 0] >= 0) & (rob[:, 1] >= 0) & (rob[:, 0] != rob[:, 1])
-        if not keep.any():
+        pairs = self.index.robot_contacts(d)
+        if not len(pairs):
             return 0
-        pairs = np.unique(np.sort(rob[keep], axis=1), axis=0)
         both = np.concatenate([pairs, pairs[:, ::-1]])  # (i, j) and (j, i)
         both = both[np.lexsort((both[:, 1], both[:, 0]))]  # by robot, then partner
         first = np.unique(both[:, 0], return_index=True)[1]  # each robot's lowest-index partner
