@@ -33,6 +33,7 @@ import numpy as np
 import yaml
 
 from . import __version__, metrics
+from .runview import RunArrays
 
 RESULT_FILES = ("results.npz", "metrics.json", "scenario.yaml")
 DEFAULT_ROOT = Path("runs")
@@ -443,9 +444,17 @@ def _update_link(link: Path, name: str) -> None:
 
 
 @dataclass
-class Run:
+class Run(RunArrays):
     """A run directory read back: arrays, metrics and the resolved scenario (plain data), and that
-    scenario validated (`spec`, built without importing any plugin)."""
+    scenario validated (`spec`, built without importing any plugin).
+
+    Not a `simulate.Result`: a Run is what the files say, readable where the run could not be
+    rebuilt (a user controller whose plugin is not importable here: `spec` then holds its keys as
+    given), with the metrics as they were written (the provenance of the original run) and the
+    plain scenario kept for running it again (`rerun_scenario`). The in-memory Result holds the
+    live Scenario and no metrics yet. Both answer `names` and `t` alike (`runview.RunArrays`);
+    the typed scenario of a Run is `load_scenario(run)`.
+    """
 
     path: Path
     arrays: dict
@@ -458,8 +467,9 @@ class Run:
         return self.metrics.get("provenance", {}).get("backend", "kinematic")
 
     @property
-    def names(self) -> list[str]:
-        return [str(n) for n in self.arrays["names"]]
+    def status(self) -> str:
+        """complete, diverged or interrupted, as metrics.json says (as `Result.status`)."""
+        return self.metrics["status"]
 
 
 REQUIRED_ARRAYS = ("t", "names", "pose", "cmd", "applied", "vel")

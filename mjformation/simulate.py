@@ -20,6 +20,7 @@ from .channel import make_channel
 from .controllers import make_controller
 from .controllers.user import ControllerError
 from .robot import Limiter, wheel_speeds
+from .runview import RunArrays
 from ._kernels import all_finite, log_tick
 from .schema import ScenarioError
 
@@ -37,8 +38,14 @@ class Interrupted(BaseException):
 
 
 @dataclass
-class Result:
-    """The outcome of one run: per-tick arrays (SPEC §8.3) and how it ended."""
+class Result(RunArrays):
+    """The outcome of one run, in memory: per-tick arrays (SPEC §8.3) and how it ended, with the
+    Scenario that ran (plugins imported: it can run again). Its metrics are computed once, when it
+    is written (`results.metrics_of`). A run directory read back is a `results.Run` instead: that
+    one holds what the files say (metrics as written, the scenario as plain data and read back
+    without importing plugins) and can exist where no Result could be rebuilt (a user
+    controller's plugin missing); both answer `names` and `t` alike (`runview.RunArrays`).
+    """
 
     scenario: object
     backend: str
@@ -48,10 +55,6 @@ class Result:
     wall_time: float = 0.0
     error: str | None = None
     signum: int | None = None
-
-    @property
-    def t(self) -> np.ndarray:
-        return self.arrays["t"]
 
 
 def simulate(scenario, backend: str = "kinematic", progress: bool = False) -> Result:
