@@ -353,3 +353,12 @@ def test_a_run_too_big_for_memory_is_refused_before_anything_is_built(tmp_path, 
         assert err.count("\n") == 1 and "duration: the result arrays of 10,000,001 ticks × 3 robots would need" in err
         assert "more than 80 % of this machine's 1.0 GiB" in err, err
         assert not (tmp_path / backend).exists()
+
+
+def test_a_result_and_its_run_read_back_answer_the_shared_questions_alike(tmp_path):
+    sc = api.load(small_lphi())
+    out = api.run(sc, out=tmp_path / "run")
+    run = api.load_run(out.path)
+    assert run.names == out.result.names == sc.names
+    np.testing.assert_array_equal(run.t, out.result.t)
+    assert (run.status, run.backend) == (out.result.status, out.result.backend) == ("complete", "kinematic")
