@@ -251,7 +251,7 @@ def build_world(scenario) -> mujoco.MjSpec:
 def robot_physics_of(scenario) -> list[RobotPhysics]:
     """The RobotPhysics of every scenario robot, in scenario order (as build_world uses them)."""
     phys = scenario.physics
-    return [robot_physics(rb.name, rb.preset, phys.overrides.get(rb.name) or RobotOverride(), float(phys.timestep))
+    return [robot_physics(rb.name, rb.preset, phys.overrides.get(rb.name, RobotOverride()), float(phys.timestep))
             for rb in scenario.robots]
 
 
