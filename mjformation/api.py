@@ -59,11 +59,12 @@ def run(sc, backend: str = "kinematic", out=None, overwrite: bool = False, progr
     with signals.protected() as guard:
         target = results.plan(sc.name, backend, out, overwrite) if write else None
         result = simulate(sc, backend, progress=progress)
+        metrics = results.metrics_of(result)
         if target is None:
-            outcome = Outcome(result, None, results.metrics_of(result))
+            outcome = Outcome(result, None, metrics)
         else:
-            path = results.write(result, target)
-            outcome = Outcome(result, path, results.load(path).metrics)
+            path = results.write(result, target, metrics)
+            outcome = Outcome(result, path, metrics)
         late = signals.pending()
         if late is not None and result.status != "interrupted":
             outcome.late_signal = late

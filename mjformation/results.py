@@ -33,6 +33,7 @@ import numpy as np
 import yaml
 
 from . import __version__, metrics
+from .runview import RunArrays
 
 RESULT_FILES = ("results.npz", "metrics.json", "scenario.yaml")
 DEFAULT_ROOT = Path("runs")
@@ -341,12 +342,14 @@ def metrics_of(result) -> dict:
     return metrics.json_safe(data)
 
 
-def write(result, target: Target) -> Path:
-    """Write the run directory atomically; returns its final path. Where the disk fails (full, say),
-    everything written is removed, the transient and the directories made for it, and a
-    RunWriteError keeps the Result and its metrics."""
+def write(result, target: Target, metrics_: dict | None = None) -> Path:
+    """Write the run directory atomically; returns its final path. `metrics_`: what
+    `metrics_of(result)` gave, if the caller keeps it (as `api.run` does: metrics.json holds exactly
+    that mapping); computed here otherwise. Where the disk fails (full, say), everything written is
+    removed, the transient and the directories made for it, and a RunWriteError keeps the Result
+    and its metrics."""
     tmp = transient(target.path, "partial")
-    m = metrics_of(result)
+    m = metrics_of(result) if metrics_ is None else metrics_
     made: list[Path] = []
     try:
         if tmp.exists():
@@ -452,9 +455,17 @@ def _update_link(link: Path, name: str) -> None:
 
 
 @dataclass
-class Run:
+class Run(RunArrays):
     """A run directory read back: arrays, metrics and the resolved scenario (plain data), and that
-    scenario validated (`spec`, built without importing any plugin)."""
+    scenario validated (`spec`, built without importing any plugin).
+
+    Not a `simulate.Result`: a Run is what the files say, readable where the run could not be
+    rebuilt (a user controller whose plugin is not importable here: `spec` then holds its keys as
+    given), with the metrics as they were written (the provenance of the original run) and the
+    plain scenario kept for running it again (`rerun_scenario`). The in-memory Result holds the
+    live Scenario and no metrics yet. Both answer `names` and `t` alike (`runview.RunArrays`);
+    the typed scenario of a Run is `load_scenario(run)`.
+    """
 
     path: Path
     arrays: dict
@@ -467,8 +478,9 @@ class Run:
         return self.metrics.get("provenance", {}).get("backend", "kinematic")
 
     @property
-    def names(self) -> list[str]:
-        return [str(n) for n in self.arrays["names"]]
+    def status(self) -> str:
+        """complete, diverged or interrupted, as metrics.json says (as `Result.status`)."""
+        return self.metrics["status"]
 
 
 REQUIRED_ARRAYS = ("t", "names", "pose", "cmd", "applied", "vel")

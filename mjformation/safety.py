@@ -597,7 +597,7 @@ class SafetyFilter:
 
 def make_safety(scenario) -> SafetyFilter | None:
     """The scenario's safety filter, or None without a `safety:` key (the loop is then unchanged)."""
-    return SafetyFilter(scenario) if getattr(scenario, "safety", None) is not None else None
+    return SafetyFilter(scenario) if scenario.safety is not None else None
 
 
 def safety_metrics(arrays: dict, names) -> dict | None:

@@ -115,14 +115,12 @@ class PhysicsBackend(Backend):
         self.pose0 = np.array([r.pose for r in scenario.robots], dtype=float).reshape(n, 3)
         self.speed0 = np.array([r.speed for r in scenario.robots], dtype=float)
         self.z0 = self.r_real.copy()  # rest height of the axle midpoint
-        self.sensing = getattr(phys, "sensing", "truth")
-        if self.sensing not in ("truth", "odometry"):
-            raise ValueError(f"physics.sensing must be 'truth' or 'odometry', got {self.sensing!r}")
-        self.pose_noise = float(getattr(phys, "pose_noise", 0.0) or 0.0)
-        self.encoder_noise = float(getattr(phys, "encoder_noise", 0.0) or 0.0)
-        self.latency = int(getattr(phys, "latency_ticks", 0) or 0)
+        self.sensing = phys.sensing  # the scenario's validated settings, read as they are
+        self.pose_noise = float(phys.pose_noise)
+        self.encoder_noise = float(phys.encoder_noise)
+        self.latency = int(phys.latency_ticks)
         self.measured = self.sensing != "truth" or self.pose_noise > 0
-        self.seed = int(getattr(scenario, "seed", 0) or 0)
+        self.seed = int(scenario.seed)
         self._rng = np.random.default_rng(self.seed)
 
         # index arrays, quantity-major: row j of Q is quantity j of every robot (one take each)
@@ -325,11 +323,9 @@ class PhysicsBackend(Backend):
         geoms = d.contact.geom
         if not _kernels.any_marked(self._chassis_geom, geoms):
             return 0
-        rob = self.index.geom_robot[geoms]
-        keep = (rob[:, 0] >= 0) & (rob[:, 1] >= 0) & (rob[:, 0] != rob[:, 1])
-        if not keep.any():
+        pairs = self.index.robot_contacts(d)
+        if not len(pairs):
             return 0
-        pairs = np.unique(np.sort(rob[keep], axis=1), axis=0)
         both = np.concatenate([pairs, pairs[:, ::-1]])  # (i, j) and (j, i)
         both = both[np.lexsort((both[:, 1], both[:, 0]))]  # by robot, then partner
         first = np.unique(both[:, 0], return_index=True)[1]  # each robot's lowest-index partner
@@ -339,7 +335,7 @@ class PhysicsBackend(Backend):
     # --- accessors ---------------------------------------------------------------------------
     def wheel_speed(self) -> np.ndarray:
         """Wheel joint speeds (ω_R, ω_L) per robot at the current tick (N, 2), a copy."""
-        return self._V[:, 6:8].copy()
+        return self._wheel_vT.copy()
 
     def export_mjcf(self, path) -> None:
         """Write this backend's world as one MJCF file."""
