@@ -247,6 +247,15 @@ def _remove(path: Path) -> None:
             pass
 
 
+def _remove_made(made) -> None:
+    """Remove the directories a failed write made (innermost first), those that are still empty."""
+    for d in reversed(made):
+        try:
+            d.rmdir()
+        except OSError:
+            pass
+
+
 def write_files(files: Iterable[tuple[Path, Callable[[Path], Any]]], fsync: bool = False) -> list[Path]:
     """Write several files all or none; returns their paths. `write(tmp)` writes each under its
     transient name (directories are made as needed), and once every one is written they are renamed
@@ -271,11 +280,7 @@ def write_files(files: Iterable[tuple[Path, Callable[[Path], Any]]], fsync: bool
     except BaseException as exc:
         for tmp, _ in pending:
             _remove(tmp)
-        for d in reversed(made):
-            try:
-                d.rmdir()
-            except OSError:
-                pass
+        _remove_made(made)
         if isinstance(exc, OSError):
             raise RunDirError(f"{path}: cannot be written ({exc.strerror or exc}); nothing was written") from None
         raise
@@ -362,11 +367,7 @@ def write(result, target: Target, metrics_: dict | None = None) -> Path:
         _fsync_dir(tmp)
     except BaseException as exc:
         shutil.rmtree(tmp, ignore_errors=True)
-        for d in reversed(made):
-            try:
-                d.rmdir()
-            except OSError:
-                pass
+        _remove_made(made)
         if isinstance(exc, OSError):
             raise RunWriteError(target.path, result, m, exc) from None
         raise

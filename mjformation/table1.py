@@ -41,6 +41,7 @@ from pathlib import Path
 
 from . import resources
 from .sweep import read_csv, sweep
+from .sweep.log import csv_cell
 
 CASES = {  # case -> (scenario file, label)
     "consensus": ("paper_example2_consensus.yaml", "consensus"),
@@ -216,20 +217,12 @@ def table1(out_dir, frictions=(1.0, 0.3, 0.1, 0.05), backends=("kinematic", "phy
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(CSV_HEADER)
     for r in long_rows:
-        w.writerow([_csv(x) for x in r])
+        w.writerow([csv_cell(x) for x in r])
     (out / "table1.csv").write_text(buf.getvalue())
     return out
 
 
 CSV_HEADER = ["table", "case", "backend", "friction", "delay", "loss", "criterion", "value"]
-
-
-def _csv(v) -> str:
-    if v is None:
-        return ""
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    return repr(v) if isinstance(v, float) else str(v)
 
 
 # --- robustness to delay and loss -------------------------------------------------------------

@@ -88,6 +88,20 @@ class CompareInterrupted(Exception):
 # --- compare --------------------------------------------------------------------------------------
 
 
+def comparison_fields(km: dict, pm: dict, names, dev: dict, contacts, rows, summary) -> dict:
+    """What every comparison.json holds of a kinematic and a physics run: statuses, per-robot
+    deviations, contacts, the metrics side by side and the summary lines."""
+    return {
+        "status": {"kinematic": km.get("status"), "physics": pm.get("status")},
+        "robots": {n: dev[n] for n in names},
+        "position_deviation_rms_max": dev["position_deviation_rms_max"],
+        "robot_contacts": contacts,
+        "metrics": {r["metric"]: {"kinematic": r["kinematic"], "physics": r["physics"], "difference": r["difference"]}
+                    for r in rows},
+        "summary": summary,
+    }
+
+
 def compare(scenario, out_dir, overrides=(), video: bool = True, overwrite: bool = False,
             progress: bool = False, paper_figures: bool = True) -> Path:
     """Run `scenario` (a path, a dict or a Scenario) on both backends into out_dir/kinematic and
@@ -139,13 +153,7 @@ def compare(scenario, out_dir, overrides=(), video: bool = True, overwrite: bool
         "scenario": sc.name,
         "kinematic": str(kin.path.relative_to(out)),
         "physics": str(phys.path.relative_to(out)),
-        "status": {"kinematic": km.get("status"), "physics": pm.get("status")},
-        "robots": {n: dev[n] for n in kin.names},
-        "position_deviation_rms_max": dev["position_deviation_rms_max"],
-        "robot_contacts": contacts,
-        "metrics": {r["metric"]: {"kinematic": r["kinematic"], "physics": r["physics"], "difference": r["difference"]}
-                    for r in rows},
-        "summary": summary,
+        **comparison_fields(km, pm, kin.names, dev, contacts, rows, summary),
         "video": _rel(video_path, out),
         "video_note": video_note,
     }

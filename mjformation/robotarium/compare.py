@@ -34,14 +34,8 @@ def write_comparison(kin_dir, phys_dir, out, script: str) -> Path:
         "script": script,
         "kinematic": str(Path(kin.path).resolve().relative_to(out.resolve())),
         "physics": str(Path(phys.path).resolve().relative_to(out.resolve())),
-        "status": {"kinematic": km.get("status"), "physics": pm.get("status")},
         "robotarium": blocks,
-        "robots": {n: dev[n] for n in kin.names},
-        "position_deviation_rms_max": dev["position_deviation_rms_max"],
-        "robot_contacts": contacts,
-        "metrics": {r["metric"]: {"kinematic": r["kinematic"], "physics": r["physics"], "difference": r["difference"]}
-                    for r in rows},
-        "summary": summary,
+        **report.comparison_fields(km, pm, kin.names, dev, contacts, rows, summary),
     }
     results.write_file(out / "comparison.json",
                        lambda tmp: tmp.write_text(json.dumps(json_safe(comparison), indent=2, allow_nan=False) + "\n"))

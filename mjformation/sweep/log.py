@@ -16,7 +16,8 @@ from .grid import Point, _canon
 TIMING_KEYS = ("pid", "host", "start", "end", "wall_s")
 
 
-def _cell(v) -> str:
+def csv_cell(v) -> str:
+    """One value as a CSV cell: empty for None and non-finite numbers, floats exact (repr)."""
     if v is None:
         return ""
     if isinstance(v, bool):
@@ -101,15 +102,15 @@ class _Log:
         w.writerow(header)
         for r in rows:
             p, m = r.get("params", {}), r.get("metrics", {})
-            w.writerow([r["id"], *[_cell(p.get(k)) for k in params], r["seed"], r["status"], r.get("error", ""),
-                        *[_cell(m.get(k)) for k in metric_cols]])
+            w.writerow([r["id"], *[csv_cell(p.get(k)) for k in params], r["seed"], r["status"], r.get("error", ""),
+                        *[csv_cell(m.get(k)) for k in metric_cols]])
         _write_synced(self.out / "sweep.csv", buf.getvalue())
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
         w.writerow(["id", *TIMING_KEYS])
         for r in rows:
             t = r.get("_timing") or {}
-            w.writerow([r["id"], *[_cell(t.get(k)) for k in TIMING_KEYS]])
+            w.writerow([r["id"], *[csv_cell(t.get(k)) for k in TIMING_KEYS]])
         _write_synced(self.out / "timings.csv", buf.getvalue())
 
 
