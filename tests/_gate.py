@@ -77,3 +77,22 @@ def wait_reached(gate_dir: Path, proc=None, count: int = 1, patience: float = PA
 
 def release(gate_dir: Path) -> None:
     (gate_dir / "release").touch()
+
+
+def held_render_script(call: str) -> str:
+    """A script that renders with frame `argv[2]` held until `argv[1]/release` exists (it touches
+    `argv[1]/reached-<pid>` there: the video is being encoded), then runs `call` (Python code)."""
+    return r"""
+import os, sys, time
+from pathlib import Path
+from mjformation import render
+gate, at = Path(sys.argv[1]), int(sys.argv[2])
+real = render.FrameRenderer.render
+def held(self, i, out=None):  # frame `at` waits for the test: the video is being encoded
+    if i == at:
+        (gate / f"reached-{os.getpid()}").touch()
+        while not (gate / "release").exists():
+            time.sleep(0.01)
+    return real(self, i, out)
+render.FrameRenderer.render = held
+""" + call + "\n"

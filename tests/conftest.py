@@ -110,3 +110,18 @@ def consensus_data():
 @pytest.fixture
 def lphi_data():
     return small_lphi()
+
+
+@pytest.fixture(scope="module")
+def small_runs(tmp_path_factory):
+    """Run directories of a kinematic consensus run, a physics one and a kinematic l–φ run (0.5 s
+    each), by the keys "kin", "phys" and "lphi"."""
+    from mjformation import api
+
+    base = tmp_path_factory.mktemp("runs")
+    out = {}
+    for name, data, backend in (("kin", small_consensus(), "kinematic"), ("phys", small_consensus(), "physics"),
+                                ("lphi", small_lphi(), "kinematic")):
+        sc = api.load(write_yaml(base / f"{name}.yaml", data))
+        out[name] = api.run(sc, backend=backend, out=base / name).path
+    return out

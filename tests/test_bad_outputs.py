@@ -11,23 +11,17 @@ import numpy as np
 import pytest
 import yaml
 
-from mjformation import api, cli, results
+from mjformation import cli, results
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from conftest import ROOT, small_consensus, small_lphi, write_yaml  # noqa: E402
+from conftest import ROOT, small_consensus, write_yaml  # noqa: E402
 
 EX2 = ROOT / "scenarios" / "paper_example2_lphi.yaml"
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory):
-    base = tmp_path_factory.mktemp("runs")
-    out = {}
-    for name, data, backend in (("kin", small_consensus(), "kinematic"), ("phys", small_consensus(), "physics"),
-                                ("lphi", small_lphi(), "kinematic")):
-        sc = api.load(write_yaml(base / f"{name}.yaml", data))
-        out[name] = api.run(sc, backend=backend, out=base / name).path
-    return out
+def runs(small_runs):
+    return small_runs
 
 
 @pytest.fixture

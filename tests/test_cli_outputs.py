@@ -10,6 +10,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+from _gate import held_render_script
 
 ROOT = Path(__file__).resolve().parents[1]
 EX1 = ROOT / "scenarios" / "paper_example1_consensus.yaml"
@@ -89,22 +90,7 @@ def test_render_writes_a_video_of_the_run(run_dir, tmp_path):
     assert len(list((tmp_path / "renders").glob("paper-example-1-kinematic-*.mp4"))) == 1
 
 
-_RENDER_HELD = r"""
-import os, sys, time
-from pathlib import Path
-from mjformation import render
-from mjformation.cli import main
-gate, at = Path(sys.argv[1]), int(sys.argv[2])
-real = render.FrameRenderer.render
-def held(self, i, out=None):  # frame `at` waits for the test: the video is being encoded
-    if i == at:
-        (gate / f"reached-{os.getpid()}").touch()
-        while not (gate / "release").exists():
-            time.sleep(0.01)
-    return real(self, i, out)
-render.FrameRenderer.render = held
-sys.exit(main(sys.argv[3:]))
-"""
+_RENDER_HELD = held_render_script('from mjformation.cli import main\nsys.exit(main(sys.argv[3:]))')
 
 
 @pytest.mark.parametrize("sig", ["SIGTERM", "SIGINT"])

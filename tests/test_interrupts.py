@@ -30,7 +30,7 @@ from mjformation.cli import main
 from mjformation.sweep import read_csv
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _gate import gate_scenario, release, wait_reached  # noqa: E402
+from _gate import gate_scenario, held_render_script, release, wait_reached  # noqa: E402
 from conftest import ROOT, run_cli, small_consensus, write_yaml  # noqa: E402
 
 EXAMPLE1 = ROOT / "scenarios" / "paper_example1_consensus.yaml"
@@ -358,22 +358,7 @@ def test_sweep_interrupt_keeps_finished_rows_and_resumes(tmp_path, workers, to):
     resume_and_check(cmd, out, gate, tmp_path)
 
 
-_RENDER_HELD = r"""
-import os, sys, time
-from pathlib import Path
-from mjformation import render
-from mjformation.api import render_run
-gate, at = Path(sys.argv[1]), int(sys.argv[2])
-real = render.FrameRenderer.render
-def held(self, i, out=None):  # frame `at` waits for the test: the video is being encoded
-    if i == at:
-        (gate / f"reached-{os.getpid()}").touch()
-        while not (gate / "release").exists():
-            time.sleep(0.01)
-    return real(self, i, out)
-render.FrameRenderer.render = held
-render_run(sys.argv[3], out=sys.argv[4], width=320, height=240)
-"""
+_RENDER_HELD = held_render_script('from mjformation.api import render_run\nrender_run(sys.argv[3], out=sys.argv[4], width=320, height=240)')
 
 
 def test_render_interrupt_leaves_no_partial_video(tmp_path):

@@ -27,7 +27,7 @@ import yaml
 from mjformation import api, cli, results
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from conftest import ROOT, small_consensus, small_lphi, write_yaml  # noqa: E402
+from conftest import ROOT, small_consensus, write_yaml  # noqa: E402
 
 NAME_MAX = 255
 
@@ -70,15 +70,8 @@ def _no_work(monkeypatch):
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory):
-    """A kinematic consensus run, a physics one and a kinematic l–φ run (0.5 s each)."""
-    base = tmp_path_factory.mktemp("runs")
-    out = {}
-    for name, data, backend in (("kin", small_consensus(), "kinematic"), ("phys", small_consensus(), "physics"),
-                                ("lphi", small_lphi(), "kinematic")):
-        sc = api.load(write_yaml(base / f"{name}.yaml", data))
-        out[name] = api.run(sc, backend=backend, out=base / name).path
-    return out
+def runs(small_runs):
+    return small_runs
 
 
 # --- a full disk ----------------------------------------------------------------------------------
