@@ -21,10 +21,13 @@ from .simulate import Result, simulate
 
 
 def load(source, overrides: list[str] = ()) -> _scenario.Scenario:
-    """A validated Scenario from a YAML path or a plain dict, after `--set`-style overrides."""
+    """A validated Scenario from a YAML path, a bundled scenario's name (`mjformation scenarios`)
+    or a plain dict, after `--set`-style overrides."""
     if isinstance(source, dict):
         return _scenario.from_dict(source, list(overrides))
-    return _scenario.load(source, list(overrides))
+    from .resources import resolve_scenario
+
+    return _scenario.load(resolve_scenario(str(source)), list(overrides))
 
 
 @dataclass

@@ -154,3 +154,12 @@ def test_an_unknown_name_is_one_error_line_with_the_nearest_bundled_names(tmp_pa
     assert err.count("\n") == 1 and err.startswith("error: paper_exampl1_consensus: no such file"), err
     assert "paper_example1_consensus" in err.split(":", 2)[2]
     assert list(tmp_path.iterdir()) == []
+
+
+def test_the_api_loads_a_bundled_scenario_by_name(tmp_path, monkeypatch):
+    from mjformation import api
+
+    monkeypatch.chdir(tmp_path)  # no file of that name here: the bundled one is meant
+    sc = api.load("paper_example2_lphi_apart", ["duration=1"])
+    assert sc.name == api.load(str(ROOT / "scenarios" / "paper_example2_lphi_apart.yaml")).name
+    assert sc.duration == 1.0
