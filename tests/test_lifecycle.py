@@ -1,5 +1,5 @@
 """A signal at any moment of a command's life (SPEC §8.2): start-up, world composition, the tick
-loop, metrics, writing the run directory, reading it back, exit.
+loop, metrics, writing the run directory, after it is in place, exit.
 
 The outcome is exit 0 (the command had finished) or 128 + signum with exactly one line on stderr,
 never a traceback and never death by the signal; a run directory under its final name is always
@@ -94,9 +94,9 @@ for phase in phases:
     elif phase == "writing":  # every file written, the directory not yet under its final name
         import mjformation.results
         stop_in(phase, mjformation.results, "_move_into_place")
-    elif phase == "readback":  # the directory in place, its metrics being read back
+    elif phase == "written":  # the directory in place under its final name, the command not yet done
         import mjformation.results
-        stop_in(phase, mjformation.results, "load")
+        stop_in(phase, mjformation.results, "write", after=True)
     elif phase == "exit":  # main has returned; the interpreter is shutting down
         atexit.register(block, phase)
     elif phase:
@@ -214,7 +214,7 @@ def test_a_signal_before_the_first_tick_is_done_keeps_nothing(tmp_path, signum, 
     _assert_no_transients(tmp_path, out)
 
 
-@pytest.mark.parametrize("phase", ["metrics", "writing", "readback"])
+@pytest.mark.parametrize("phase", ["metrics", "writing", "written"])
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("signum", SIGNALS, ids=_name)
 def test_a_signal_while_the_results_are_written_waits_for_them(tmp_path, signum, backend, phase):
