@@ -16,7 +16,7 @@ directory per case and backend under OUT/sweeps/, resumable). Writes:
   table1.csv  the same numbers in long form: table, case, backend, friction, delay, loss, criterion,
               value (delay and loss are empty for the perfect-network rows)
 
-Robustness to the network (issue 8). Consensus and l–φ (apart layout) on Example 2 at μ = 1, on each
+Robustness to the network. Consensus and l–φ (apart layout) on Example 2 at μ = 1, on each
 backend, with the channel of `mjformation.channel` (`communication:`): a constant delay on every link
 (default grid 0, 0.05, 0.1, 0.25, 0.5, 1 s, no loss) and a Bernoulli loss per message (default 0,
 0.3, 0.6, 0.8, 0.9, no delay; seed 0: one draw of the losses). One sweep per case and backend
