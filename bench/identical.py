@@ -1,10 +1,11 @@
-"""Proof that a change kept behaviour: every array of every paper scenario, on both backends.
+"""Proof that a change kept behaviour: every array of every bundled scenario, on both backends.
 
     .venv/bin/python bench/identical.py --write DIR     # before the change: keep the reference
     .venv/bin/python bench/identical.py --against DIR   # after it: compare, exit 1 on any difference
 
-Runs the four bundled paper scenarios (scenarios/paper_*.yaml) on the kinematic and the physics backend
-through the public API and compares every array of results.npz with `np.array_equal`.
+Runs the bundled scenarios (the paper's, scenarios/paper_*.yaml, and the studies, scenarios/studies/)
+on the kinematic and the physics backend through the public API and compares every array of
+results.npz with `np.array_equal`. `--only paper` keeps to the paper scenarios.
 """
 
 from __future__ import annotations
@@ -18,11 +19,14 @@ import numpy as np
 BACKENDS = ("kinematic", "physics")
 
 
-def paper_scenarios() -> list[Path]:
-    """The bundled paper scenarios (paper_*.yaml), sorted by name."""
+def scenarios(only: str | None = None) -> list[tuple[str, Path]]:
+    """The bundled scenarios as (label, file), sorted by name; `only="paper"` keeps paper_*.yaml."""
     from mjformation.resources import bundled_scenarios
 
-    return [path for name, path in bundled_scenarios().items() if name.startswith("paper_")]
+    chosen = bundled_scenarios().items()
+    if only == "paper":
+        chosen = [(name, path) for name, path in chosen if name.startswith("paper_")]
+    return [(name.replace("/", "-"), path) for name, path in chosen]
 
 
 def arrays_of(path: Path) -> dict[str, np.ndarray]:
@@ -44,11 +48,12 @@ def main(argv=None) -> int:
     mode = ap.add_mutually_exclusive_group(required=True)
     mode.add_argument("--write", type=Path, help="write the reference runs into DIR")
     mode.add_argument("--against", type=Path, help="compare fresh runs with the reference in DIR")
+    ap.add_argument("--only", choices=["paper"], help="only the paper scenarios")
     args = ap.parse_args(argv)
     failed = 0
-    for scenario in paper_scenarios():
+    for name, scenario in scenarios(args.only):
         for backend in BACKENDS:
-            label = f"{scenario.stem}-{backend}"
+            label = f"{name}-{backend}"
             if args.write:
                 api.run(api.load(scenario), backend, out=args.write / label, overwrite=True)
                 print(f"wrote {label}")
