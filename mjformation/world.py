@@ -25,8 +25,11 @@ wheel dynamics; kv is capped so that kv·dt/(I_wheel + armature) ≤ 0.9 at the 
 
 from __future__ import annotations
 
+import copy
 import math
-from dataclasses import dataclass
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, replace
+from xml.sax.saxutils import escape
 from pathlib import Path
 
 import mujoco
@@ -72,7 +75,6 @@ PATCH_THICKNESS = 0.004  # m; the patch top stands this far above the floor, dee
 # contact penetration, so a wheel on a patch has no contact with the floor below it.
 PATCH_RGBA = (0.55, 0.8, 1.0, 0.9)
 
-STANDALONE = ("standalone_floor", "standalone_light")  # robot.xml elements for the viewer only
 
 
 @dataclass(frozen=True)
@@ -114,76 +116,99 @@ def _yaw_quat(theta: float) -> list[float]:
     return [math.cos(theta / 2.0), 0.0, 0.0, math.sin(theta / 2.0)]
 
 
-def _shape_robot(spec: mujoco.MjSpec, p: RobotPhysics, mu: float) -> None:
-    """Rescale the (unattached) robot spec in place to the robot `p` with wheel friction `mu`."""
+def _num(values) -> str:
+    """Numbers as MJCF text that MuJoCo's parser reads back to the same doubles (shortest repr)."""
+    return " ".join(repr(float(v)) for v in values)
+
+
+class _RobotTemplate:
+    """models/robot.xml as MJCF elements: the chassis body subtree, the actuators and the sensors,
+    with every name (and every reference to one) marked by NAME_MARK, where a robot's prefix goes."""
+
+    NAME_MARK = "\x00/"  # cannot occur in MJCF text, so replacing it touches nothing else
+    REFERENCES = ("name", "joint", "actuator")
+
+    def __init__(self, path: Path = ROBOT_XML):
+        root = ET.parse(path).getroot()
+        self.body = root.find("worldbody/body[@name='chassis']")
+        self.actuators = list(root.find("actuator"))
+        self.sensors = list(root.find("sensor"))
+        for el in (self.body, *self.actuators, *self.sensors):
+            for sub in el.iter():
+                for key in self.REFERENCES:
+                    if key in sub.attrib:
+                        sub.set(key, self.NAME_MARK + sub.get(key))
+
+    def shaped(self, p: RobotPhysics, mu: float, nstep: int) -> tuple[str, str, str]:
+        """MJCF text (body, actuators, sensors) of robot `p` with wheel friction `mu` and `nstep`
+        samples of sensor history, names still marked."""
+        body = copy.deepcopy(self.body)
+        acts = [copy.deepcopy(a) for a in self.actuators]
+        sensors = [copy.deepcopy(s) for s in self.sensors]
+        named = {(el.tag, el.get("name")[len(self.NAME_MARK):]): el
+                 for top in (body, *acts, *sensors) for el in top.iter() if el.get("name")}
+        _shape_robot(named, body, p, mu)
+        for s in sensors:
+            s.set("nsample", str(int(nstep)))
+        text = lambda els: "".join(ET.tostring(e, encoding="unicode") for e in els)  # noqa: E731
+        return text([body]), text(acts), text(sensors)
+
+
+def _shape_robot(named: dict, chassis_el, p: RobotPhysics, mu: float) -> None:
+    """Rescale the robot template's elements in place to the robot `p` with wheel friction `mu`.
+
+    `named` maps (tag, template name) to the element; inertials are the unnamed <inertial> child
+    of their body."""
     pre = p.preset
     r, rr, b, L, W = p.r, p.r_real, p.b, pre.length, pre.width
     m_wheel = WHEEL_MASS_FRACTION * pre.mass
     m_chassis = p.mass - 2.0 * m_wheel
+    geom = lambda name: named[("geom", name)]  # noqa: E731
     # chassis box: the footprint, from CLEARANCE·r above the floor to the body height
     z_bottom = CLEARANCE * r
     z_top = max(BODY_HEIGHT.get(pre.name, DEFAULT_BODY_HEIGHT), z_bottom + 0.05)
     hz = 0.5 * (z_top - z_bottom)
     box_z = 0.5 * (z_top + z_bottom) - rr  # relative to the axle
-    chassis = spec.body("chassis")
-    chassis.pos = [0.0, 0.0, rr]
-    box = spec.geom("chassis")
-    box.size = [L / 2.0, W / 2.0, hz]
-    box.pos = [0.0, 0.0, box_z]
-    mark = spec.geom("heading")
-    mark.size = [HEADING_MARK[0] * L / 0.455, HEADING_MARK[1] * W / 0.381, HEADING_MARK[2]]
-    mark.pos = [L / 2.0 - 1.2 * mark.size[0], 0.0, box_z + hz + mark.size[2]]
+    chassis_el.set("pos", _num([0.0, 0.0, rr]))
+    geom("chassis").set("size", _num([L / 2.0, W / 2.0, hz]))
+    geom("chassis").set("pos", _num([0.0, 0.0, box_z]))
+    mark_size = [HEADING_MARK[0] * L / 0.455, HEADING_MARK[1] * W / 0.381, HEADING_MARK[2]]
+    geom("heading").set("size", _num(mark_size))
+    geom("heading").set("pos", _num([L / 2.0 - 1.2 * mark_size[0], 0.0, box_z + hz + mark_size[2]]))
     rc = CASTER_RADIUS * rr
     x_caster = -(L / 2.0 - rc - CASTER_INSET)
-    caster = spec.geom("caster")
-    caster.size = [rc, 0.0, 0.0]
-    caster.pos = [x_caster, 0.0, rc - rr]
+    geom("caster").set("size", _num([rc]))
+    geom("caster").set("pos", _num([x_caster, 0.0, rc - rr]))
     # chassis inertial: CoM so that the whole robot's CoM is at CASTER_LOAD·x_caster; box inertia
     x_com = CASTER_LOAD * x_caster * (m_chassis + 2.0 * m_wheel) / m_chassis
     hx, hy = L / 2.0, W / 2.0
-    chassis.ipos = [x_com, 0.0, box_z]
-    chassis.mass = m_chassis
-    chassis.inertia = [m_chassis / 3.0 * (hy**2 + hz**2), m_chassis / 3.0 * (hx**2 + hz**2),
-                       m_chassis / 3.0 * (hx**2 + hy**2)]
+    inertial = chassis_el.find("inertial")
+    inertial.set("pos", _num([x_com, 0.0, box_z]))
+    inertial.set("mass", _num([m_chassis]))
+    inertial.set("diaginertia", _num([m_chassis / 3.0 * (hy**2 + hz**2), m_chassis / 3.0 * (hx**2 + hz**2),
+                                      m_chassis / 3.0 * (hx**2 + hy**2)]))
     i_axle = 0.5 * m_wheel * rr**2
     for side, y in (("right", -b / 2.0), ("left", b / 2.0)):
-        spec.body(f"wheel_{side}").pos = [0.0, y, 0.0]
-        body = spec.body(f"wheel_{side}")
-        body.mass = m_wheel
+        body = named[("body", f"wheel_{side}")]
+        body.set("pos", _num([0.0, y, 0.0]))
         i_diam = m_wheel * rr**2 * (0.25 + WHEEL_HALF_WIDTH**2 / 3.0)  # disc of width 2·0.25 r
-        body.inertia = [i_diam, i_axle, i_diam]
-        body.ipos = [0.0, 0.0, 0.0]
-        spec.joint(f"wheel_{side}").armature = p.armature
-        g = spec.geom(f"wheel_{side}")
-        g.size = [rr, 0.0, 0.0]
-        g.friction = [mu, WHEEL_FRICTION_TORSION, WHEEL_FRICTION_ROLLING]
-        g.priority = WHEEL_PRIORITY
-        g.solref = list(WHEEL_SOLREF)
-        g.solimp = list(WHEEL_SOLIMP) + [0.5, 2.0]
-        spec.geom(f"wheel_{side}_visual").size = [rr, WHEEL_HALF_WIDTH * rr, 0.0]
-        act = spec.actuator(f"wheel_{side}")
-        act.gainprm[0] = p.kp
-        act.biasprm[0], act.biasprm[1], act.biasprm[2] = 0.0, -p.kp, -p.kv
-        act.ctrlrange = [-pre.omega_max, pre.omega_max]
-        act.forcerange = [-p.torque, p.torque]
-
-
-def _set_history(spec: mujoco.MjSpec, nstep: int) -> None:
-    """Keep the last `nstep` physics-step samples of the wheel torque and speed sensors: exactly
-    one control tick's worth, read by the backend after each mj_step(m, d, nstep)."""
-    for side in ("right", "left"):
-        for quantity in ("torque", "speed"):
-            spec.sensor(f"wheel_{side}_{quantity}").nsample = nstep
-
-
-def load_robot_spec() -> mujoco.MjSpec:
-    """models/robot.xml as an MjSpec, without its standalone-viewing floor and light."""
-    spec = mujoco.MjSpec.from_file(str(ROBOT_XML))
-    for name in STANDALONE:
-        el = spec.geom(name) or spec.light(name)
-        if el is not None:
-            spec.delete(el)
-    return spec
+        wheel_inertial = body.find("inertial")
+        wheel_inertial.set("mass", _num([m_wheel]))
+        wheel_inertial.set("diaginertia", _num([i_diam, i_axle, i_diam]))
+        wheel_inertial.set("pos", _num([0.0, 0.0, 0.0]))
+        named[("joint", f"wheel_{side}")].set("armature", _num([p.armature]))
+        g = geom(f"wheel_{side}")
+        g.set("size", _num([rr]))
+        g.set("friction", _num([mu, WHEEL_FRICTION_TORSION, WHEEL_FRICTION_ROLLING]))
+        g.set("priority", str(WHEEL_PRIORITY))
+        g.set("solref", _num(WHEEL_SOLREF))
+        g.set("solimp", _num(list(WHEEL_SOLIMP) + [0.5, 2.0]))
+        geom(f"wheel_{side}_visual").set("size", _num([rr, WHEEL_HALF_WIDTH * rr]))
+        act = named[("general", f"wheel_{side}")]
+        act.set("gainprm", _num([p.kp]))
+        act.set("biasprm", _num([0.0, -p.kp, -p.kv]))
+        act.set("ctrlrange", _num([-pre.omega_max, pre.omega_max]))
+        act.set("forcerange", _num([-p.torque, p.torque]))
 
 
 def _add_patches(spec: mujoco.MjSpec, patches) -> None:
@@ -218,32 +243,68 @@ def _place_cameras(spec: mujoco.MjSpec, poses: np.ndarray) -> None:
         persp.pos = [cx, cy - 0.75 * height, 0.6 * height]
 
 
+def fleet_mjcf(scenario) -> tuple[str, str, str]:
+    """MJCF text of the scenario's robots: (worldbody frames, actuators, sensors).
+
+    Robot i is a <frame> at its initial pose (x, y, θ) holding a copy of models/robot.xml's chassis
+    body, rescaled to its preset and override, every name prefixed "<robot name>/". Robots with the
+    same parameters share one shaped copy of the template, so the cost is one string substitution
+    per robot."""
+    phys = scenario.physics
+    mu = float(phys.friction)
+    nstep = steps_per_tick(float(scenario.control_dt), float(phys.timestep))
+    template = _RobotTemplate()
+    shaped: dict[RobotPhysics, tuple[str, str, str]] = {}
+    bodies, acts, sensors = [], [], []
+    for p, rb in zip(robot_physics_of(scenario), scenario.robots):
+        key = replace(p, name="")
+        if key not in shaped:
+            shaped[key] = template.shaped(p, mu, nstep)
+        body, act, sensor = shaped[key]
+        prefix = escape(rb.name, {'"': "&quot;"}) + "/"
+        x, y, theta = (float(c) for c in rb.pose)
+        bodies.append(f'<frame pos="{_num([x, y, 0.0])}" quat="{_num(_yaw_quat(theta))}">'
+                      + body.replace(_RobotTemplate.NAME_MARK, prefix) + "</frame>")
+        acts.append(act.replace(_RobotTemplate.NAME_MARK, prefix))
+        sensors.append(sensor.replace(_RobotTemplate.NAME_MARK, prefix))
+    return "".join(bodies), "".join(acts), "".join(sensors)
+
+
+def world_mjcf(scenario) -> str:
+    """models/arena.xml with the scenario's robots (`fleet_mjcf`) in its worldbody, as MJCF text."""
+    root = ET.parse(ARENA_XML).getroot()
+    marks = {}
+    for tag in ("worldbody", "actuator", "sensor"):
+        el = root.find(tag)
+        if el is None:
+            el = ET.SubElement(root, tag)
+        el.append(ET.Comment(tag))  # replaced by the fleet's text below
+        marks[tag] = f"<!--{tag}-->"
+    xml = ET.tostring(root, encoding="unicode")
+    for tag, text in zip(("worldbody", "actuator", "sensor"), fleet_mjcf(scenario)):
+        xml = xml.replace(marks[tag], text, 1)
+    return xml
+
+
 def build_world(scenario) -> mujoco.MjSpec:
     """Compose the MuJoCo world of a scenario: arena, patches, obstacles and one robot per scenario robot.
 
-    Robot i is attached with the prefix "<name>/" (so "F1/chassis", "F1/wheel_left", ...), in
+    Robot i is named with the prefix "<name>/" (so "F1/chassis", "F1/wheel_left", ...), in
     scenario order, at its initial pose (x, y, θ) with the chassis frame (axle midpoint) at the
-    wheel-radius height. Returns the MjSpec (compile it with `spec.compile()`).
+    wheel-radius height. The robots are written as MJCF text and parsed once (`world_mjcf`): the
+    time is linear in the robots (MjSpec.attach costs time in the size of the world it attaches
+    to, which makes attaching robots one by one quadratic). The arena's own additions (floor
+    friction, patches, obstacles, cameras) are small and go through the MjSpec API; they are world
+    geoms, so their geom ids come before every robot's whatever the order they are added in.
+    Returns the MjSpec (compile it with `spec.compile()`, or `compile_world` to use the cache).
     """
     phys = scenario.physics
     mu, timestep = float(phys.friction), float(phys.timestep)
-    world = mujoco.MjSpec.from_file(str(ARENA_XML))
-    world.copy_during_attach = True  # MuJoCo 4: set on the PARENT to attach one child many times
+    world = mujoco.MjSpec.from_string(world_mjcf(scenario))
     world.option.timestep = timestep
-    floor = world.geom("floor")
-    floor.friction = [mu, WHEEL_FRICTION_TORSION, WHEEL_FRICTION_ROLLING]
+    world.geom("floor").friction = [mu, WHEEL_FRICTION_TORSION, WHEEL_FRICTION_ROLLING]
     _add_patches(world, phys.patches)
     obstacles.add_geoms(world, scenario.obstacles or ())
-    robot = load_robot_spec()
-    robot.option.timestep = timestep  # same options in parent and child: no attach conflict
-    _set_history(robot, steps_per_tick(float(scenario.control_dt), timestep))
-    for p, rb in zip(robot_physics_of(scenario), scenario.robots):
-        _shape_robot(robot, p, mu)
-        x, y, theta = (float(c) for c in rb.pose)
-        frame = world.worldbody.add_frame()
-        frame.pos = [x, y, 0.0]
-        frame.quat = _yaw_quat(theta)
-        world.attach(robot, prefix=f"{rb.name}/", frame=frame)
     poses = np.array([[float(c) for c in rb.pose] for rb in scenario.robots]).reshape(-1, 3)
     if len(poses):
         _place_cameras(world, poses)
