@@ -371,9 +371,9 @@ class WorldIndex:
         self.wheel_v = model.jnt_dofadr[wheels]
         self.ctrl = model.actuator_ctrladr[self.actuator].astype(np.intp)
         self.act = model.actuator_actadr[self.actuator].astype(np.intp)
-        body_robot = np.full(model.nbody, -1, dtype=np.intp)
-        for i in range(self.n):  # bodies of robot i: the chassis subtree
-            body_robot[model.body_rootid == model.body_rootid[self.chassis[i]]] = i
+        root_robot = np.full(model.nbody, -1, dtype=np.intp)  # bodies of robot i: the chassis subtree
+        root_robot[model.body_rootid[self.chassis]] = np.arange(self.n)
+        body_robot = root_robot[model.body_rootid]
         self.body_robot = body_robot
         self.geom_robot = body_robot[model.geom_bodyid]
         self.wheel_radius = model.geom_size[self.wheel_geom, 0].copy()  # real radius (N, 2)
@@ -429,3 +429,60 @@ class WorldIndex:
         rob = self.geom_robot[data.contact.geom]
         keep = (rob[:, 0] >= 0) & (rob[:, 1] >= 0) & (rob[:, 0] != rob[:, 1])
         return np.unique(np.sort(rob[keep], axis=1), axis=0)
+
+
+# --- the compiled world: what its structure is made of, and the parameters written into it ------
+
+
+def structure_of(scenario) -> dict:
+    """Everything the compiled structure of the scenario's world depends on, as plain data; what
+    is left out (`write_parameters`) the compiler only copies into the model."""
+    phys = scenario.physics
+    robots = []
+    for p, rb in zip(robot_physics_of(scenario), scenario.robots):
+        pre = p.preset
+        robots.append([rb.name, [float(c) for c in rb.pose], pre.name, pre.wheel_radius, pre.track, pre.mass,
+                       pre.length, pre.width, p.r_real, p.mass, p.armature])
+    return {
+        "robots": robots,
+        "timestep": float(phys.timestep),
+        "nstep": steps_per_tick(float(scenario.control_dt), float(phys.timestep)),
+        "patches": [[[float(c) for c in pt.center], [float(c) for c in pt.size]] for pt in phys.patches],
+        "obstacles": repr(tuple(scenario.obstacles or ())),
+    }
+
+
+def fits(model: mujoco.MjModel, scenario) -> bool:
+    """Whether a (cached) model has the shape of the scenario's world: robots, actuators, timestep."""
+    n = len(scenario.robots)
+    if model.nu != 2 * n or model.opt.timestep != float(scenario.physics.timestep):
+        return False
+    return all(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"{rb.name}/chassis") >= 0
+               for rb in scenario.robots[:1] + scenario.robots[-1:])
+
+
+def write_parameters(model: mujoco.MjModel, scenario) -> None:
+    """Write into a compiled world the parameters that change no structure, exactly as the compiler
+    stores them: the friction of the floor, the wheels and the patches, and each wheel motor's gains
+    (gainprm kp; biasprm 0, −kp, −kv), speed range ±ω_max and torque range ±τ_max."""
+    phys = scenario.physics
+    mu = float(phys.friction)
+    geom = lambda name: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)  # noqa: E731
+    model.geom_friction[geom("floor")] = [mu, WHEEL_FRICTION_TORSION, WHEEL_FRICTION_ROLLING]
+    for i, patch in enumerate(phys.patches):
+        model.geom_friction[geom(f"patch{i}")] = [float(patch.friction), WHEEL_FRICTION_TORSION,
+                                                  WHEEL_FRICTION_ROLLING]
+    ix = WorldIndex(model, [rb.name for rb in scenario.robots])
+    params = robot_physics_of(scenario)
+    model.geom_friction[ix.wheel_geom.ravel()] = [mu, WHEEL_FRICTION_TORSION, WHEEL_FRICTION_ROLLING]
+    kp = np.repeat([p.kp for p in params], 2)
+    kv = np.repeat([p.kv for p in params], 2)
+    torque = np.repeat([p.torque for p in params], 2)
+    omega_max = np.repeat([p.preset.omega_max for p in params], 2)
+    act = ix.actuator.ravel()
+    model.actuator_gainprm[act, 0] = kp
+    model.actuator_biasprm[act, 0] = 0.0
+    model.actuator_biasprm[act, 1] = -kp
+    model.actuator_biasprm[act, 2] = -kv
+    model.actuator_ctrlrange[act] = np.column_stack([-omega_max, omega_max])
+    model.actuator_forcerange[act] = np.column_stack([-torque, torque])

@@ -67,6 +67,7 @@ import numpy as np
 
 from mjformation import obstacles
 from mjformation.world import WorldIndex, build_world, robot_physics_of
+from mjformation.worldcache import compiled_world
 
 from .. import _kernels
 from .base import Backend, Diverged, FleetState
@@ -100,8 +101,13 @@ class PhysicsBackend(Backend):
         self.nstep = steps_per_tick(self.dt, float(phys.timestep))
         self.names = [r.name for r in scenario.robots]
         self.n = n = len(self.names)
-        self.spec = build_world(scenario) if spec is None else spec
-        self.model = m = self.spec.compile()
+        self._scenario = scenario
+        self._spec = spec
+        if spec is None:  # the scenario's own world: compiled once, then loaded from the cache
+            self.model, self.from_cache = compiled_world(scenario)
+        else:
+            self.model, self.from_cache = spec.compile(), False
+        m = self.model
         self.data = d = mujoco.MjData(m)
         self.index = ix = WorldIndex(m, self.names)
         self.params = params = robot_physics_of(scenario)
@@ -336,6 +342,13 @@ class PhysicsBackend(Backend):
     def wheel_speed(self) -> np.ndarray:
         """Wheel joint speeds (ω_R, ω_L) per robot at the current tick (N, 2), a copy."""
         return self._wheel_vT.copy()
+
+    @property
+    def spec(self) -> mujoco.MjSpec:
+        """The world as an MjSpec (composed on first use when the model came from the cache)."""
+        if self._spec is None:
+            self._spec = build_world(self._scenario)
+        return self._spec
 
     def export_mjcf(self, path) -> None:
         """Write this backend's world as one MJCF file."""
