@@ -47,9 +47,15 @@ interval [t_{k−1}, t_k):
   true_pose (N, 3), true_vel (N, 2)  only when the measured state is not the truth (odometry or
                        pose noise): then `pose`/`vel` in the results are what the controller saw.
 
-Divergence (`Diverged`): non-finite qpos/qvel, a MuJoCo warning (bad qacc, qpos, qvel, ctrl;
-contact or constraint buffer full), a chassis tilted more than TIP_ANGLE, or an axle midpoint more
-than max(0.5 r, 2 cm) off its rest height (a robot leaving the floor or sinking through it).
+Divergence (`Diverged`): what `backends.fleet.Fleet` judges unhealthy — non-finite qpos/qvel, a
+MuJoCo warning (bad qacc, qpos, qvel, ctrl; contact or constraint buffer full), a chassis tilted
+more than TIP_ANGLE, or an axle midpoint more than max(0.5 r, 2 cm) off its rest height (a robot
+leaving the floor or sinking through it).
+
+The MuJoCo-facing half (reset, motor targets, state read, health) is `backends.fleet.Fleet`,
+which the dm_control environment (`mjformation.env`) uses too; this backend adds sensing, latency
+and recording. The world is compiled once and kept on disk (`mjformation.worldcache`); with
+`physics.threads` > 1 MuJoCo steps it on its thread pool (`use_threads`).
 
 Cost per tick: a fixed number of calls, independent of N — one mj_step, and one compiled kernel
 each (mjformation._kernels) to write the motors, to read and check the chassis state and to
@@ -60,32 +66,45 @@ reset/advance (the run loop copies it into the result arrays).
 
 from __future__ import annotations
 
-import math
+import os
 
 import mujoco
 import numpy as np
 
 from mjformation import obstacles
-from mjformation.world import WorldIndex, build_world, robot_physics_of
+from mjformation.world import build_world
 from mjformation.worldcache import compiled_world
 
 from .. import _kernels
 from .base import Backend, Diverged, FleetState
+from .fleet import HEALTHY, WARNED, Fleet
 from .kinematic import arc_step
 from ..ticks import steps_per_tick
 
-TIP_ANGLE = math.radians(60.0)  # chassis tilt that counts as tipped over
-HEIGHT_TOL = 0.5  # × r: allowed change of the axle height
-HEIGHT_TOL_MIN = 0.02  # m
-WINDUP = 2.0  # anti-windup bound e_max = WINDUP · τ_max / kp on |θ* − q|
-_BAD_WARNINGS = {
-    int(mujoco.mjtWarning.mjWARN_BADQACC): "bad acceleration (NaN/inf/huge qacc)",
-    int(mujoco.mjtWarning.mjWARN_BADQPOS): "bad position (NaN/inf/huge qpos)",
-    int(mujoco.mjtWarning.mjWARN_BADQVEL): "bad velocity (NaN/inf/huge qvel)",
-    int(mujoco.mjtWarning.mjWARN_BADCTRL): "bad control (NaN/inf/huge ctrl)",
-    int(mujoco.mjtWarning.mjWARN_CONTACTFULL): "contact buffer full",
-    int(mujoco.mjtWarning.mjWARN_CNSTRFULL): "constraint buffer full",
-}
+def thread_count(value: int | str) -> int:
+    """The number of threads `physics.threads` asks for: an integer, or `auto` = the cores this
+    process may run on (its CPU affinity, which a container or `taskset` may narrow)."""
+    if value != "auto":
+        return int(value)
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # no affinity API (macOS)
+        return os.cpu_count() or 1
+
+
+def use_threads(data: mujoco.MjData, value: int | str) -> int:
+    """Give `data` a MuJoCo thread pool of `physics.threads` workers (none for 1); returns the count.
+
+    MuJoCo runs parts of mj_step (collision detection, the per-island constraint solve) as tasks
+    on the pool, and the results are the same for any number of threads. Each step hands work to
+    the workers and waits for all of them several times, so the pool pays only when its threads
+    have cores of their own: with another busy process on the second core a worker waits for the
+    scheduler at every hand-off, and a 1,000-robot world stepped on 2 threads ran slower than on 1.
+    Hence the default of 1 thread; `auto` or a number is for a machine whose cores are free."""
+    n = thread_count(value)
+    if n > 1:
+        mujoco.mju_threadpool(data, n)
+    return n
 
 
 class PhysicsBackend(Backend):
@@ -109,18 +128,12 @@ class PhysicsBackend(Backend):
             self.model, self.from_cache = spec.compile(), False
         m = self.model
         self.data = d = mujoco.MjData(m)
-        self.index = ix = WorldIndex(m, self.names)
-        self.params = params = robot_physics_of(scenario)
-        self.r = np.array([p.r for p in params])  # nominal radius (controller, odometry)
-        self.b = np.array([p.b for p in params])
-        self.r_real = ix.wheel_radius[:, 0].copy()  # simulated radius r (1 + ε)
-        self.half_b = -ix.wheel_y  # (+b/2, −b/2): v_contact = v + w·half_b
-        self.kv = ix.kv.copy()
-        self._omega_max = m.actuator_ctrlrange[ix.actuator, 1].copy()  # (N, 2) motor speed limits
-        self.e_max = WINDUP * ix.torque / ix.kp
-        self.pose0 = np.array([r.pose for r in scenario.robots], dtype=float).reshape(n, 3)
-        self.speed0 = np.array([r.speed for r in scenario.robots], dtype=float)
-        self.z0 = self.r_real.copy()  # rest height of the axle midpoint
+        self.threads = use_threads(d, phys.threads)
+        self.fleet = fl = Fleet(m, d, scenario)
+        self.index = ix = fl.index
+        self.params = fl.params
+        self.r, self.b, self.r_real, self.pose0 = fl.r, fl.b, fl.r_real, fl.pose0
+        self.true_pose, self.true_vel = fl.true_pose, fl.true_vel
         self.sensing = phys.sensing  # the scenario's validated settings, read as they are
         self.pose_noise = float(phys.pose_noise)
         self.encoder_noise = float(phys.encoder_noise)
@@ -128,76 +141,48 @@ class PhysicsBackend(Backend):
         self.measured = self.sensing != "truth" or self.pose_noise > 0
         self.seed = int(scenario.seed)
         self._rng = np.random.default_rng(self.seed)
-
-        # index arrays, quantity-major: row j of Q is quantity j of every robot (one take each)
-        self._q_idx = np.concatenate([ix.free_q, ix.wheel_q], axis=1).T.copy()  # (9, N)
-        self._v_idx = np.concatenate([ix.free_v, ix.wheel_v], axis=1).T.copy()  # (8, N)
         self._chassis_geom = np.zeros(m.ngeom, dtype=bool)
         self._chassis_geom[ix.chassis_geom] = True
         # obstacles: geom → obstacle index (None without obstacles: nothing more is recorded)
         self._geom_obstacle = obstacles.geom_obstacle_index(m, scenario.obstacles) if scenario.obstacles else None
 
-        # preallocated buffers and their views (no allocation on the hot path)
         z = np.zeros
-        # Q rows: x y z qw qx qy qz q_R q_L;  V rows: ẋ ẏ ż ωx ωy ωz (body frame) q̇_R q̇_L
-        self._Q, self._V = Q, V = z((9, n)), z((8, n))
-        self._H = z((2, n))  # health: tilt / bound, |Δz| / bound
-        self._tilt = z(n)
-        self._C, self._S = z(n), z(n)  # cos θ, sin θ
-        self.true_pose, self.true_vel = z((n, 3)), z((n, 2))
-        self._target = z((n, 2))  # wheel targets of the interval just integrated
         self._pending = z((max(self.latency, 1), n, 2))  # latency ring: the last L issued targets
         self._ticks = 0
         self.state = FleetState(z((n, 3)), z((n, 2))) if self.measured else FleetState(self.true_pose, self.true_vel)
         self._odom, self._q_wheel_prev = z((n, 3)), z((n, 2))
         self._noise2, self._noise3 = z((n, 2)), z((n, 3))
-        self._ztol_inv = 1.0 / np.maximum(HEIGHT_TOL * self.r_real, HEIGHT_TOL_MIN)
-        self._tip = (1.0 - math.cos(TIP_ANGLE)) / 2.0  # bound on q_x² + q_y² (up_z = 1 − 2(q_x² + q_y²))
-        self._wheel_qT = Q[7:9].T  # (N, 2)
-        self._wheel_vT = V[6:8].T  # (N, 2)
         # live views into MjData (persistent buffers), cached to save attribute lookups per tick
-        self._qpos, self._qvel, self._warnings = d.qpos, d.qvel, d.warning.number
-        self._ctrl, self._act, self._force = d.ctrl, d.act, d.actuator_force
-        self._biasprm = m.actuator_biasprm
-        self._history, self._h = d.history, float(m.opt.timestep)
+        self._qpos, self._force, self._history = d.qpos, d.actuator_force, d.history
+        self._h = float(m.opt.timestep)
         if ix.history_samples != self.nstep:
             raise ValueError(f"the world keeps {ix.history_samples} samples of wheel power, not one tick's {self.nstep}")
-        self._tip_inv = 1.0 / self._tip
         self._out = None  # the result arrays record() writes into, and their rows of this backend
 
     # --- Backend interface ----------------------------------------------------------------
     def reset(self) -> FleetState:
-        m, d = self.model, self.data
-        mujoco.mj_resetData(m, d)
+        mujoco.mj_resetData(self.model, self.data)
         self._rng = np.random.default_rng(self.seed)
-        theta0 = self.pose0[:, 2]
-        omega0 = np.repeat((self.speed0 / self.r)[:, None], 2, axis=1)  # motor targets ω = s/r
-        v0 = omega0[:, 0] * self.r_real  # the real wheel rolls r_real per radian
-        d.qvel[self._v_idx[0]] = v0 * np.cos(theta0)
-        d.qvel[self._v_idx[1]] = v0 * np.sin(theta0)
-        d.qvel[self._v_idx[6:8].T] = omega0
-        d.act[self.index.act] = d.qpos[self.index.wheel_q]  # θ* = q: no initial torque
-        self._target[:] = omega0
-        self._write_motors(d.qpos[self.index.wheel_q])  # clips the targets to ±ω_max in place
-        self._pending[:] = self._target
+        fl = self.fleet
+        verdict = fl.reset()
+        self._pending[:] = fl.target
         self._ticks = 0
-        mujoco.mj_forward(m, d)
-        self.true_pose[:, 2] = theta0  # the unwrapping reference: θ continues from the given θ_0
-        self._read_truth(0.0)
+        self._judge(verdict, 0.0)
         self._odom[:] = self.true_pose
-        self._q_wheel_prev[:] = self._wheel_qT
+        self._q_wheel_prev[:] = fl.wheel_q
         return self._measure()
 
     def advance(self, applied: np.ndarray, omega: np.ndarray) -> FleetState:
+        fl = self.fleet
         if self.latency:
             slot = self._ticks % self.latency
-            self._target[:] = self._pending[slot]  # issued L ticks ago (or the initial speeds)
+            fl.target[:] = self._pending[slot]  # issued L ticks ago (or the initial speeds)
             self._pending[slot] = omega
-            omega = self._target
-        self._write_motors(self._wheel_qT, omega)
+            omega = fl.target
+        fl.write_targets(omega)
         mujoco.mj_step(self.model, self.data, self.nstep)
         self._ticks += 1
-        self._read_truth(self._ticks * self.dt)
+        self._judge(fl.read_truth(), self._ticks * self.dt)
         return self._measure()
 
     def series(self) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
@@ -229,8 +214,8 @@ class PhysicsBackend(Backend):
             self._contacts, self._contact_with = out["contacts"], out["contact_with"]
             self._contact_with.fill(-1)  # no partner, until _robot_contacts writes one
             self._true_rows = (out["true_pose"], out["true_vel"]) if self.measured else None
-        ix = self.index  # wheels, slips, energy and qpos in one pass (_kernels.record_wheels)
-        _kernels.record_wheels(k, self._target, self._V, self._C, self._S, self.r_real, self.true_vel, self.half_b,
+        ix, fl = self.index, self.fleet  # wheels, slips, energy and qpos in one pass (_kernels.record_wheels)
+        _kernels.record_wheels(k, fl.target, fl.V, fl.C, fl.S, fl.r_real, fl.true_vel, fl.half_b,
                                self._force, ix.actuator, self._qpos, self._history, ix.torque_history,
                                ix.speed_history, self.nstep, self._h, *self._rows)
         self._contacts[k] = self._robot_contacts(k)
@@ -244,49 +229,12 @@ class PhysicsBackend(Backend):
             self._true_rows[1][k] = self.true_vel
 
     # --- internals --------------------------------------------------------------------------
-    def _write_motors(self, wheel_q: np.ndarray, omega: np.ndarray | None = None) -> None:
-        """Clip the targets `omega` (default: self._target) to the motors' own speed limit (ctrlrange
-        ±ω_max, which also bounds the velocity reference term) into self._target, write ctrl = ω*
-        and kv·ω*, and keep θ* within ±e_max of the wheel angles `wheel_q`: one compiled pass
-        (_kernels.motor_targets)."""
-        ix = self.index
-        _kernels.motor_targets(self._target if omega is None else omega, self._target, self._omega_max,
-                               self.kv, self._ctrl, ix.ctrl, self._biasprm, ix.actuator, self._act, ix.act,
-                               wheel_q, self.e_max)
-
-    def _read_truth(self, t: float) -> None:
-        """Read and check the true state of all robots: pose (θ unwrapped), v and w.
-
-        With the chassis quaternion (q_w, q_x, q_y, q_z), in one compiled pass (_kernels.chassis_truth):
-          tilt  s = q_x² + q_y²            (up_z = 1 − 2 s; tipped over when s > (1 − cos 60°)/2)
-          yaw   atan2(q_w q_z + q_x q_y, 1/2 − q_y² − q_z²)   (heading of the chassis x axis)
-          w     = ẑ_world · ω_body = ω_z + 2[(q_x q_z − q_w q_y) ω_x + (q_y q_z + q_w q_x) ω_y − s ω_z]
-          v     = ẋ cos θ + ẏ sin θ
-        MuJoCo's warning counters are checked first.
-        """
-        verdict = _kernels.chassis_truth(self._warnings, self._qpos, self._qvel, self._q_idx, self._v_idx, self.z0,
-                                         self._tip_inv, self._ztol_inv, self._Q, self._V, self._H, self._tilt,
-                                         self._C, self._S, self.true_pose, self.true_vel)
-        if verdict == _kernels.WARNED:
-            raise Diverged(t, self._warning_reason())
-        if verdict != _kernels.HEALTHY:
-            raise Diverged(t, self._health_reason())
-
-    def _warning_reason(self) -> str:
-        counts = self.data.warning.number
-        names = [w for w in mujoco.mjtWarning.__members__ if w.startswith("mjWARN_")]
-        hit = [w for w in names if counts[int(getattr(mujoco.mjtWarning, w))] > 0]
-        return "MuJoCo warning: " + ", ".join(_BAD_WARNINGS.get(int(getattr(mujoco.mjtWarning, w)), w) for w in hit)
-
-    def _health_reason(self) -> str:
-        H = self._H
-        if not np.isfinite(self._Q).all() or not np.isfinite(self._V).all():
-            return "non-finite state"
-        i = int(np.argmax(H[0]))
-        if H[0, i] > 1.0:
-            return f"robot {self.names[i]} tipped over (tilt {math.degrees(math.acos(1 - 2 * self._tilt[i])):.0f}°)"
-        i = int(np.argmax(H[1]))
-        return f"robot {self.names[i]} left the floor (axle height {self._Q[2, i]:.3f} m)"
+    def _judge(self, verdict: int, t: float) -> None:
+        """Raise Diverged at time t unless the fleet's state read healthy."""
+        if verdict == WARNED:
+            raise Diverged(t, self.fleet.warning_reason())
+        if verdict != HEALTHY:
+            raise Diverged(t, self.fleet.health_reason())
 
     def _measure(self) -> FleetState:
         """The state the controller sees: truth, or odometry; plus pose noise."""
@@ -295,7 +243,7 @@ class PhysicsBackend(Backend):
         s = self.state
         if self.sensing == "odometry":
             if self._ticks > 0:
-                dq = self._wheel_qT - self._q_wheel_prev
+                dq = self.fleet.wheel_q - self._q_wheel_prev
                 if self.encoder_noise > 0:
                     self._rng.standard_normal(out=self._noise2)
                     dq += self._noise2 * (self.encoder_noise * self.dt)
@@ -306,7 +254,7 @@ class PhysicsBackend(Backend):
                 s.vel[:, 1] = dth / self.dt
             else:
                 s.vel[:] = self.true_vel
-            self._q_wheel_prev[:] = self._wheel_qT
+            self._q_wheel_prev[:] = self.fleet.wheel_q
             s.pose[:] = self._odom
         else:
             s.pose[:] = self.true_pose
@@ -341,7 +289,7 @@ class PhysicsBackend(Backend):
     # --- accessors ---------------------------------------------------------------------------
     def wheel_speed(self) -> np.ndarray:
         """Wheel joint speeds (ω_R, ω_L) per robot at the current tick (N, 2), a copy."""
-        return self._wheel_vT.copy()
+        return self.fleet.wheel_v.copy()
 
     @property
     def spec(self) -> mujoco.MjSpec:

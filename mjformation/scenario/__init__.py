@@ -15,7 +15,7 @@ from typing import Any
 
 from ..schema import ScenarioError, build
 from . import model, overrides, reference, yamlio
-from .model import (BASE_DIR, MAX_NAME_LEN, MAX_PHYSICS_ROBOTS, MAX_ROBOTS, MAX_STEPS_PER_TICK, MAX_TICKS,
+from .model import (BASE_DIR, MAX_NAME_LEN, MAX_ROBOTS, MAX_STEPS_PER_TICK, MAX_TICKS,
                     NAME_RE, READ_BACK, ROBOT_NAME_RE, SCHEMA_VERSION, Edge, GraphSpec, LeaderSpec, Limits,
                     Patch, PhysicsSpec, Reference, RobotEntry, RobotOverride, Scenario)
 from .overrides import apply_set

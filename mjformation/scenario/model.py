@@ -54,9 +54,6 @@ def _non_negative(obj, path: str, *keys: str) -> None:
 MAX_TICKS = 100_000_000  # 10^8 ticks: 11.6 days at 100 Hz; result arrays ≈ 7 GB per robot-decade
 MAX_ROBOTS = 10_000
 MAX_STEPS_PER_TICK = 100_000
-# MuJoCo 4 composes (attach) and writes (to_xml) a world in time quadratic in the robots: ~3 s at
-# 400, ~30 s at 1,000, hours at 10,000, inside C code that no signal interrupts
-MAX_PHYSICS_ROBOTS = 1_000
 
 
 # --- the parts of a scenario ----------------------------------------------------------------------
@@ -193,6 +190,12 @@ class RobotOverride:
             raise ScenarioError(join(path, "wheel_radius_error"), "must be within (-0.5, 0.5)")
 
 
+def _parse_threads(value: Any, path: str) -> int | str:
+    if value == "auto" or (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
+        return value
+    raise ScenarioError(path, f"must be a positive whole number or auto, got {shorten(repr(value))}")
+
+
 @dataclass(frozen=True, kw_only=True)
 class PhysicsSpec:
     timestep: float = option(0.002, "MuJoCo timestep (s); control_dt / timestep must be a whole number")
@@ -202,6 +205,8 @@ class PhysicsSpec:
     pose_noise: float = option(0.0, "standard deviation of the measured pose (m and rad), from the seed")
     encoder_noise: float = option(0.0, "standard deviation of the wheel speed readings (rad/s)")
     latency_ticks: int = option(0, "actuation latency: whole control ticks between command and motor")
+    threads: Any = option(1, "MuJoCo threads stepping the world (auto: the cores this process may use); results "
+                          "do not depend on it", parse=_parse_threads, shown="int | auto")
     overrides: dict[str, RobotOverride] = option(
         None, "per-robot physical changes by robot name", factory=dict
     )
@@ -395,12 +400,6 @@ class Scenario:
         """What the physics backend needs beyond a valid scenario: whole MuJoCo steps per tick and
         robots that do not start inside each other (their footprints would explode apart)."""
         ph = self.physics
-        if len(self.robots) > MAX_PHYSICS_ROBOTS:
-            raise ScenarioError(
-                "robots", f"{len(self.robots):,} robots: the physics backend takes at most {MAX_PHYSICS_ROBOTS:,} (composing the "
-                "MuJoCo world grows quadratically with the fleet); the kinematic backend takes up to "
-                f"{MAX_ROBOTS:,}"
-            )
         if self.control_dt / ph.timestep > MAX_STEPS_PER_TICK:
             raise ScenarioError(
                 "physics.timestep", f"{ph.timestep:g} s gives more than {MAX_STEPS_PER_TICK:,} MuJoCo steps per control tick"
