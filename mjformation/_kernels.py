@@ -137,18 +137,6 @@ def chassis_planar(qw, qx, qy, qz, vx, vy, wx, wy, wz):
 
 
 @numba.njit(cache=True, nogil=True)
-def chassis_state(qpos, qvel, free_q, free_v, pose, vel):
-    """The planar state of every chassis (`chassis_planar`): pose (N, 3) gets (x, y, yaw), yaw
-    wrapped, and vel (N, 2) gets (v, w); free_q (N, 7) and free_v (N, 6) index qpos and qvel."""
-    for i in range(pose.shape[0]):
-        q, u = free_q[i], free_v[i]
-        yaw, c, sn, v, w = chassis_planar(qpos[q[3]], qpos[q[4]], qpos[q[5]], qpos[q[6]],
-                                          qvel[u[0]], qvel[u[1]], qvel[u[3]], qvel[u[4]], qvel[u[5]])
-        pose[i, 0], pose[i, 1], pose[i, 2] = qpos[q[0]], qpos[q[1]], yaw
-        vel[i, 0], vel[i, 1] = v, w
-
-
-@numba.njit(cache=True, nogil=True)
 def chassis_truth(warnings, qpos, qvel, q_idx, v_idx, z0, tip_inv, ztol_inv, Q, V, H, tilt, C, S, pose, vel):
     """The true planar state of every chassis from MuJoCo's qpos/qvel, and its health.
 

@@ -6,10 +6,16 @@
     while not ts.last():
         ts = env.step(policy(ts))         # action: (F, 2) array of follower (v, w)
 
-`make_env` composes the scenario's world (`mjformation.world.build_world`), wraps the compiled
-model in a `dm_control.mujoco.Physics` (`Physics.from_model`, no XML round trip) and returns a
-`dm_control.rl.control.Environment` running a `FormationTask`. `python -m mjformation.env SCENARIO`
-opens it in `dm_control.viewer` (needs a display).
+`make_env` takes the scenario's compiled world (`mjformation.worldcache.compiled_world`: composed
+by `mjformation.world`, compiled once and kept on disk), wraps it in a `dm_control.mujoco.Physics`
+(`Physics.from_model`, no XML round trip) with `physics.threads` MuJoCo threads, and returns a
+`dm_control.rl.control.Environment` running a `FormationTask`. The task keeps the specs,
+observations, reward and termination; everything that touches MuJoCo for the robots (their reset,
+the wheel motors' targets, the state read, the health rule) is `mjformation.backends.fleet.Fleet`,
+the same object the physics backend steps. `python -m mjformation.env SCENARIO` opens it in
+`dm_control.viewer` (needs a display). Importing this module changes no environment variable:
+for off-screen `physics.render()` without a display, set `MUJOCO_GL=egl` before importing it, as
+dm_control reads it on its first import.
 
 Agent and fleet
   The agent commands the F followers (every robot but the fleet leader, in scenario order:
@@ -61,8 +67,9 @@ Episodes: `initialize_episode` places every follower at its scenario pose plus a
   same observations. `seed=None` uses the scenario's `seed`. `randomize=False`: the scenario's
   poses exactly. An episode lasts `time_limit` (default: the scenario's duration, a whole number of
   ticks) and ends with LAST and discount 1.0 (truncation, as dm_control's own time limit), or
-  earlier with discount 0.0 if a robot tips over or leaves the floor. A MuJoCo breakdown (bad qacc)
-  raises dm_control's PhysicsError.
+  earlier with discount 0.0 where the physics backend would stop as diverged (`Fleet`'s health
+  rule: a robot tipped over or off the floor, a non-finite state, a MuJoCo warning). A MuJoCo
+  breakdown (bad qacc) raises dm_control's PhysicsError first.
 
 Not modelled here (the run loop's features): the scenario's `communication` (the observation is
   the true state), `physics.sensing: odometry`, pose/encoder noise and actuation latency.
@@ -71,7 +78,6 @@ Not modelled here (the run loop's features): the scenario's `communication` (the
 from __future__ import annotations
 
 import argparse
-import ctypes.util
 import math
 import os
 import sys
@@ -87,12 +93,6 @@ def _has_display() -> bool:
     return True
 
 
-# Headless (no display) and MUJOCO_GL unset: off-screen rendering (physics.render) through EGL, as
-# the rest of mjformation does (render.py), when an EGL library is there. dm_control reads MUJOCO_GL
-# when it is first imported.
-if not os.environ.get("MUJOCO_GL") and not _has_display() and ctypes.util.find_library("EGL"):
-    os.environ["MUJOCO_GL"] = "egl"
-
 with warnings.catch_warnings():  # headless: dm_control probes GLFW first and warns; EGL/OSMesa follow
     warnings.filterwarnings("ignore", message=r".*DISPLAY environment variable is missing")
     from dm_control import mujoco as dm_mujoco
@@ -102,17 +102,17 @@ from dm_env import specs
 
 from . import scenario as _scenario
 from .backends.base import FleetState
-from . import _kernels
-from .backends.physics import HEIGHT_TOL, HEIGHT_TOL_MIN, TIP_ANGLE, WINDUP, steps_per_tick
+from .backends.fleet import HEALTHY, Fleet, footprint_radius
+from .backends.physics import steps_per_tick, use_threads
 from .controllers.leader import Leader
 from .geometry import wrap
-from .robot import Limiter, wheel_speeds
+from .robot import Limiter
 from .schema import ScenarioError
-from .world import WorldIndex, build_world
+from .world import WorldIndex
+from .worldcache import compiled_world
 
 __all__ = ["FormationTask", "make_env", "agreement_policy", "expert_policy", "main"]
 
-TIP_UP_Z = math.cos(TIP_ANGLE)  # chassis up-axis z below this: tipped over (the backend's Diverged rule)
 MAX_PLACEMENT_TRIES = 100
 
 
@@ -168,7 +168,6 @@ class FormationTask(control.Task):
         self.nf = nf = len(self.followers)
         if nf == 0:
             raise ValueError("the scenario has no follower: the agent would command nothing")
-        self.kind = sc.controller.type
         # what each follower tracks, as the controller type says (l–φ: its pair leader, else the leader)
         self.tracking = sc.controller_type.tracking(sc, self.followers)
         self.ref = self.tracking.reference
@@ -188,16 +187,15 @@ class FormationTask(control.Task):
         )
         self.pose0 = np.array([r.pose for r in sc.robots], dtype=float).reshape(n, 3)
         self.speed0 = np.array([r.speed for r in sc.robots], dtype=float)
-        self.omega0 = wheel_speeds(self.speed0, np.zeros(n), lim.r, lim.b)
-        self.radius = np.array([0.5 * math.hypot(p.length, p.width) for p in presets])  # circumscribed
+        self.radius = np.array([footprint_radius(p) for p in presets])  # circumscribed
         self._limiter = Limiter(lim, self.dt)
         self._cmd = np.zeros((n, 2))
-        self._omega_prev = self.omega0.copy()
+        self._omega_prev = np.zeros((n, 2))
         self.applied = np.zeros((n, 2))  # applied (v, w) of every robot over the last tick
         self.saturated = np.zeros(n, dtype=bool)
         self.tick = 0
         self.leader = None
-        self._index = None
+        self._fleet = None
         self._episode = 0
         self._state_key = None
         self._state_cache = None
@@ -209,15 +207,15 @@ class FormationTask(control.Task):
         return self._random
 
     # --- physics helpers --------------------------------------------------------------------
+    def fleet(self, physics) -> Fleet:
+        """The MuJoCo-facing half of the fleet in this physics (built once per model)."""
+        if self._fleet is None or self._fleet.model is not physics.model.ptr:
+            self._fleet = Fleet(physics.model.ptr, physics.data.ptr, self.scenario)
+        return self._fleet
+
     def index(self, physics) -> WorldIndex:
-        """The WorldIndex of this physics' model (built once)."""
-        if self._index is None or self._index_model is not physics.model.ptr:
-            m = physics.model.ptr
-            self._index = ix = WorldIndex(m, self.names)
-            self._index_model = m
-            self._e_max = WINDUP * ix.torque / ix.kp
-            self._z0 = ix.wheel_radius[:, 0].copy()
-        return self._index
+        """The WorldIndex of this physics' model."""
+        return self.fleet(physics).index
 
     def fleet_state(self, physics) -> FleetState:
         """Measured state of every robot (the physics backend's "truth"), θ wrapped; a fresh copy.
@@ -228,26 +226,19 @@ class FormationTask(control.Task):
         return FleetState(s.pose.copy(), s.vel.copy())
 
     def _state(self, physics) -> FleetState:
-        """`fleet_state`, computed once per physics state (keyed by simulation time and tick)."""
-        ix, d = self.index(physics), physics.data.ptr
+        """`fleet_state`, read once per physics state (keyed by simulation time and tick)."""
+        fleet, d = self.fleet(physics), physics.data.ptr
         key = (d.time, self.tick, self._episode)
         if key == self._state_key:
             return self._state_cache
-        state = FleetState(np.empty((ix.n, 3)), np.empty((ix.n, 2)))
-        _kernels.chassis_state(d.qpos, d.qvel, ix.free_q, ix.free_v, state.pose, state.vel)  # the backend's formulas
+        fleet.read_truth()  # the verdict is get_termination's
+        pose = fleet.true_pose.copy()
+        pose[:, 2] = wrap(pose[:, 2])
+        state = FleetState(pose, fleet.true_vel.copy())
         self._state_cache = state
         self._err_cache = self._errors(state)
         self._state_key = key
         return state
-
-    def _write_targets(self, physics, omega: np.ndarray) -> None:
-        """The physics backend's motor interface, the same compiled pass: clip to ctrlrange,
-        ctrl = ω*, biasprm[0] = kv ω*, anti-windup of the integrated target angle."""
-        ix, m, d = self.index(physics), physics.model.ptr, physics.data.ptr
-        target = np.array(omega, dtype=float)
-        _kernels.motor_targets(target, target, m.actuator_ctrlrange[ix.actuator, 1], ix.kv,
-                               d.ctrl, ix.ctrl, m.actuator_biasprm, ix.actuator, d.act, ix.act,
-                               d.qpos[ix.wheel_q], self._e_max)
 
     # --- dm_control Task interface ----------------------------------------------------------
     def action_spec(self, physics):
@@ -262,23 +253,10 @@ class FormationTask(control.Task):
         if self.randomize and (self.position_noise > 0 or self.heading_noise > 0):
             pose = self._perturbed_poses()
         self.initial_pose = pose
-        ix, m, d = self.index(physics), physics.model.ptr, physics.data.ptr
-        theta = pose[:, 2]
-        moved = np.flatnonzero((pose != self.pose0).any(axis=1))  # others keep the compiled qpos0
-        if len(moved):
-            q = ix.free_q[moved]
-            z, th = m.qpos0[q[:, 2]], theta[moved]
-            zero = np.zeros(len(moved))
-            d.qpos[q] = np.column_stack([pose[moved, 0], pose[moved, 1], z, np.cos(th / 2.0), zero, zero,
-                                         np.sin(th / 2.0)])
-        v0 = self.omega0[:, 0] * ix.wheel_radius[:, 0]  # the real wheel rolls r_real per radian
-        d.qvel[ix.free_v[:, 0]] = v0 * np.cos(theta)
-        d.qvel[ix.free_v[:, 1]] = v0 * np.sin(theta)
-        d.qvel[ix.wheel_v] = self.omega0
-        d.act[ix.act] = d.qpos[ix.wheel_q]  # θ* = q: no initial torque
-        self._write_targets(physics, self.omega0)
+        fleet = self.fleet(physics)
+        fleet.reset(pose)
         self.leader = Leader(self.scenario, default_gains=self.leader_gains)
-        self._omega_prev[:] = self.omega0
+        self._omega_prev[:] = fleet.omega0
         self.applied[:] = 0.0
         self.applied[:, 0] = self.speed0
         self.saturated[:] = False
@@ -329,7 +307,7 @@ class FormationTask(control.Task):
         self.applied[:] = applied
         self.saturated[:] = sat
         self._omega_prev[:] = omega
-        self._write_targets(physics, omega)
+        self.fleet(physics).write_targets(omega)  # anti-windup around the wheel angles just read
 
     def after_step(self, physics):
         self.tick += 1
@@ -361,9 +339,7 @@ class FormationTask(control.Task):
         return float(-cost.mean() - self.effort_weight * effort.mean())
 
     def get_termination(self, physics):
-        ix, d = self.index(physics), physics.data.ptr
-        z = d.qpos[ix.free_q[:, 2]]
-        if (ix.up_z(d) < TIP_UP_Z).any() or (np.abs(z - self._z0) > np.maximum(HEIGHT_TOL * self._z0, HEIGHT_TOL_MIN)).any():
+        if self.fleet(physics).read_truth() != HEALTHY:  # the state as it is now, read again (cheap)
             return 0.0
         if self.tick >= self.ticks:
             return 1.0  # time limit: truncation, as dm_control's own time limit
@@ -384,8 +360,9 @@ def make_env(scenario_or_path, *, seed=None, randomize: bool = True, time_limit=
     sc = _resolve(scenario_or_path, time_limit, control_dt)
     nstep = steps_per_tick(float(sc.control_dt), float(sc.physics.timestep))
     task = FormationTask(sc, random=sc.seed if seed is None else seed, randomize=randomize, **task_options)
-    model = build_world(sc).compile()
+    model, _ = compiled_world(sc)
     physics = dm_mujoco.Physics.from_model(dm_wrapper.MjModel(model))
+    use_threads(physics.data.ptr, sc.physics.threads)
     # The task ends the episode at tick T itself (integer ticks: dm_control's float step limit
     # time_limit / (timestep · n_sub_steps) can land one step late); no time limit here.
     return control.Environment(physics, task, n_sub_steps=nstep, legacy_step=legacy_step)

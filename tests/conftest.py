@@ -8,16 +8,24 @@
 
 from __future__ import annotations
 
+import atexit
 import copy
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
+
+# compiled worlds go to a cache of this test session, never to the user's (inherited by subprocesses)
+_CACHE = tempfile.mkdtemp(prefix="mjformation-test-cache-")
+os.environ["MJFORMATION_CACHE"] = _CACHE
+atexit.register(shutil.rmtree, _CACHE, True)
 SCENARIOS = ROOT / "scenarios"
 
 

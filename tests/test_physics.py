@@ -16,6 +16,7 @@ import pytest
 from mjformation import scenario as scenario_mod
 from mjformation import world
 from mjformation.backends.base import Diverged
+from mjformation.backends.fleet import HEALTHY
 from mjformation.backends.physics import PhysicsBackend, steps_per_tick
 from mjformation.calibration import drive
 from mjformation.robot import PRESETS, Limiter
@@ -251,12 +252,12 @@ def test_wheel_energy_is_the_integral_of_motor_power_at_the_physics_rate():
     for k in range(1, scn.ticks + 1):
         _, omega, _ = limiter(command, omega_prev)
         omega_prev = omega.copy()
-        ref._write_motors(ref._wheel_qT, omega)
+        ref.fleet.write_targets(omega)
         for _ in range(ref.nstep):
             mujoco.mj_step(m, d)  # d.actuator_force: the torque of this step; d.qvel: the speed after it
             per_tick[k] += np.abs(d.actuator_force[ix.actuator[0]] * d.qvel[ix.wheel_v[0]]) * m.opt.timestep
         ref._ticks += 1
-        ref._read_truth(k * scn.control_dt)
+        assert ref.fleet.read_truth() == HEALTHY
     np.testing.assert_allclose(recorded[:, 0], per_tick, rtol=1e-9, atol=1e-15)
 
     # and it pays for what the robot gained: ½ m v² plus the wheels' and motors' rotation
@@ -356,7 +357,7 @@ def test_state_read_is_exact_for_a_tilted_chassis():
     adr = be.index.free_q[0, 3]
     be.data.qpos[adr:adr + 4] = q
     be.data.qvel[be.index.free_v[0, 3]:be.index.free_v[0, 3] + 3] = omega
-    be._read_truth(0.0)
+    assert be.fleet.read_truth() == HEALTHY
     R = np.zeros(9)
     mujoco.mju_quat2Mat(R, q)
     R = R.reshape(3, 3)

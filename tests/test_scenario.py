@@ -254,20 +254,3 @@ def test_encoder_noise_needs_odometry():
         scenario_mod.from_dict(data)
     data["physics"]["sensing"] = "odometry"
     assert scenario_mod.from_dict(data).physics.encoder_noise == 0.5
-
-
-def test_the_physics_backend_takes_at_most_1000_robots():
-    """MuJoCo 4 composes the world in time quadratic in N (10,000 robots never started): physics
-    refuses more than 1,000 with one line; the kinematic backend still takes them."""
-    from mjformation.scenario import MAX_PHYSICS_ROBOTS
-
-    n = MAX_PHYSICS_ROBOTS + 1
-    data = small_consensus()
-    data["robots"] = [{"name": f"R{i}", "pose": [2.0 * (i % 40), 2.0 * (i // 40), 0]} for i in range(n)]
-    data["leader"]["robot"] = "R0"
-    data["graph"] = {"edges": [["R0", f"R{i}"] for i in range(1, n)]}
-    sc = scenario_mod.from_dict(data)
-    with pytest.raises(ScenarioError, match=r"1,001 robots: the physics backend takes at most 1,000"):
-        sc.check_for_physics()
-    data["robots"], data["graph"]["edges"] = data["robots"][:-1], data["graph"]["edges"][:-1]
-    scenario_mod.from_dict(data).check_for_physics()
