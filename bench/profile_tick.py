@@ -37,6 +37,7 @@ def profile(n: int, seconds: float, timestep: float) -> tuple[dict[str, float], 
     assert sim.latency == 0 and not sim.measured  # the plain path of advance()/_measure()
     gc.disable()
     try:
+        fl = sim.fleet
         for k in range(1, T):
             t0 = clock()
             raw = controller(state, k)
@@ -48,7 +49,7 @@ def profile(n: int, seconds: float, timestep: float) -> tuple[dict[str, float], 
             _kernels.log_tick(k, state.pose, state.vel, raw, applied, sat,
                               a["pose"], a["vel"], a["cmd"], a["applied"], a["saturated"])
             t4 = clock()
-            _kernels.record_wheels(k, sim._target, sim._V, sim._C, sim._S, sim.r_real, sim.true_vel, sim.half_b,
+            _kernels.record_wheels(k, fl.target, fl.V, fl.C, fl.S, fl.r_real, fl.true_vel, fl.half_b,
                                    sim._force, sim.index.actuator, sim._qpos, sim._history, sim.index.torque_history,
                                    sim.index.speed_history, sim.nstep, sim._h, *sim._rows)
             t5 = clock()
@@ -56,12 +57,12 @@ def profile(n: int, seconds: float, timestep: float) -> tuple[dict[str, float], 
             t6 = clock()
             channel.record(k, a)
             t7 = clock()
-            sim._write_motors(sim._wheel_qT, omega)
+            fl.write_targets(omega)
             t8 = clock()
             mujoco.mj_step(sim.model, sim.data, sim.nstep)
             t9 = clock()
             sim._ticks += 1
-            sim._read_truth(sim._ticks * sim.dt)
+            sim._judge(fl.read_truth(), sim._ticks * sim.dt)
             state = sim._measure()
             t10 = clock()
             omega_prev = omega

@@ -1,12 +1,19 @@
-"""The MuJoCo world of a scenario (SPEC §6): compose it with MjSpec, export it, index it.
+"""The MuJoCo world of a scenario (SPEC §6): compose it, export it, index it.
 
-`build_world(scenario)` loads `models/arena.xml`, sets the floor and wheel friction, adds the
-friction patches, and attaches one copy of `models/robot.xml` per scenario robot, named
-"<robot name>/..." and rescaled to the robot's preset and per-robot overrides. `export_mjcf` writes
-the composed world as one MJCF file that `mujoco.MjModel.from_xml_path` and MuJoCo's viewer open.
-`WorldIndex` is built once from the compiled model: it holds, as numpy index arrays with one row per
-robot, every address the physics backend reads or writes, so that the state of all N robots is a
-handful of fancy-index operations (dm_control style named accessors are on top).
+`build_world(scenario)` writes the world as one MJCF text — models/arena.xml with, in its
+worldbody, one copy of models/robot.xml's chassis body per scenario robot, named "<robot
+name>/..." and rescaled to the robot's preset and per-robot overrides — parses it once into an
+MjSpec, and adds the floor friction, friction patches, obstacles and camera placement. Composing
+is linear in the robots: robots of equal parameters share one rescaled copy of the template, so
+each robot costs one string substitution (MjSpec.attach, by contrast, costs time in the size of
+the world it attaches to, so attaching robots one by one is quadratic). Numbers are written in
+their shortest round-trip form, so the compiled model is the one the MjSpec API would build.
+`export_mjcf` writes the composed world as one MJCF file that `mujoco.MjModel.from_xml_path` and
+MuJoCo's viewer open. `structure_of`, `fits` and `write_parameters` split a world into what its
+compiled structure depends on and what the compiler only copies, for `mjformation.worldcache`.
+`WorldIndex` is built once from the compiled model: it holds, as numpy index arrays with one row
+per robot, every address the physics backend reads or writes, so that the state of all N robots
+is a handful of fancy-index operations (dm_control style named accessors are on top).
 
 Robot geometry from the preset (r, b, m, L × W), see the header of models/robot.xml:
   - chassis frame at the axle midpoint, height r above the floor (wheel sphere touching it);

@@ -1,7 +1,7 @@
 <!--
   The arena every scenario world starts from (SPEC §6): a large floor, lights and two cameras.
   mjformation/world.py loads it with MjSpec, sets the floor friction, adds friction patches and
-  attaches one robot (models/robot.xml) per scenario robot, prefixed "<name>/".
+  puts one robot (models/robot.xml) per scenario robot into its worldbody, prefixed "<name>/".
 
   Solver options from the SPEC §6 measurements: timestep 2 ms, implicitfast (the wheel servo's
   damping is implicit), elliptic friction cones with impratio 10 (less creep in wheel contacts).

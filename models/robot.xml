@@ -4,7 +4,7 @@
 
   mjformation/world.py loads this file with MjSpec, rescales it to each robot's preset, deletes the
   elements marked "standalone_*" (a floor and a light, so that MuJoCo's viewer shows the robot
-  on its own: python -m mujoco.viewer with mjcf=models/robot.xml) and attaches one copy per scenario robot.
+  on its own: python -m mujoco.viewer with mjcf=models/robot.xml) and writes one copy per scenario robot into the world.
 
   Frames and conventions
   - body "chassis": its frame is the AXLE MIDPOINT (the point the unicycle model describes), x forward,
