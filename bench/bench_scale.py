@@ -18,11 +18,15 @@ memory (`ru_maxrss`) is that measurement's alone and no cache or warm-up leaks b
                       also per MuJoCo step (control_dt / timestep steps a tick)
   rtf                 real-time factor = simulated / wall time (≥ 1: at least real time)
   peak MB             peak resident memory of the measuring process
+  *_cpu, rtf_cpu      the same in CPU time of the process (all its threads): on a shared machine
+                      wall times grow with the others' load, CPU times much less; rtf_cpu is the
+                      real-time factor the work would reach on cores of its own (for 1 thread;
+                      for 2, CPU time counts both threads, so rtf_cpu shows the pool's overhead)
 
 Then, with --parts (default on), the per-tick parts that must stay linear, timed at each N:
 the consensus and l–φ controller steps, the ideal and a lossy delayed channel, and the world
-index (`WorldIndex` build, `robot_contacts`). Each line prints the time per call and its ratio
-to the previous size (linear: ≈ the ratio of the sizes).
+index (`WorldIndex` build, `robot_contacts`). Each line prints the CPU time per call (the best
+of five batches) and its ratio to the previous size (linear: ≈ the ratio of the sizes).
 
 The numbers depend on the machine and on what else runs on it: report them with the machine's
 load (printed first). `--record-dt S` passes `--set record_dt=S` to the runs, for a build of
@@ -33,6 +37,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import resource
 import subprocess
@@ -70,17 +75,18 @@ def one_compose(n: int) -> dict:
     from mjformation import world, worldcache
 
     sc = _scenario(n, 0.005, 0.01, 1)
-    t0 = time.perf_counter()
+    c0, t0 = time.process_time(), time.perf_counter()
     spec = world.build_world(sc)
-    t1 = time.perf_counter()
+    c1, t1 = time.process_time(), time.perf_counter()
     spec.compile()
-    t2 = time.perf_counter()
+    c2, t2 = time.process_time(), time.perf_counter()
     worldcache.compiled_world(sc)  # fills the cache (compiles once more)
-    t3 = time.perf_counter()
+    c3, t3 = time.process_time(), time.perf_counter()
     _, hit = worldcache.compiled_world(sc)
-    t4 = time.perf_counter()
+    c4, t4 = time.process_time(), time.perf_counter()
     assert hit
-    return {"compose_s": t1 - t0, "compile_s": t2 - t1, "cached_load_s": t4 - t3, "peak_mb": _peak_mb()}
+    return {"compose_s": t1 - t0, "compile_s": t2 - t1, "cached_load_s": t4 - t3,
+            "compose_cpu": c1 - c0, "compile_cpu": c2 - c1, "cached_load_cpu": c4 - c3, "peak_mb": _peak_mb()}
 
 
 def one_step(n: int, backend: str, timestep: float, threads: int, seconds: float, record_dt) -> dict:
@@ -90,25 +96,31 @@ def one_step(n: int, backend: str, timestep: float, threads: int, seconds: float
     loop = Loop(sc, backend)
     loop.run(1)  # untimed: loads the compiled kernels, first contacts
     ticks = sc.ticks - 1
-    t0 = time.perf_counter()
+    c0, t0 = time.process_time(), time.perf_counter()
     loop.run(ticks)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     sim = ticks * float(sc.control_dt)
-    out = {"us_robot_tick": wall / ticks / n * 1e6, "rtf": sim / wall, "peak_mb": _peak_mb()}
+    out = {"us_robot_tick": wall / ticks / n * 1e6, "rtf": sim / wall, "cpu_per_wall": cpu / wall,
+           "rtf_cpu": sim / cpu, "peak_mb": _peak_mb()}
     if backend == "physics":
         out["us_robot_step"] = out["us_robot_tick"] / round(float(sc.control_dt) / timestep)
     return out
 
 
-def _timed(fn, repeat: int) -> float:
+def _timed(fn, repeat: int, batches: int = 5) -> float:
+    """CPU seconds per call of `fn`, the best of `batches` batches of `repeat` calls (robust to
+    other processes taking the core)."""
     fn()
-    t0 = time.perf_counter()
-    for _ in range(repeat):
-        fn()
-    return (time.perf_counter() - t0) / repeat
+    best = math.inf
+    for _ in range(batches):
+        t0 = time.process_time()
+        for _ in range(repeat):
+            fn()
+        best = min(best, (time.process_time() - t0) / repeat)
+    return best
 
 
-def one_parts(n: int) -> dict:
+def one_parts(n: int, with_index: bool) -> dict:
     import mujoco
 
     from mjformation import scenario as scenario_mod
@@ -116,7 +128,8 @@ def one_parts(n: int) -> dict:
     from mjformation.channel import Channel, CommunicationSpec
     from mjformation.controllers.consensus import Consensus
     from mjformation.controllers.lphi import Lphi
-    from mjformation.world import WorldIndex, build_world
+    from mjformation.world import WorldIndex
+    from mjformation.worldcache import compiled_world
 
     out = {}
     sc = _scenario(n, 0.005, 0.1, 1)
@@ -140,10 +153,11 @@ def one_parts(n: int) -> dict:
     lossy = Channel(src, dst, lossy_spec, dt=0.01, ticks=10**6, seed=0, names=sc.names)
     k = iter(range(10**6))
     out["channel_lossy_ms"] = _timed(lambda: lossy.exchange(next(k), payload), 200) * 1e3
-    model = build_world(sc).compile()
-    t0 = time.perf_counter()
+    if not with_index:
+        return out
+    model, _ = compiled_world(sc)
+    out["world_index_build_ms"] = _timed(lambda: WorldIndex(model, sc.names), 1, 3) * 1e3
     ix = WorldIndex(model, sc.names)
-    out["world_index_build_ms"] = (time.perf_counter() - t0) * 1e3
     d = mujoco.MjData(model)
     mujoco.mj_forward(model, d)
     out["robot_contacts_ms"] = _timed(lambda: ix.robot_contacts(d), 50) * 1e3
@@ -192,6 +206,9 @@ def main(argv=None) -> int:
     ap.add_argument("--timesteps", type=float, nargs="+", default=[0.002, 0.005])
     ap.add_argument("--record-dt", type=float, default=None)
     ap.add_argument("--skip", nargs="*", default=[], choices=["compose", "run", "step", "parts"])
+    ap.add_argument("--physics-max", type=int, default=10**9,
+                    help="measure the physics backend (and the world index) only up to this N: the first "
+                         "compile of a world is quadratic in MuJoCo (minutes of CPU at 10,000 robots)")
     ap.add_argument("--one", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.one:
@@ -210,19 +227,20 @@ def main(argv=None) -> int:
     cache = tempfile.mkdtemp(prefix="bench-scale-cache-")
     prev: dict = {}
     for n in args.sizes:
-        if "compose" not in args.skip:
+        physics = n <= args.physics_max
+        if "compose" not in args.skip and physics:
             print(f"N={n:>6} physics  compose {_fmt(measure('compose', n))}", flush=True)
-        if "run" not in args.skip:
+        if "run" not in args.skip and physics:
             print(f"N={n:>6} physics  run 1 tick {_fmt(measure('run', n, cache))}", flush=True)
         if "step" not in args.skip:
             print(f"N={n:>6} kinematic step {_fmt(measure('step', n, 'kinematic', 0.002, 1, args.seconds, args.record_dt))}",
                   flush=True)
-            for ts in args.timesteps:
+            for ts in args.timesteps if physics else ():
                 for th in args.threads:
                     r = measure("step", n, "physics", ts, th, args.seconds, args.record_dt)
                     print(f"N={n:>6} physics  step dt={ts * 1e3:g} ms threads={th} {_fmt(r)}", flush=True)
         if "parts" not in args.skip:
-            r = measure("parts", n)
+            r = measure("parts", n, physics)
             ratio = {k: v / prev[k] for k, v in r.items() if k in prev and k.endswith("_ms") and prev[k] > 0}
             print(f"N={n:>6} parts    {_fmt(r)}" + (f"\n{'':8} ratio to previous N: {_fmt(ratio)}" if ratio else ""),
                   flush=True)
