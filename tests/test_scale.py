@@ -150,3 +150,17 @@ def test_world_index_maps_every_body_to_its_robot():
         for part in ("chassis", "wheel_left", "wheel_right"):
             assert ix.body_robot[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"{name}/{part}")] == i
     assert ix.body_robot[0] == -1 and (ix.body_robot >= 0).sum() == 3 * len(sc.names)
+
+
+def test_a_run_is_the_same_from_a_fresh_compile_and_from_the_cache(cache, monkeypatch, scenario_dict):
+    data = scenario_dict("studies/ice_patch_turn")  # patches, friction, overrides: parameters written after loading
+    data["duration"] = 0.5
+    sc = scenario_mod.from_dict(data)
+    monkeypatch.setenv(worldcache.ENV, "off")
+    fresh = api.run(sc, backend="physics", write=False).result.arrays
+    monkeypatch.setenv(worldcache.ENV, str(cache))
+    api.run(sc, backend="physics", write=False)  # fills the cache
+    backend = PhysicsBackend(sc)
+    assert backend.from_cache
+    cached = api.run(sc, backend="physics", write=False).result.arrays
+    assert all(np.array_equal(fresh[k], cached[k]) for k in fresh if k != "names")
