@@ -71,6 +71,19 @@ BODY_HEIGHT = {"p3dx": 0.237, "burger": 0.192, "gritsbot": 0.07}  # top of the c
 DEFAULT_BODY_HEIGHT = 0.2
 HEADING_MARK = (0.04, 0.02, 0.004)  # half sizes × (L/0.455, W/0.381, 1) of the marker box
 
+# --- MjData arena (the memory MuJoCo preallocates for contacts, constraints and scratch) -------
+# MuJoCo sizes the arena by a heuristic quadratic in the degrees of freedom: 78 MB for 100 robots,
+# 2.9 GB for 1,000, 10.6 GB for 2,000 (virtual memory, mostly never touched), and allocating the
+# 264 GB it asks for 10,000 robots fails ("Could not allocate memory", already in the compiler).
+# What a step uses grows with the bodies too — the broadphase takes scratch of about 4 bytes per
+# pair of bodies (35 MB at 1,000 robots, 138 MB at 2,000 measured by maxuse_arena) — so fleets
+# above ARENA_FLEET get an explicit arena of ARENA_PER_BODY_PAIR bytes per pair of bodies plus
+# ARENA_PER_ROBOT per robot, a 3× margin over the measured use. Fleets up to ARENA_FLEET keep
+# MuJoCo's default, so their compiled models are unchanged.
+ARENA_FLEET = 1_000
+ARENA_PER_BODY_PAIR = 12
+ARENA_PER_ROBOT = 200_000
+
 # --- contact ---------------------------------------------------------------------------------
 WHEEL_FRICTION_TORSION = 0.005
 WHEEL_FRICTION_ROLLING = 0.0001
@@ -309,6 +322,10 @@ def build_world(scenario) -> mujoco.MjSpec:
     mu, timestep = float(phys.friction), float(phys.timestep)
     world = mujoco.MjSpec.from_string(world_mjcf(scenario))
     world.option.timestep = timestep
+    n = len(scenario.robots)
+    if n > ARENA_FLEET:
+        nbody = 1 + 3 * n
+        world.memory = ARENA_PER_BODY_PAIR * nbody * nbody + ARENA_PER_ROBOT * n
     world.geom("floor").friction = [mu, WHEEL_FRICTION_TORSION, WHEEL_FRICTION_ROLLING]
     _add_patches(world, phys.patches)
     obstacles.add_geoms(world, scenario.obstacles or ())

@@ -139,7 +139,13 @@ def test_more_than_a_thousand_robots_pass_the_physics_checks():
     data["robots"] = [{"name": f"R{i}", "pose": [2.0 * (i % 40), 2.0 * (i // 40), 0]} for i in range(n)]
     data["leader"]["robot"] = "R0"
     data["graph"] = {"edges": [["R0", f"R{i}"] for i in range(1, n)]}
-    scenario_mod.from_dict(data).check_for_physics()
+    sc = scenario_mod.from_dict(data)
+    sc.check_for_physics()
+    # MuJoCo's default arena for this many degrees of freedom is gigabytes (and fails to allocate
+    # at 10,000 robots): large fleets get an explicit one, smaller ones keep MuJoCo's default
+    nbody = 1 + 3 * n
+    assert world.build_world(sc).memory == world.ARENA_PER_BODY_PAIR * nbody**2 + world.ARENA_PER_ROBOT * n
+    assert world.build_world(_mixed()).memory == mujoco.MjSpec().memory
 
 
 def test_world_index_maps_every_body_to_its_robot():
