@@ -79,7 +79,6 @@ class Fleet:
         self.speed0 = np.array([r.speed for r in scenario.robots], dtype=float)
         self.omega0 = np.repeat((self.speed0 / self.r)[:, None], 2, axis=1)  # wheel targets ω = s/r
         self.z0 = self.r_real.copy()  # rest height of the axle midpoint
-        self.radius = np.array([footprint_radius(r.preset) for r in scenario.robots])
 
         # index arrays, quantity-major: row j of Q is quantity j of every robot (one take each)
         self._q_idx = np.concatenate([ix.free_q, ix.wheel_q], axis=1).T.copy()  # (9, N)
