@@ -10,31 +10,38 @@ A disc of radius ρ_i around p̃_i contains the robot's footprint when ρ_i ≥ 
 radius of the circle around the axle midpoint that contains the footprint), the default. Barriers:
 
     robot–robot     h_ij = |p̃_i − p̃_j|² − (ρ_i + ρ_j)²
-    robot–obstacle  h_io = (s_io + ρ_i)² − (2 ρ_i)²     s_io: signed distance from p̃_i to obstacle o
+    robot–obstacle  h_io = (s_io + ρ_i)² − (2 ρ_i)²     s_io ≥ 0: signed distance from p̃_i to obstacle o
+                    h_io = 2 ρ_i s_io − 3 ρ_i²           s_io < 0: p̃_i inside the obstacle
 
-(the obstacle meets the robot's disc like a mirror image of it across its surface, so h depends on
-the gap exactly as between two robots of radius ρ_i). Each tick the filter returns the command
+(outside, the obstacle meets the robot's disc like a mirror image of it across its surface, so h
+depends on the gap exactly as between two robots of radius ρ_i; inside, h continues along its
+tangent at the surface, so that h increases with s everywhere and the constraint pushes an
+embedded robot out rather than in). Each tick the filter returns the command
 closest to the controller's û that keeps every barrier's rate above −α(h),
 
     minimise   Σ_i (v_i − v̂_i)² + l² (w_i − ŵ_i)²       (= Σ |J_i (u_i − û_i)|²)
     subject to ḣ ≥ −α(h) for every pair and obstacle in range,   α(h) = γ h  or  γ h³,
 
-a strictly convex QP with one linear inequality per pair, solved with Clarabel (sparse
-interior point). This is the certificate of the Robotarium's `create_unicycle_barrier_certificate`
+a strictly convex QP with one linear inequality per pair, with a diagonal Hessian: it splits into
+independent components, solved in closed form (one or two binding constraints) or with Clarabel
+(sparse interior point) (mjformation.qp). This is the certificate of the Robotarium's `create_unicycle_barrier_certificate`
 (rps), which solves the same problem in the projected points' velocities: with α cubic and
 ρ_i = (safety_radius_rps + l)/2 the commands agree (tests/test_safety.py).
 
 Cost grows with neighbours, not N²: a k-d tree finds the pairs and obstacles within range; beyond
 the default range no command within the robots' speed limits could violate the barrier, so those
 constraints cannot bind. If the controller's command already satisfies every constraint it is the
-solution and no QP is solved; otherwise Clarabel gets a working set of constraints, grown from
-the violated ones until its solution satisfies them all (constraint generation: exact).
+solution and no QP is solved; otherwise the QP is solved over a working set of constraints, grown
+from the violated ones until its solution satisfies them all (constraint generation: exact). The
+filter keeps its buffers and solver settings (`qp.Workspace`) from tick to tick.
 
 Infeasible QP (possible only when a barrier is already negative: otherwise u = 0 is feasible):
 the filter solves the relaxed problem with one slack per constraint, ḣ ≥ −α(h) − s, s ≥ 0,
-penalised by SLACK_WEIGHT · Σ s² (the command that violates the constraints least, then the one
-closest to û), and counts the tick as infeasible. If the solver fails on that too, the robots of
-the problem get the zero command (stop). The output is always finite.
+penalised by qp.SLACK_WEIGHT · Σ s² (the command that violates the constraints least, then the one
+closest to û), and counts the tick as infeasible. A solver that stops without an answer (numerical
+trouble, not a proof of infeasibility) is recorded apart, as a failure, and answered by the relaxed
+problem too. If the solver fails on that, the robots of the problem get the zero command (stop).
+The output is always finite.
 """
 
 from __future__ import annotations
@@ -45,15 +52,15 @@ from typing import Literal
 
 import numba
 import numpy as np
+from scipy.spatial import cKDTree
 
-from .obstacles import point_obstacle
+from . import qp
+from .obstacles import ObstacleSet, footprint_radius, point_obstacle
 from .schema import ScenarioError, join, option
 
 ACTIVE_TOL = 1e-6  # m/s: a change of the projected point's velocity below this counts as unchanged
-SLACK_WEIGHT = 1e4  # penalty on the squared slack of the relaxed problem (per constraint, (m²/s)⁻²)
 DEFAULT_GAIN = 1.0  # γ of the linear class-K function (1/s): low enough that the p3dx can brake (see README)
 DEFAULT_PROJECTION = 0.05  # l (m)
-TIGHT_TOL = 1e-11  # Clarabel gap and feasibility tolerances of the first attempt
 BRUTE_FORCE_ROBOTS = 48  # up to this many robots every pair is checked in one compiled loop, beyond a k-d tree
 BRUTE_FORCE_OBSTACLE_PAIRS = 4096  # up to this many robot × obstacle pairs likewise
 
@@ -155,12 +162,20 @@ def constraints(pose: np.ndarray, barrier: Barrier, obstacles=None, obstacle_tre
 
     Pair (i, j), e = p̃_i − p̃_j:  ḣ = 2eᵀ(J_i u_i − J_j u_j) ≥ −α(h)
         ⇔  −2eᵀJ_i u_i + 2eᵀJ_j u_j ≤ α(h_ij).
-    Obstacle o, signed distance s and outward normal n at p̃_i:  ḣ = 2(s + ρ_i) nᵀJ_i u_i ≥ −α(h)
-        ⇔  −2(s + ρ_i) nᵀJ_i u_i ≤ α(h_io).
-    Pairs of two unfiltered robots are left out (nothing may change for them). Candidates come from
-    k-d trees (a small fleet checks every pair in one compiled loop instead); compiled kernels
-    write the rows (one call each, whatever N).
+    Obstacle o, signed distance s and outward normal n at p̃_i:  ḣ = h'(s) nᵀJ_i u_i ≥ −α(h)
+        ⇔  −h'(s) nᵀJ_i u_i ≤ α(h_io)   (h and h' of `obstacle_barrier`).
+    Pairs of two unfiltered robots are left out (nothing may change for them).
     """
+    ws = qp.Workspace(len(pose), barrier.projection)
+    k = _rows(pose, barrier, obstacles, obstacle_tree, ws)
+    return Constraints(ws.I[:k].copy(), ws.J[:k].copy(), ws.AI[:k].copy(), ws.AJ[:k].copy(), ws.b[:k].copy(),
+                       ws.H[:k].copy())
+
+
+def _rows(pose: np.ndarray, barrier: Barrier, obstacles, obstacle_tree, ws: qp.Workspace) -> int:
+    """Write the constraints (`constraints`) into the workspace's rows; returns their count.
+    Candidates come from k-d trees (a small fleet checks every pair in one compiled loop instead);
+    compiled kernels write the rows (one call each, whatever N)."""
     l, rho, filt = barrier.projection, barrier.radius, barrier.filtered
     pose = np.ascontiguousarray(pose, dtype=float)
     theta = np.ascontiguousarray(pose[:, 2])
@@ -171,8 +186,6 @@ def constraints(pose: np.ndarray, barrier: Barrier, obstacles=None, obstacle_tre
         size = n * (n - 1) // 2
         pairs = None
     else:
-        from scipy.spatial import cKDTree
-
         pairs = cKDTree(pts).query_pairs(2.0 * float(rho.max()) + barrier.reach, output_type="ndarray")
         size = len(pairs)
     cand_i = cand_o = None
@@ -181,8 +194,8 @@ def constraints(pose: np.ndarray, barrier: Barrier, obstacles=None, obstacle_tre
         size += len(cand_i)
     elif m:
         size += n * m
-    I, J = np.empty(size, dtype=np.intp), np.empty(size, dtype=np.intp)
-    AI, AJ, H = np.empty((size, 2)), np.empty((size, 2)), np.empty(size)
+    ws.ensure(size)
+    I, J, AI, AJ, H = ws.I, ws.J, ws.AI, ws.AJ, ws.H
     if pairs is None:
         k = _all_pair_rows(pts, theta, rho, filt, l, barrier.reach, I, J, AI, AJ, H)
     else:
@@ -195,16 +208,21 @@ def constraints(pose: np.ndarray, barrier: Barrier, obstacles=None, obstacle_tre
         else:
             k = _obstacle_rows(pts, theta, cand_i, cand_o, o.kind, o.center, o.half, o.cos_yaw, o.sin_yaw,
                                rho, l, barrier.reach, k, I, J, AI, AJ, H)
-    h = H[:k]
-    return Constraints(I[:k], J[:k], AI[:k], AJ[:k], barrier.alpha(h), h)
+    _alpha(H[:k], barrier.gain, barrier.cubic, ws.b[:k])
+    return k
+
+
+@numba.njit(cache=True, nogil=True)
+def _alpha(h, gain, cubic, out):
+    """out = α(h) = γ h³ (cubic) or γ h."""
+    for k in range(h.shape[0]):
+        out[k] = gain * (h[k] * h[k] * h[k] if cubic else h[k])
 
 
 def near_obstacles(pts: np.ndarray, filt: np.ndarray, radius: float, obstacles, tree=None):
     """(robot, obstacle) candidates: filtered robots whose point is within `radius` + the
     obstacle's bound of its centre. One k-d tree query over the obstacle centres for all robots,
     asking for more neighbours until the last one asked for is out of range (so none is missed)."""
-    from scipy.spatial import cKDTree
-
     tree = tree if tree is not None else cKDTree(obstacles.center)
     idx = np.flatnonzero(filt)
     m = len(obstacles)
@@ -262,13 +280,24 @@ def _obstacle_row(i, o, pts, theta, kind, center, half, cyaw, syaw, rho, l, reac
                                 half[o, 1], cyaw[o], syaw[o])
     if sd - rho[i] > reach:
         return k
-    radial = sd + rho[i]
-    I[k], J[k], H[k] = i, -1, radial * radial - 4.0 * rho[i] * rho[i]
-    gx, gy = -2.0 * radial * nx, -2.0 * radial * ny
+    h, slope = obstacle_barrier(sd, rho[i])
+    I[k], J[k], H[k] = i, -1, h
+    gx, gy = -slope * nx, -slope * ny
     c, s = math.cos(theta[i]), math.sin(theta[i])
     AI[k, 0], AI[k, 1] = gx * c + gy * s, l * (gy * c - gx * s)
     AJ[k, 0], AJ[k, 1] = 0.0, 0.0
     return k + 1
+
+
+@numba.njit(cache=True, nogil=True)
+def obstacle_barrier(s, rho):
+    """The obstacle barrier h(s) and its slope dh/ds at signed distance s of the projected point:
+    (s + ρ)² − (2ρ)² outside the obstacle (s ≥ 0), its tangent at the surface, −3ρ² + 2ρ s, inside.
+    Increasing in s everywhere (slope ≥ 2ρ), so for a point inside the obstacle the constraint
+    still pushes it out, and a deeper point has a more negative barrier."""
+    if s >= 0.0:
+        return (s + rho) * (s + rho) - 4.0 * rho * rho, 2.0 * (s + rho)
+    return 2.0 * rho * s - 3.0 * rho * rho, 2.0 * rho
 
 
 @numba.njit(cache=True, nogil=True)
@@ -300,43 +329,49 @@ def _all_obstacle_rows(pts, theta, filt, kind, center, half, cyaw, syaw, bound, 
 class Filtered:
     """The filter's answer at one tick: cmd (N, 2) the safe command; active (N,) where it
     differs from the controller's (by more than ACTIVE_TOL in projected-point speed); correction
-    (N,) |J_i (u_i − û_i)| (m/s); infeasible: the QP had no solution (relaxed or stopped)."""
+    (N,) |J_i (u_i − û_i)| (m/s); infeasible: the QP had no solution (relaxed or stopped); failed:
+    the solver stopped without an answer (the relaxed answer, or a stop, was used instead)."""
 
     cmd: np.ndarray
     active: np.ndarray
     correction: np.ndarray
     infeasible: bool
+    failed: bool = False
 
 
-def safe_command(pose: np.ndarray, cmd: np.ndarray, barrier: Barrier, obstacles=None, obstacle_tree=None) -> Filtered:
-    """The certificate's command for one tick: closest to `cmd` (N, 2) that keeps every barrier."""
+def safe_command(pose: np.ndarray, cmd: np.ndarray, barrier: Barrier, obstacles=None, obstacle_tree=None,
+                 workspace: qp.Workspace | None = None) -> Filtered:
+    """The certificate's command for one tick: closest to `cmd` (N, 2) that keeps every barrier.
+    `workspace` (the filter's, reused every tick) defaults to a fresh one."""
     nominal = np.ascontiguousarray(cmd, dtype=float)
     n = len(nominal)
-    con = constraints(pose, barrier, obstacles, obstacle_tree)
-    K = len(con.i)
-    fi, fj = np.empty(K, dtype=np.bool_), np.empty(K, dtype=np.bool_)
-    b, slack = np.empty(K), np.empty(K)
-    out, infeasible = nominal.copy(), False
-    if K and _free_rhs(con.i, con.j, con.ai, con.aj, con.b, barrier.filtered, nominal, fi, fj, b, slack):
-        out, infeasible = _solve(con, fi, fj, b, slack < 0, nominal, barrier.projection, n)
+    ws = workspace if workspace is not None else qp.Workspace(n, barrier.projection)
+    K = _rows(pose, barrier, obstacles, obstacle_tree, ws)
+    out, infeasible, failed = nominal.copy(), False, False
+    needed = bool(K) and _free_rhs(ws.I[:K], ws.J[:K], ws.AI[:K], ws.AJ[:K], ws.b[:K], barrier.filtered, nominal,
+                                    ws.fi[:K], ws.fj[:K], ws.r[:K])
+    if needed:
+        infeasible, failed = _solve(ws, K, nominal, out)
+    else:
+        ws.note_tick(False, 0, 0, 0, False, False)
     active, correction = np.empty(n, dtype=np.bool_), np.empty(n)
     _finish(out, nominal, barrier.projection ** 2, ACTIVE_TOL, active, correction)
-    return Filtered(out, active, correction, infeasible)
+    return Filtered(out, active, correction, infeasible, failed)
 
 
 @numba.njit(cache=True, nogil=True)
-def _free_rhs(I, J, AI, AJ, B, filt, nominal, fi, fj, b, slack):
-    """The rows over the free robots only: an unfiltered robot's command is a constant moved to the
-    right-hand side b; slack = b − A û over the free part. Returns whether any row is violated."""
+def _free_rhs(I, J, AI, AJ, B, filt, nominal, fi, fj, r):
+    """The rows over the free robots only, in the change δ = u − û: r = b − A û (an unfiltered
+    robot's command is a constant). Returns whether any row is violated (r < 0)."""
     violated = False
     for k in range(I.shape[0]):
         i, j = I[k], J[k]
-        lhs_i = AI[k, 0] * nominal[i, 0] + AI[k, 1] * nominal[i, 1]
-        lhs_j = AJ[k, 0] * nominal[j, 0] + AJ[k, 1] * nominal[j, 1] if j >= 0 else 0.0
+        lhs = AI[k, 0] * nominal[i, 0] + AI[k, 1] * nominal[i, 1]
+        if j >= 0:
+            lhs += AJ[k, 0] * nominal[j, 0] + AJ[k, 1] * nominal[j, 1]
         fi[k], fj[k] = filt[i], j >= 0 and filt[j]
-        b[k] = B[k] - (0.0 if fi[k] else lhs_i) - (0.0 if fj[k] else lhs_j)
-        slack[k] = b[k] - (lhs_i if fi[k] else 0.0) - (lhs_j if fj[k] else 0.0)
-        violated |= slack[k] < 0.0
+        r[k] = B[k] - lhs
+        violated |= r[k] < 0.0
     return violated
 
 
@@ -358,176 +393,57 @@ MAX_ROUNDS = 50  # constraint-generation rounds before the whole set is solved
 VIOLATION_TOL = 1e-10  # (m²/s) a constraint violated by less than this at a round's solution is not added
 
 
-def _csc(rows, cols, vals, shape):
-    """A scipy CSC matrix from (row, column, value) triplets without duplicates."""
-    order = np.lexsort((rows, cols))
-    indptr = np.zeros(shape[1] + 1, dtype=np.int64)
-    np.cumsum(np.bincount(cols, minlength=shape[1]), out=indptr[1:])
-    return _csc_of(vals[order], rows[order].astype(np.int64), indptr, shape)
+def _solve(ws: qp.Workspace, K: int, nominal: np.ndarray, out: np.ndarray) -> tuple[bool, bool]:
+    """Solve the QP by constraint generation, writing the command into `out`; returns (infeasible:
+    the solver proved the QP has no solution, failed: the solver stopped without an answer).
 
-
-def _csc_of(data, indices, indptr, shape):
-    from scipy.sparse import csc_matrix
-
-    return csc_matrix((data, indices, indptr), shape=shape)
-
-
-def _diagonal(weight):
-    idx = np.arange(len(weight) + 1, dtype=np.int64)
-    return _csc_of(np.asarray(weight, dtype=float), idx[:-1], idx, (len(weight), len(weight)))
-
-
-@numba.njit(cache=True, nogil=True)
-def _assemble(I, J, AI, AJ, fi, fj, slot, rows, indptr, indices, data):
-    """The QP's constraint matrix in CSC form, columns (v, w) of each free robot in slot order:
-    the constraint rows that touch a robot with a slot, numbered in order (their indices into the
-    constraint list go to `rows`). Returns the number of QP rows; nnz is indptr[-1]."""
-    nv = indptr.shape[0] - 1
-    count = np.zeros(nv, dtype=np.int64)
-    m = 0
-    for k in range(I.shape[0]):
-        a = slot[I[k]] if fi[k] else -1
-        c = slot[J[k]] if fj[k] else -1
-        if a < 0 and c < 0:
-            continue
-        rows[m] = k
-        m += 1
-        if a >= 0:
-            count[2 * a] += 1
-            count[2 * a + 1] += 1
-        if c >= 0:
-            count[2 * c] += 1
-            count[2 * c + 1] += 1
-    indptr[0] = 0
-    for col in range(nv):
-        indptr[col + 1] = indptr[col] + count[col]
-    fill = indptr[:-1].copy()
-    for r in range(m):  # rows in increasing order: sorted indices within every column
-        k = rows[r]
-        a = slot[I[k]] if fi[k] else -1
-        c = slot[J[k]] if fj[k] else -1
-        for robot, coef in ((a, AI), (c, AJ)):
-            if robot >= 0:
-                for d in range(2):
-                    col = 2 * robot + d
-                    indices[fill[col]] = r
-                    data[fill[col]] = coef[k, d]
-                    fill[col] += 1
-    return m
-
-
-def _solve(con: Constraints, fi, fj, b, violated, nominal, l: float, n: int):
-    """Solve the QP by constraint generation; returns (cmd, infeasible).
-
-    Far more constraints are in range than bind, so Clarabel is given only a working set: first
+    Far more constraints are in range than bind, so each round solves only a working set: first
     the constraints the controller's command violates, then, each round, those the last solution
     violates. A solution that satisfies every constraint is optimal for the whole problem (its
     feasible set lies inside the working set's), and the working set only grows, so this ends;
-    after MAX_ROUNDS the whole set is solved. No solution for a working set means none for the
-    whole problem: then the relaxed problem over every constraint of the robots involved.
+    after MAX_ROUNDS the whole set is solved. The working set is solved by components (mjformation.qp).
+    No solution for a working set means none for the whole problem: then the relaxed problem over
+    every constraint of the robots involved (also where the solver failed); if the solver fails on
+    that too, those robots stop.
     """
-    work = violated.copy()
-    for _ in range(MAX_ROUNDS):
-        out = _solve_rows(con, fi, fj, b, work, nominal, l, n, relaxed=False)
-        if out is None:
+    I, J, AI, AJ, fi, fj, r = ws.I[:K], ws.J[:K], ws.AI[:K], ws.AJ[:K], ws.fi[:K], ws.fj[:K], ws.r[:K]
+    work, res = ws.work[:K], ws.residual[:K]
+    np.less(r, 0.0, out=work)
+    status, count, calls, largest = qp.SOLVED, 0, 0, 0
+    for round_ in range(MAX_ROUNDS + 1):
+        if round_ == MAX_ROUNDS:
+            work[:] = True
+        ws.delta[:] = 0.0
+        count = qp.components(I, J, fi, fj, work, ws.parent, ws.slot, ws.comp[:K], ws.start, ws.order)
+        start, order = ws.start, ws.order
+        nbig = qp.closed_form(I, J, AI, AJ, fi, fj, r, start, order, count, ws.l, ws.delta, ws.big)
+        for c in ws.big[:nbig]:
+            rows = order[start[c]:start[c + 1]]
+            largest = max(largest, len(rows))
+            calls += 1
+            status = max(status, qp.solve_rows(ws, rows, relaxed=False))
+        if status != qp.SOLVED:
             break
-        residual = np.empty(len(b))
-        _residual(con.i, con.j, con.ai, con.aj, fi, fj, b, out, residual)
-        new = (residual < -VIOLATION_TOL) & ~work
+        qp.residual(I, J, AI, AJ, fi, fj, r, ws.delta, res)
+        new = (res < -VIOLATION_TOL) & ~work
         if not new.any():
-            return out, False
+            break
         work |= new
-    else:
-        out = _solve_rows(con, fi, fj, b, np.ones(len(b), dtype=bool), nominal, l, n, relaxed=False)
-        if out is not None:
-            return out, False
-    touched = np.zeros(n, dtype=bool)  # infeasible: relax every constraint of the robots involved
-    touched[con.i[work & fi]] = True
-    touched[con.j[work & fj]] = True
-    rows = (fi & touched[con.i]) | (fj & touched[np.maximum(con.j, 0)])
-    out = _solve_rows(con, fi, fj, b, rows, nominal, l, n, relaxed=True)
-    if out is None:  # the solver failed on the relaxed problem too: stop the robots involved
-        out = nominal.copy()
-        out[touched] = 0.0
-    return out, True
-
-
-def _solve_rows(con: Constraints, fi, fj, b, use, nominal, l: float, n: int, relaxed: bool):
-    """The QP over the constraints marked in `use` and the free robots they touch (the others keep
-    the controller's command): the full command array, or None if Clarabel finds no solution.
-    relaxed: one slack s ≥ 0 per constraint, A u − s ≤ b, SLACK_WEIGHT Σ s² added to the objective."""
-    free = np.zeros(n, dtype=bool)
-    free[con.i[use & fi]] = True
-    free[con.j[use & fj]] = True
-    robots = np.flatnonzero(free)
-    slot = np.full(n, -1, dtype=np.intp)
-    slot[robots] = np.arange(len(robots))
-    nv = 2 * len(robots)
-    rows = np.empty(len(con.i), dtype=np.intp)
-    indptr, indices, data = np.empty(nv + 1, dtype=np.int64), np.empty(4 * len(con.i), dtype=np.int64), np.empty(4 * len(con.i))
-    m = _assemble(con.i, con.j, con.ai, con.aj, fi & use, fj & use, slot, rows, indptr, indices, data)
-    rows = rows[:m]
-    A = _csc_of(data[:indptr[-1]], indices[:indptr[-1]], indptr, (m, nv))
-    weight = np.tile([1.0, l * l], len(robots))
-    q = -weight * nominal[robots].ravel()
-    if not relaxed:
-        x = _clarabel(_diagonal(weight), q, A, b[rows])
-    else:
-        ext, r_idx = np.arange(nv, nv + m, dtype=np.int64), np.arange(m)
-        Ac = A.tocoo()
-        A2 = _csc(np.concatenate([Ac.row, r_idx, m + r_idx]).astype(np.int64),
-                  np.concatenate([Ac.col, ext, ext]).astype(np.int64),
-                  np.concatenate([Ac.data, -np.ones(2 * m)]), (2 * m, nv + m))
-        x = _clarabel(_diagonal(np.concatenate([weight, np.full(m, SLACK_WEIGHT)])), np.concatenate([q, np.zeros(m)]),
-                      A2, np.concatenate([b[rows], np.zeros(m)]))
-    if x is None:
-        return None
-    out = nominal.copy()
-    out[robots] = x[:nv].reshape(-1, 2)
-    return out
-
-
-@numba.njit(cache=True, nogil=True)
-def _residual(I, J, AI, AJ, fi, fj, b, u, out):
-    """out = b − A u over the free part of every constraint (negative: violated)."""
-    for k in range(I.shape[0]):
-        r = b[k]
-        if fi[k]:
-            r -= AI[k, 0] * u[I[k], 0] + AI[k, 1] * u[I[k], 1]
-        if fj[k]:
-            r -= AJ[k, 0] * u[J[k], 0] + AJ[k, 1] * u[J[k], 1]
-        out[k] = r
-
-
-def _clarabel(P, q, A, b) -> np.ndarray | None:
-    """Clarabel's solution of min ½xᵀPx + qᵀx s.t. Ax ≤ b, or None if it has none (or fails).
-
-    Solved to TIGHT_TOL first (the interior point's solution is then within about 1e-7 of the
-    exact one in v and w); where the solver stalls at that precision (it reports insufficient
-    progress or runs out of iterations), again at Clarabel's default tolerances (1e-8).
-    """
-    for tol in (TIGHT_TOL, None):
-        status, x = _clarabel_once(P, q, A, b, tol)
-        if status in ("Solved", "AlmostSolved") and x is not None:
-            return x
-        if status in ("PrimalInfeasible", "AlmostPrimalInfeasible", "DualInfeasible", "AlmostDualInfeasible"):
-            return None
-    return None
-
-
-def _clarabel_once(P, q, A, b, tol):
-    import clarabel
-
-    settings = clarabel.DefaultSettings()
-    settings.verbose = False
-    if tol is not None:
-        settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = tol
-    try:
-        sol = clarabel.DefaultSolver(P, q, A, b, [clarabel.NonnegativeConeT(len(b))], settings).solve()
-    except Exception:  # noqa: BLE001 — a solver failure is answered by the fallback, never a crash
-        return "Error", None
-    x = np.asarray(sol.x, dtype=float)
-    return str(sol.status), (x if np.isfinite(x).all() else None)
+    infeasible, failed = status == qp.INFEASIBLE, status == qp.FAILED
+    if status != qp.SOLVED:  # relax every constraint of the robots involved
+        touched = np.zeros(ws.n, dtype=bool)
+        touched[I[work & fi]] = True
+        touched[J[work & fj]] = True
+        rows = np.flatnonzero((fi & touched[I]) | (fj & touched[np.maximum(J, 0)]))
+        ws.delta[:] = 0.0
+        calls += 1
+        if qp.solve_rows(ws, rows, relaxed=True) != qp.SOLVED:  # no answer even relaxed: stop them
+            ws.delta[touched] = -nominal[touched]
+            failed = True
+    ws.note_tick(True, count, calls, largest, infeasible, failed)
+    moved = ws.delta.any(axis=1)
+    out[moved] = nominal[moved] + ws.delta[moved]
+    return infeasible, failed
 
 
 # --- the filter in the run loop -------------------------------------------------------------------
@@ -535,8 +451,6 @@ def _clarabel_once(P, q, A, b, tol):
 
 def barrier_of(scenario) -> Barrier:
     """The certificate's constants for a scenario with a `safety:` key."""
-    from .obstacles import footprint_radius
-
     spec = scenario.safety
     l = float(spec.projection_distance)
     presets = [r.preset for r in scenario.robots]
@@ -562,29 +476,29 @@ class SafetyFilter:
       safety_active (N,)      where it differs from the controller's raw command
       safety_correction (N,)  by how much: |J_i (u_i − û_i)|, the projected point's velocity change (m/s)
       safety_infeasible ()    the QP had no solution at this tick (relaxed, or stopped)
+      safety_failed ()        the solver stopped without an answer at this tick (relaxed, or stopped)
 
-    It reads the fleet state the controller reads (measured pose).
+    It reads the fleet state the controller reads (measured pose). `workspace.stats` counts how the
+    ticks were solved.
     """
 
     def __init__(self, scenario):
-        from scipy.spatial import cKDTree
-
-        from .obstacles import ObstacleSet
-
         self.barrier = barrier_of(scenario)
         self.n = len(scenario.robots)
         obstacles = scenario.obstacles or ()
         self.obstacles = ObstacleSet.of(obstacles) if obstacles else None
         self.tree = cKDTree(self.obstacles.center) if self.obstacles is not None else None
+        self.workspace = qp.Workspace(self.n, self.barrier.projection)
         self.last: Filtered | None = None
 
     def series(self) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
         n, f8 = self.n, np.dtype(np.float64)
         return {"safe_cmd": ((n, 2), f8), "safety_active": ((n,), np.dtype(bool)),
-                "safety_correction": ((n,), f8), "safety_infeasible": ((), np.dtype(bool))}
+                "safety_correction": ((n,), f8), "safety_infeasible": ((), np.dtype(bool)),
+                "safety_failed": ((), np.dtype(bool))}
 
     def __call__(self, k: int, state, raw: np.ndarray) -> np.ndarray:
-        self.last = safe_command(state.pose, raw, self.barrier, self.obstacles, self.tree)
+        self.last = safe_command(state.pose, raw, self.barrier, self.obstacles, self.tree, self.workspace)
         return self.last.cmd
 
     def record(self, k: int, out: dict[str, np.ndarray]) -> None:
@@ -593,6 +507,7 @@ class SafetyFilter:
         out["safety_active"][k] = f.active
         out["safety_correction"][k] = f.correction
         out["safety_infeasible"][k] = f.infeasible
+        out["safety_failed"][k] = f.failed
 
 
 def make_safety(scenario) -> SafetyFilter | None:
@@ -602,7 +517,8 @@ def make_safety(scenario) -> SafetyFilter | None:
 
 def safety_metrics(arrays: dict, names) -> dict | None:
     """metrics.json's `safety`: share of ticks the filter changed each robot's command, the largest
-    correction (m/s of the projected point, with robot and time), and the infeasible ticks."""
+    correction (m/s of the projected point, with robot and time), the infeasible ticks, and the
+    ticks where the solver failed (`solver_failed_ticks`; absent from runs that do not record it)."""
     if "safety_active" not in arrays or len(arrays["t"]) == 0:
         return None
     active, corr, t = arrays["safety_active"], arrays["safety_correction"], arrays["t"]
@@ -613,4 +529,4 @@ def safety_metrics(arrays: dict, names) -> dict | None:
         "largest_correction": {"value": float(corr[k, i]), "robot": str(names[i]), "t": float(t[k])},
         "infeasible_ticks": int(len(infeasible)),
         "first_infeasible_t": float(t[infeasible[0]]) if len(infeasible) else None,
-    }
+    } | ({"solver_failed_ticks": int(np.count_nonzero(arrays["safety_failed"]))} if "safety_failed" in arrays else {})

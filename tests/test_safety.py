@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mjformation import safety
+from mjformation import qp, safety
 from mjformation.obstacles import Obstacle, ObstacleSet
 from mjformation.safety import Barrier, constraints, point_speed, projected_points, quiet_reach, safe_command
 
@@ -55,6 +55,28 @@ def rps_certificate():
     solvers.options.update(saved)
 
 
+def _compare_with_rps(rps_certificate, pose, cmd):
+    """Our command and rps's for one fleet: asserts they agree to TOL; returns (our answer, worst
+    projected-point difference)."""
+    n = len(pose)
+    D = RPS_RADIUS + RPS_L
+    ref = rps_certificate(cmd.T.copy(), pose.T.copy()).T
+    barrier = Barrier(np.full(n, D / 2), RPS_L, RPS_GAIN, True,
+                      quiet_reach(0.2, D / 2, RPS_GAIN, True), np.ones(n, dtype=bool))
+    out = safe_command(pose, cmd, barrier)
+    ours = out.cmd.copy()
+    ours[:, 1] = np.clip(ours[:, 1], -np.pi, np.pi)
+    np.testing.assert_allclose(ours[:, 0], ref[:, 0], rtol=0, atol=TOL)
+    np.testing.assert_allclose(ours[:, 1], ref[:, 1], rtol=0, atol=TOL / RPS_L)
+    return out, float(np.max(np.hypot(ours[:, 0] - ref[:, 0], RPS_L * (ours[:, 1] - ref[:, 1]))))
+
+
+def _rps_commands(rng, pose):
+    dxi = rng.normal(size=(len(pose), 2))
+    dxi *= (rng.uniform(0.0, 0.199, len(pose)) / np.linalg.norm(dxi, axis=1))[:, None]
+    return _si_to_uni(dxi, pose, RPS_L)
+
+
 def test_matches_robotarium_certificate(rps_certificate):
     """Same commands as rps on 150 random fleets of 2–8 robots, about half the robots corrected.
 
@@ -68,22 +90,38 @@ def test_matches_robotarium_certificate(rps_certificate):
     for _ in range(150):
         n = int(rng.integers(2, 9))
         pose = _fleet(rng, n, 0.4, D, RPS_L)
-        dxi = rng.normal(size=(n, 2))
-        dxi *= (rng.uniform(0.0, 0.199, n) / np.linalg.norm(dxi, axis=1))[:, None]
-        cmd = _si_to_uni(dxi, pose, RPS_L)
-        ref = rps_certificate(cmd.T.copy(), pose.T.copy()).T
-        barrier = Barrier(np.full(n, D / 2), RPS_L, RPS_GAIN, True,
-                          quiet_reach(0.2, D / 2, RPS_GAIN, True), np.ones(n, dtype=bool))
-        out = safe_command(pose, cmd, barrier)
-        ours = out.cmd.copy()
-        ours[:, 1] = np.clip(ours[:, 1], -np.pi, np.pi)
-        np.testing.assert_allclose(ours[:, 0], ref[:, 0], rtol=0, atol=TOL)
-        np.testing.assert_allclose(ours[:, 1], ref[:, 1], rtol=0, atol=TOL / RPS_L)
-        worst = max(worst, float(np.max(np.hypot(ours[:, 0] - ref[:, 0], RPS_L * (ours[:, 1] - ref[:, 1])))))
+        out, diff = _compare_with_rps(rps_certificate, pose, _rps_commands(rng, pose))
+        worst = max(worst, diff)
         changed += int(out.active.sum())
         total += n
     assert worst <= TOL
     assert 0.3 < changed / total < 0.8  # the constraints were really exercised
+
+
+def test_matches_robotarium_certificate_with_several_components(rps_certificate, monkeypatch):
+    """Fleets of three to five clusters 3 m apart (rps sees every pair; ours only those in range):
+    several components bind at once, solved in closed form and by the solver in the same tick,
+    and the commands still equal rps's."""
+    rng = np.random.default_rng(17)
+    D = RPS_RADIUS + RPS_L
+    sizes = []
+    closed_form = qp.closed_form
+
+    def counted(I, J, AI, AJ, fi, fj, r, start, order, count, *rest):
+        sizes.append(np.diff(start[:count + 1]).tolist())
+        return closed_form(I, J, AI, AJ, fi, fj, r, start, order, count, *rest)
+
+    monkeypatch.setattr(qp, "closed_form", counted)
+    worst = 0.0
+    for _ in range(40):
+        clusters = int(rng.integers(3, 6))
+        pose = np.concatenate([_fleet(rng, int(rng.integers(2, 6)), 0.3, D, RPS_L) + [3.0 * c, 0.0, 0.0]
+                               for c in range(clusters)])
+        worst = max(worst, _compare_with_rps(rps_certificate, pose, _rps_commands(rng, pose))[1])
+    assert worst <= TOL
+    first_rounds = [s for s in sizes if len(s) > 1]
+    assert len(first_rounds) > 20  # ticks with several binding components
+    assert any(min(s) <= 2 < max(s) for s in first_rounds)  # closed form and solver in one tick
 
 
 def _p3dx_barrier(n, gain=2.0, cubic=False, l=0.05, reach=None, filtered=None):
@@ -95,7 +133,7 @@ def _p3dx_barrier(n, gain=2.0, cubic=False, l=0.05, reach=None, filtered=None):
 
 def test_safe_command_is_kept_without_solving(monkeypatch):
     """Robots far apart (or moving apart): the controller's command is returned exactly, no QP."""
-    monkeypatch.setattr(safety, "_clarabel", lambda *a: pytest.fail("no QP should be solved"))
+    monkeypatch.setattr(safety, "_solve", lambda *a: pytest.fail("no QP should be solved"))
     pose = np.array([[0.0, 0.0, 0.0], [0.9, 0.0, np.pi], [5.0, 5.0, 0.0]])
     cmd = np.array([[-0.5, 0.1], [-0.5, 0.0], [1.0, 0.3]])  # the first two back away from each other
     out = safe_command(pose, cmd, _p3dx_barrier(3))
@@ -182,15 +220,36 @@ def test_infeasible_problem_is_relaxed_and_finite():
     assert np.array_equal(out.cmd[1:], cmd[1:])
 
 
-def test_solver_failure_stops_the_robots_of_the_problem(monkeypatch):
-    """If Clarabel fails on the strict and the relaxed problem, those robots get (0, 0); a robot
-    outside the problem keeps its command."""
-    monkeypatch.setattr(safety, "_clarabel_once", lambda *a: ("NumericalError", None))
-    pose = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, np.pi], [8.0, 0.0, 0.0]])
-    cmd = np.array([[1.0, 0.0], [1.0, 0.0], [0.7, 0.1]])
-    out = safe_command(pose, cmd, _p3dx_barrier(3))
-    assert out.infeasible
-    assert np.array_equal(out.cmd, [[0.0, 0.0], [0.0, 0.0], [0.7, 0.1]])
+def _triangle():
+    """Three robots driving at a common point: three pair constraints in one component (solver)."""
+    angles = np.array([0.0, 2 * np.pi / 3, 4 * np.pi / 3])
+    pose = np.column_stack([0.6 * np.cos(angles), 0.6 * np.sin(angles), angles + np.pi])
+    return np.concatenate([pose, [[8.0, 0.0, 0.0]]]), np.array([[1.0, 0.0]] * 3 + [[0.7, 0.1]])
+
+
+def test_solver_failure_is_told_from_infeasibility_and_stops_the_robots(monkeypatch):
+    """If the solver fails on the strict and the relaxed problem, those robots get (0, 0), the tick
+    is recorded as a failure (not as infeasible); a robot outside the problem keeps its command."""
+    monkeypatch.setattr(qp, "solve_rows", lambda *a, **k: qp.FAILED)
+    pose, cmd = _triangle()
+    out = safe_command(pose, cmd, _p3dx_barrier(4))
+    assert out.failed and not out.infeasible
+    assert np.array_equal(out.cmd, [[0.0, 0.0]] * 3 + [[0.7, 0.1]])
+
+
+@pytest.mark.parametrize("speed", [1.0, 1e12, 1e20])
+def test_huge_commands_are_solved_not_infeasible(speed):
+    """The solver's problem is scaled: commands of 1e20 m/s are solved, neither infeasible nor
+    failed, and meet the barriers; a pair (closed form) and a triangle (solver) alike."""
+    for pose, cmd in (_triangle(), (np.array([[0.0, 0.0, 0.0], [1.0, 0.0, np.pi]]), np.array([[1.0, 0.0]] * 2))):
+        barrier = _p3dx_barrier(len(pose))
+        out = safe_command(pose, cmd * speed, barrier)
+        assert not out.infeasible and not out.failed and np.isfinite(out.cmd).all()
+        con = constraints(pose, barrier)
+        lhs = np.einsum("ij,ij->i", con.ai, out.cmd[con.i]) + np.einsum("ij,ij->i", con.aj, out.cmd[np.maximum(con.j, 0)])
+        assert (lhs <= con.b + 1e-7 * speed).all()
+        # slowed to the barrier's rate (below 1 m/s), up to the rounding of u = û + δ at this scale
+        assert out.active[:2].all() and np.abs(out.cmd[:2, 0]).max() < 1.0 + 1e-7 * speed
 
 
 def test_quiet_reach_is_the_root():
@@ -203,9 +262,31 @@ def test_quiet_reach_is_the_root():
         assert 2 * (d - 1e-3) * S > alpha((d - 1e-3) ** 2 - D * D)
 
 
+def _whole_problem(pose, cmd, barrier):
+    """The certificate as one QP over every constraint in range, solved by Clarabel in one call."""
+    import clarabel
+    from scipy.sparse import csc_matrix, diags
+
+    con = constraints(pose, barrier)
+    n, K = len(pose), len(con.i)
+    A = np.zeros((K, 2 * n))
+    A[np.arange(K), 2 * con.i], A[np.arange(K), 2 * con.i + 1] = con.ai[:, 0], con.ai[:, 1]
+    pair = con.j >= 0
+    A[np.flatnonzero(pair), 2 * con.j[pair]], A[np.flatnonzero(pair), 2 * con.j[pair] + 1] = con.aj[pair, 0], con.aj[pair, 1]
+    w = np.tile([1.0, barrier.projection ** 2], n)
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = 1e-11
+    sol = clarabel.DefaultSolver(diags(w).tocsc(), -w * cmd.ravel(), csc_matrix(A), con.b,
+                                 [clarabel.NonnegativeConeT(K)], settings).solve()
+    assert str(sol.status) == "Solved"
+    return np.asarray(sol.x).reshape(n, 2), K
+
+
 def test_constraint_generation_gives_the_whole_problems_answer(monkeypatch):
-    """Up to 60 robots in clusters: the working-set rounds give the commands of one QP over every
-    constraint in range, with far fewer constraints given to the solver."""
+    """Up to 60 robots in clusters: the working-set rounds, split into components, give the
+    commands of one QP over every constraint in range, with far fewer constraints given to the
+    solver."""
     rng = np.random.default_rng(11)
     centres = rng.uniform(-30, 30, (6, 2))
     pose = np.concatenate([np.column_stack([c + rng.uniform(-1.5, 1.5, (10, 2)), rng.uniform(-np.pi, np.pi, 10)])
@@ -219,20 +300,20 @@ def test_constraint_generation_gives_the_whole_problems_answer(monkeypatch):
     cmd = np.column_stack([rng.uniform(-1, 1, len(pose)), rng.uniform(-2, 2, len(pose))])
     barrier = _p3dx_barrier(len(pose))
     sizes = []
-    solve = safety._clarabel
+    solve = qp.solve_rows
 
-    def counted(P, q, A, b):
-        sizes.append(A.shape[0])
-        return solve(P, q, A, b)
+    def counted(ws, rows, relaxed):
+        sizes.append(len(rows))
+        return solve(ws, rows, relaxed)
 
-    monkeypatch.setattr(safety, "_clarabel", counted)
+    monkeypatch.setattr(qp, "solve_rows", counted)
     split = safe_command(pose, cmd, barrier)
-    rounds = list(sizes)
-    monkeypatch.setattr(safety, "MAX_ROUNDS", 0)  # straight to the whole set
-    whole = safe_command(pose, cmd, barrier)
-    assert len(constraints(pose, barrier).i) == sizes[-1] > 3 * max(rounds)
+    whole, K = _whole_problem(pose, cmd, barrier)
+    assert K > 3 * max(sizes, default=0)
     assert split.active.any() and not split.active.all()
-    np.testing.assert_allclose(split.cmd, whole.cmd, atol=1e-7)
+    np.testing.assert_allclose(split.cmd, whole, atol=1e-7)
+    monkeypatch.setattr(safety, "MAX_ROUNDS", 0)  # straight to the whole set, by components
+    np.testing.assert_allclose(safe_command(pose, cmd, barrier).cmd, whole, atol=1e-7)
 
 
 def test_k_d_tree_and_every_pair_give_the_same_constraints(monkeypatch):

@@ -1,0 +1,388 @@
+"""The safety filter's QP: a separable least-change problem, solved by components.
+
+In the change δ = u − û of every free robot's command (v, w) the certificate's QP is
+
+    minimise   Σ_i δv_i² + l² δw_i²        subject to   a_k · δ ≤ r_k  (r_k = b_k − a_k · û)
+
+where each row k touches one robot (an obstacle, or a pair with an unfiltered robot) or two. The
+Hessian is diagonal, so robots whose rows do not connect are independent problems: the rows of a
+working set split into connected components (union–find over the robots), and each is solved on
+its own. A component of one row is the projection onto a half-space, of two rows the projection
+onto the intersection of two (the active set among {}, {1}, {2}, {1, 2} that satisfies the KKT
+conditions), both exact in closed form; larger components go to Clarabel (sparse interior point).
+
+Clarabel is set up once per `Workspace`: its settings, the diagonal Hessians cached by size, and
+buffers sized to the largest problem seen and sliced per call. Its data-update API
+(`DefaultSolver.update`) needs a fixed sparsity pattern, which a working set does not have, so each
+large component builds its solver. Its problem is scaled: the variables are δ / σ with σ the
+largest single-row step |r_k| / |a_k| (at least 1), so that commands of any magnitude (1e20 m/s)
+give a problem of order one.
+"""
+
+from __future__ import annotations
+
+import math
+
+import clarabel
+import numba
+import numpy as np
+from scipy.sparse import csc_matrix
+
+SOLVED, INFEASIBLE, FAILED = 0, 1, 2
+TIGHT_TOL = 1e-11  # Clarabel gap and feasibility tolerances of the first attempt
+SLACK_WEIGHT = 1e4  # penalty on the squared slack of the relaxed problem (per constraint, (m²/s)⁻²)
+CLOSED_FORM_TOL = 1e-12  # relative slack of the KKT tests of the two-row projection
+_INFEASIBLE_STATUS = ("PrimalInfeasible", "AlmostPrimalInfeasible", "DualInfeasible", "AlmostDualInfeasible")
+
+
+def _settings(tol: float | None):
+    s = clarabel.DefaultSettings()
+    s.verbose = False
+    if tol is not None:
+        s.tol_gap_abs = s.tol_gap_rel = s.tol_feas = tol
+    return s
+
+
+class Workspace:
+    """Buffers and solver settings of one fleet's filter, reused every tick.
+
+    Buffers grow (doubling) to the largest tick seen and are sliced, so a steady run allocates
+    nothing per tick outside the spatial queries. `stats` counts, per tick that needed a QP, how it
+    was solved (see `note_tick`)."""
+
+    def __init__(self, n: int, l: float):
+        self.n, self.l = n, float(l)
+        self.weight = np.array([1.0, self.l * self.l])
+        self.delta = np.zeros((n, 2))
+        self.parent = np.empty(n, dtype=np.intp)
+        self.slot = np.full(n, -1, dtype=np.intp)
+        self.robots = np.empty(n, dtype=np.intp)
+        self.settings = (_settings(TIGHT_TOL), _settings(None))
+        self._hessians: dict[tuple[int, int], csc_matrix] = {}
+        self.rows = 0
+        self._grow(64)
+        self.stats = {"ticks": 0, "qp_ticks": 0, "closed_form_ticks": 0, "component_ticks": 0, "solver_ticks": 0,
+                      "solver_calls": 0, "largest_component": 0, "infeasible_ticks": 0, "failed_ticks": 0}
+
+    def _grow(self, k: int) -> None:
+        self.rows = k
+        self.I, self.J = np.empty(k, dtype=np.intp), np.empty(k, dtype=np.intp)
+        self.AI, self.AJ, self.H = np.empty((k, 2)), np.empty((k, 2)), np.empty(k)
+        self.fi, self.fj = np.empty(k, dtype=np.bool_), np.empty(k, dtype=np.bool_)
+        self.b, self.r, self.residual = np.empty(k), np.empty(k), np.empty(k)
+        self.work, self.comp = np.empty(k, dtype=np.bool_), np.empty(k, dtype=np.intp)
+        self.start, self.order = np.empty(k + 1, dtype=np.intp), np.empty(k, dtype=np.intp)
+        self.big = np.empty(k, dtype=np.intp)
+        self.qp_rows = np.empty(k, dtype=np.intp)
+        self.indices, self.data = np.empty(6 * k, dtype=np.int64), np.empty(6 * k)
+        self.indptr = np.empty(5 * k + 1, dtype=np.int64)
+
+    def ensure(self, k: int) -> None:
+        """Room for k constraint rows."""
+        if k > self.rows:
+            self._grow(max(k, 2 * self.rows))
+
+    def hessian(self, robots: int, slacks: int) -> csc_matrix:
+        """diag(1, l², 1, l², …, SLACK_WEIGHT × slacks) in CSC form, built once per size."""
+        key = (robots, slacks)
+        P = self._hessians.get(key)
+        if P is None:
+            diag = np.concatenate([np.tile(self.weight, robots), np.full(slacks, SLACK_WEIGHT)])
+            idx = np.arange(len(diag) + 1, dtype=np.int64)
+            P = csc_matrix((diag, idx[:-1], idx), shape=(len(diag), len(diag)))
+            self._hessians[key] = P
+        return P
+
+    def note_tick(self, qp: bool, components: int, solver_calls: int, largest: int, infeasible: bool,
+                  failed: bool) -> None:
+        """Count one tick: whether it needed a QP, its components, the solver calls, the largest
+        component given to the solver, and whether it was infeasible or the solver failed."""
+        s = self.stats
+        s["ticks"] += 1
+        if not qp:
+            return
+        s["qp_ticks"] += 1
+        s["closed_form_ticks"] += solver_calls == 0
+        s["component_ticks"] += components > 1
+        s["solver_ticks"] += solver_calls > 0
+        s["solver_calls"] += solver_calls
+        s["largest_component"] = max(s["largest_component"], largest)
+        s["infeasible_ticks"] += infeasible
+        s["failed_ticks"] += failed
+
+
+# --- components and the closed-form projections ---------------------------------------------------
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _find(parent, a):
+    while parent[a] != a:
+        parent[a] = parent[parent[a]]
+        a = parent[a]
+    return a
+
+
+@numba.njit(cache=True, nogil=True)
+def components(I, J, fi, fj, work, parent, label, comp, start, order):
+    """Connected components of the rows marked in `work` (two rows connect through a free robot
+    they share). comp[k] is row k's component (−1 outside the working set); start/order list the
+    rows of component c as order[start[c]:start[c + 1]], in increasing row order. `label` (N,) must
+    be −1 and is left so. Returns the number of components."""
+    K = I.shape[0]
+    for k in range(K):  # only the robots of working rows are touched
+        if work[k]:
+            if fi[k]:
+                parent[I[k]] = I[k]
+            if fj[k]:
+                parent[J[k]] = J[k]
+    for k in range(K):
+        if work[k] and fi[k] and fj[k]:
+            a, b = _find(parent, I[k]), _find(parent, J[k])
+            if a != b:
+                parent[max(a, b)] = min(a, b)
+    for k in range(K):  # each working row's root robot
+        comp[k] = _find(parent, I[k] if fi[k] else J[k]) if work[k] else -1
+    count = 0
+    for k in range(K):  # number the roots in row order (label is −1 at rest and reset below)
+        if comp[k] >= 0:
+            root = comp[k]
+            if label[root] < 0:
+                label[root] = count
+                count += 1
+            comp[k] = label[root]
+    for k in range(K):
+        if work[k]:
+            label[_find(parent, I[k] if fi[k] else J[k])] = -1
+    for c in range(count + 1):
+        start[c] = 0
+    for k in range(K):
+        if comp[k] >= 0:
+            start[comp[k] + 1] += 1
+    for c in range(count):
+        start[c + 1] += start[c]
+    fill = start[:count].copy()
+    for k in range(K):
+        if comp[k] >= 0:
+            order[fill[comp[k]]] = k
+            fill[comp[k]] += 1
+    return count
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _dot(k1, k2, I, J, AI, AJ, fi, fj, il2):
+    """a_k1 W⁻¹ a_k2 over the free robots the two rows share (W = diag(1, l²) per robot)."""
+    g = 0.0
+    for s1 in range(2):
+        if s1 == 0:
+            if not fi[k1]:
+                continue
+            r1, c1 = I[k1], AI
+        else:
+            if not fj[k1]:
+                continue
+            r1, c1 = J[k1], AJ
+        for s2 in range(2):
+            if s2 == 0:
+                if not fi[k2]:
+                    continue
+                r2, c2 = I[k2], AI
+            else:
+                if not fj[k2]:
+                    continue
+                r2, c2 = J[k2], AJ
+            if r1 == r2:
+                g += c1[k1, 0] * c2[k2, 0] + c1[k1, 1] * c2[k2, 1] * il2
+    return g
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _step(k, lam, I, J, AI, AJ, fi, fj, il2, delta):
+    """δ −= λ W⁻¹ a_k on the robots of row k."""
+    if fi[k]:
+        delta[I[k], 0] -= lam * AI[k, 0]
+        delta[I[k], 1] -= lam * AI[k, 1] * il2
+    if fj[k]:
+        delta[J[k], 0] -= lam * AJ[k, 0]
+        delta[J[k], 1] -= lam * AJ[k, 1] * il2
+
+
+@numba.njit(cache=True, nogil=True)
+def closed_form(I, J, AI, AJ, fi, fj, r, start, order, count, l, delta, big):
+    """Solve every component of one or two rows exactly, writing δ; the others (and any that is
+    degenerate: parallel rows, a row without a free coefficient) are listed in `big` for the
+    solver. δ must be zero on the components' robots. Returns the number listed in `big`."""
+    il2 = 1.0 / (l * l)
+    nbig = 0
+    for c in range(count):
+        size = start[c + 1] - start[c]
+        if size > 2:
+            big[nbig] = c
+            nbig += 1
+            continue
+        k1 = order[start[c]]
+        g11 = _dot(k1, k1, I, J, AI, AJ, fi, fj, il2)
+        if size == 1:
+            if r[k1] >= 0.0:
+                continue
+            if not g11 > 0.0:
+                big[nbig] = c
+                nbig += 1
+                continue
+            _step(k1, -r[k1] / g11, I, J, AI, AJ, fi, fj, il2, delta)
+            continue
+        k2 = order[start[c] + 1]
+        g22 = _dot(k2, k2, I, J, AI, AJ, fi, fj, il2)
+        g12 = _dot(k1, k2, I, J, AI, AJ, fi, fj, il2)
+        r1, r2 = r[k1], r[k2]
+        tol = CLOSED_FORM_TOL * max(abs(r1), abs(r2))
+        # KKT: δ = −W⁻¹(λ1 a1 + λ2 a2), λ ≥ 0, a_k δ = −(G λ)_k ≤ r_k, equality where λ_k > 0
+        if r1 >= 0.0 and r2 >= 0.0:
+            continue
+        if g11 > 0.0 and r1 < 0.0:
+            lam = -r1 / g11
+            if -g12 * lam <= r2 + tol:
+                _step(k1, lam, I, J, AI, AJ, fi, fj, il2, delta)
+                continue
+        if g22 > 0.0 and r2 < 0.0:
+            lam = -r2 / g22
+            if -g12 * lam <= r1 + tol:
+                _step(k2, lam, I, J, AI, AJ, fi, fj, il2, delta)
+                continue
+        det = g11 * g22 - g12 * g12
+        if det > 1e-12 * g11 * g22:
+            lam1 = (-r1 * g22 + r2 * g12) / det
+            lam2 = (-r2 * g11 + r1 * g12) / det
+            if lam1 >= 0.0 and lam2 >= 0.0:
+                _step(k1, lam1, I, J, AI, AJ, fi, fj, il2, delta)
+                _step(k2, lam2, I, J, AI, AJ, fi, fj, il2, delta)
+                continue
+        big[nbig] = c
+        nbig += 1
+    return nbig
+
+
+@numba.njit(cache=True, nogil=True)
+def residual(I, J, AI, AJ, fi, fj, r, delta, out):
+    """out = r − A δ over the free part of every row (negative: violated)."""
+    for k in range(I.shape[0]):
+        v = r[k]
+        if fi[k]:
+            v -= AI[k, 0] * delta[I[k], 0] + AI[k, 1] * delta[I[k], 1]
+        if fj[k]:
+            v -= AJ[k, 0] * delta[J[k], 0] + AJ[k, 1] * delta[J[k], 1]
+        out[k] = v
+
+
+# --- larger components: Clarabel ------------------------------------------------------------------
+
+
+@numba.njit(cache=True, nogil=True)
+def assemble(rows, I, J, AI, AJ, fi, fj, r, slot, robots, relaxed, indptr, indices, data, rhs):
+    """The constraint matrix of the QP over `rows` in CSC form, its columns (v, w) of each free robot
+    the rows touch, numbered in order of first appearance (written to `robots`; `slot` must be −1 on
+    them and is reset). relaxed: a slack column per row s_k ≥ 0, rows [A −I; 0 −I], rhs [r; 0].
+    Returns (robot count, QP rows); nnz is indptr[ncols]."""
+    m = rows.shape[0]
+    nr = 0
+    for q in range(m):
+        k = rows[q]
+        for side in range(2):
+            free = fi[k] if side == 0 else fj[k]
+            robot = I[k] if side == 0 else J[k]
+            if free and slot[robot] < 0:
+                slot[robot] = nr
+                robots[nr] = robot
+                nr += 1
+    nv = 2 * nr
+    ncols = nv + (m if relaxed else 0)
+    for col in range(ncols + 1):
+        indptr[col] = 0
+    for q in range(m):
+        k = rows[q]
+        if fi[k]:
+            indptr[2 * slot[I[k]] + 1] += 1
+            indptr[2 * slot[I[k]] + 2] += 1
+        if fj[k]:
+            indptr[2 * slot[J[k]] + 1] += 1
+            indptr[2 * slot[J[k]] + 2] += 1
+    if relaxed:
+        for q in range(m):
+            indptr[nv + q + 1] = 2
+    for col in range(ncols):
+        indptr[col + 1] += indptr[col]
+    fill = indptr[:ncols].copy()
+    for q in range(m):  # rows in increasing order: sorted indices within every column
+        k = rows[q]
+        for side in range(2):
+            free = fi[k] if side == 0 else fj[k]
+            if not free:
+                continue
+            robot = I[k] if side == 0 else J[k]
+            for d in range(2):
+                col = 2 * slot[robot] + d
+                indices[fill[col]] = q
+                data[fill[col]] = AI[k, d] if side == 0 else AJ[k, d]
+                fill[col] += 1
+        rhs[q] = r[k]
+    if relaxed:
+        for q in range(m):
+            col = nv + q
+            indices[fill[col]], data[fill[col]] = q, -1.0
+            indices[fill[col] + 1], data[fill[col] + 1] = m + q, -1.0
+            rhs[m + q] = 0.0
+    for q in range(nr):
+        slot[robots[q]] = -1
+    return nr, m
+
+
+@numba.njit(cache=True, nogil=True)
+def step_scale(rows, AI, AJ, fi, fj, r):
+    """σ = max(1, max_k |r_k| / |a_k|): the largest single-row step, the solver's variable scale."""
+    s = 1.0
+    for q in range(rows.shape[0]):
+        k = rows[q]
+        n2 = 0.0
+        if fi[k]:
+            n2 += AI[k, 0] * AI[k, 0] + AI[k, 1] * AI[k, 1]
+        if fj[k]:
+            n2 += AJ[k, 0] * AJ[k, 0] + AJ[k, 1] * AJ[k, 1]
+        if n2 > 0.0:
+            s = max(s, abs(r[k]) / math.sqrt(n2))
+    return s
+
+
+def solve_rows(ws: Workspace, rows: np.ndarray, relaxed: bool) -> int:
+    """The QP over `rows` (their free robots) with Clarabel, adding its δ to ws.delta.
+
+    Returns SOLVED, INFEASIBLE (the solver proved it; never for `relaxed`) or FAILED (it stopped
+    without an answer at its tight and at its default tolerances)."""
+    m = len(rows)
+    robots = ws.robots
+    rhs = np.empty(2 * m) if relaxed else np.empty(m)
+    if len(ws.indptr) < 5 * m + 1 or len(ws.data) < 6 * m:
+        ws.ensure(m)
+    nr, _ = assemble(rows, ws.I, ws.J, ws.AI, ws.AJ, ws.fi, ws.fj, ws.r, ws.slot, robots, relaxed,
+                     ws.indptr, ws.indices, ws.data, rhs)
+    nv = 2 * nr
+    ncols = nv + (m if relaxed else 0)
+    nnz = int(ws.indptr[ncols])
+    sigma = step_scale(rows, ws.AI, ws.AJ, ws.fi, ws.fj, ws.r)
+    rhs /= sigma
+    A = csc_matrix((ws.data[:nnz].copy(), ws.indices[:nnz].copy(), ws.indptr[:ncols + 1].copy()),
+                   shape=(len(rhs), ncols))
+    P = ws.hessian(nr, m if relaxed else 0)
+    q = np.zeros(ncols)
+    cones = [clarabel.NonnegativeConeT(len(rhs))]
+    for settings in ws.settings:
+        try:
+            sol = clarabel.DefaultSolver(P, q, A, rhs, cones, settings).solve()
+        except Exception:  # noqa: BLE001 — a solver failure is answered by the caller, never a crash
+            continue
+        status = str(sol.status)
+        if status in _INFEASIBLE_STATUS:
+            return INFEASIBLE
+        x = np.asarray(sol.x, dtype=float)
+        if status in ("Solved", "AlmostSolved") and np.isfinite(x).all():
+            ws.delta[robots[:nr]] += sigma * x[:nv].reshape(-1, 2)
+            return SOLVED
+    return FAILED
