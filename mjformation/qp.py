@@ -57,19 +57,21 @@ class Workspace:
         self.parent = np.empty(n, dtype=np.intp)
         self.slot = np.full(n, -1, dtype=np.intp)
         self.robots = np.empty(n, dtype=np.intp)
+        self.keys, self.order_n = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.intp)
+        self.pts, self.cs = np.empty((n, 2)), np.empty((n, 2))
         self.settings = (_settings(TIGHT_TOL), _settings(None))
         self._hessians: dict[tuple[int, int], csc_matrix] = {}
         self.rows = 0
         self._grow(64)
         self.stats = {"ticks": 0, "qp_ticks": 0, "closed_form_ticks": 0, "component_ticks": 0, "solver_ticks": 0,
-                      "solver_calls": 0, "largest_component": 0, "infeasible_ticks": 0, "failed_ticks": 0}
+                      "components": 0, "solver_calls": 0, "largest_component": 0, "infeasible_ticks": 0, "failed_ticks": 0}
 
     def _grow(self, k: int) -> None:
         self.rows = k
         self.I, self.J = np.empty(k, dtype=np.intp), np.empty(k, dtype=np.intp)
         self.AI, self.AJ, self.H = np.empty((k, 2)), np.empty((k, 2)), np.empty(k)
         self.fi, self.fj = np.empty(k, dtype=np.bool_), np.empty(k, dtype=np.bool_)
-        self.b, self.r, self.residual = np.empty(k), np.empty(k), np.empty(k)
+        self.b, self.r = np.empty(k), np.empty(k)
         self.work, self.comp = np.empty(k, dtype=np.bool_), np.empty(k, dtype=np.intp)
         self.start, self.order = np.empty(k + 1, dtype=np.intp), np.empty(k, dtype=np.intp)
         self.big = np.empty(k, dtype=np.intp)
@@ -105,6 +107,7 @@ class Workspace:
         s["closed_form_ticks"] += solver_calls == 0
         s["component_ticks"] += components > 1
         s["solver_ticks"] += solver_calls > 0
+        s["components"] += components
         s["solver_calls"] += solver_calls
         s["largest_component"] = max(s["largest_component"], largest)
         s["infeasible_ticks"] += infeasible
@@ -262,15 +265,31 @@ def closed_form(I, J, AI, AJ, fi, fj, r, start, order, count, l, delta, big):
 
 
 @numba.njit(cache=True, nogil=True)
-def residual(I, J, AI, AJ, fi, fj, r, delta, out):
-    """out = r − A δ over the free part of every row (negative: violated)."""
+def closed_form_round(I, J, AI, AJ, fi, fj, r, work, parent, label, comp, start, order, l, delta, big):
+    """One round of constraint generation up to the solver: δ = 0, the working set's components,
+    and the closed-form ones solved. Returns (components, how many are left in `big` for the solver)."""
+    delta[:] = 0.0
+    count = components(I, J, fi, fj, work, parent, label, comp, start, order)
+    return count, closed_form(I, J, AI, AJ, fi, fj, r, start, order, count, l, delta, big)
+
+
+@numba.njit(cache=True, nogil=True)
+def grow(I, J, AI, AJ, fi, fj, r, delta, work, tol):
+    """Add to the working set every row that δ violates by more than `tol` (r − A δ < −tol);
+    returns whether any was added."""
+    added = False
     for k in range(I.shape[0]):
+        if work[k]:
+            continue
         v = r[k]
         if fi[k]:
             v -= AI[k, 0] * delta[I[k], 0] + AI[k, 1] * delta[I[k], 1]
         if fj[k]:
             v -= AJ[k, 0] * delta[J[k], 0] + AJ[k, 1] * delta[J[k], 1]
-        out[k] = v
+        if v < -tol:
+            work[k] = True
+            added = True
+    return added
 
 
 # --- larger components: Clarabel ------------------------------------------------------------------

@@ -52,9 +52,8 @@ from typing import Literal
 
 import numba
 import numpy as np
-from scipy.spatial import cKDTree
 
-from . import qp
+from . import cells, qp
 from .obstacles import ObstacleSet, footprint_radius, point_obstacle
 from .schema import ScenarioError, join, option
 
@@ -157,7 +156,7 @@ class Constraints:
     h: np.ndarray
 
 
-def constraints(pose: np.ndarray, barrier: Barrier, obstacles=None, obstacle_tree=None) -> Constraints:
+def constraints(pose: np.ndarray, barrier: Barrier, obstacles=None) -> Constraints:
     """Every constraint of the certificate at one tick, for pairs and obstacles within range.
 
     Pair (i, j), e = p̃_i − p̃_j:  ḣ = 2eᵀ(J_i u_i − J_j u_j) ≥ −α(h)
@@ -167,126 +166,158 @@ def constraints(pose: np.ndarray, barrier: Barrier, obstacles=None, obstacle_tre
     Pairs of two unfiltered robots are left out (nothing may change for them).
     """
     ws = qp.Workspace(len(pose), barrier.projection)
-    k = _rows(pose, barrier, obstacles, obstacle_tree, ws)
+    k, _ = _rows(pose, np.zeros((len(pose), 2)), barrier, ObstacleCells.of(obstacles, barrier), ws)
     return Constraints(ws.I[:k].copy(), ws.J[:k].copy(), ws.AI[:k].copy(), ws.AJ[:k].copy(), ws.b[:k].copy(),
                        ws.H[:k].copy())
 
 
-def _rows(pose: np.ndarray, barrier: Barrier, obstacles, obstacle_tree, ws: qp.Workspace) -> int:
-    """Write the constraints (`constraints`) into the workspace's rows; returns their count.
-    Candidates come from k-d trees (a small fleet checks every pair in one compiled loop instead);
-    compiled kernels write the rows (one call each, whatever N)."""
+@dataclass(frozen=True)
+class ObstacleCells:
+    """A fleet's obstacles as the filter's kernels read them: the ObstacleSet's arrays and, where
+    robot × obstacle pairs are many, a cell list of the obstacle centres (cells of side 2 c, c = the
+    largest ρ plus the reach): an obstacle whose bound is at most c is found in the 3 × 3 cells
+    around a robot's point; the few larger ones (`large`) are checked against every robot."""
+
+    obstacles: ObstacleSet
+    cell: float
+    keys: np.ndarray
+    order: np.ndarray
+    large: np.ndarray
+
+    @classmethod
+    def of(cls, obstacles: ObstacleSet | None, barrier: Barrier) -> "ObstacleCells | None":
+        if obstacles is None or len(obstacles) == 0:
+            return None
+        c = float(barrier.radius.max()) + barrier.reach
+        small = obstacles.bound <= c
+        keys, order = cells.cells_of(obstacles.center[small], 2.0 * c)
+        return cls(obstacles, 2.0 * c, keys, np.flatnonzero(small)[order], np.flatnonzero(~small))
+
+
+_NO_OBSTACLES = ObstacleSet.of([])
+_NO_CELLS = ObstacleCells(_NO_OBSTACLES, 1.0, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.intp),
+                          np.zeros(0, dtype=np.intp))
+
+
+def _rows(pose: np.ndarray, nominal: np.ndarray, barrier: Barrier, obstacles: ObstacleCells | None,
+          ws: qp.Workspace) -> tuple[int, bool]:
+    """Write the constraints (`constraints`) into the workspace's rows, and each row's part over
+    the free robots: r = b − A û, fi/fj, work = (r < 0). Returns (row count, any row violated).
+
+    One compiled call: every pair of a small fleet (and every robot × obstacle pair when they are
+    few), else cell lists; the rows buffers grow when a tick needs more."""
     l, rho, filt = barrier.projection, barrier.radius, barrier.filtered
     pose = np.ascontiguousarray(pose, dtype=float)
-    theta = np.ascontiguousarray(pose[:, 2])
-    pts = projected_points(pose, l)
-    n = len(pose)
-    m = 0 if obstacles is None else len(obstacles)
-    if n <= BRUTE_FORCE_ROBOTS:  # a few robots: every pair, in one compiled loop
-        size = n * (n - 1) // 2
-        pairs = None
-    else:
-        pairs = cKDTree(pts).query_pairs(2.0 * float(rho.max()) + barrier.reach, output_type="ndarray")
-        size = len(pairs)
-    cand_i = cand_o = None
-    if m and n * m > BRUTE_FORCE_OBSTACLE_PAIRS:
-        cand_i, cand_o = near_obstacles(pts, filt, float(rho.max()) + barrier.reach, obstacles, obstacle_tree)
-        size += len(cand_i)
-    elif m:
-        size += n * m
-    ws.ensure(size)
-    I, J, AI, AJ, H = ws.I, ws.J, ws.AI, ws.AJ, ws.H
-    if pairs is None:
-        k = _all_pair_rows(pts, theta, rho, filt, l, barrier.reach, I, J, AI, AJ, H)
-    else:
-        k = _pair_rows(pts, theta, np.ascontiguousarray(pairs, dtype=np.intp), rho, filt, l, barrier.reach, I, J, AI, AJ, H)
-    if m:
-        o = obstacles
-        if cand_i is None:
-            k = _all_obstacle_rows(pts, theta, filt, o.kind, o.center, o.half, o.cos_yaw, o.sin_yaw, o.bound, rho, l,
-                                   barrier.reach, k, I, J, AI, AJ, H)
-        else:
-            k = _obstacle_rows(pts, theta, cand_i, cand_o, o.kind, o.center, o.half, o.cos_yaw, o.sin_yaw,
-                               rho, l, barrier.reach, k, I, J, AI, AJ, H)
-    _alpha(H[:k], barrier.gain, barrier.cubic, ws.b[:k])
-    return k
-
-
-@numba.njit(cache=True, nogil=True)
-def _alpha(h, gain, cubic, out):
-    """out = α(h) = γ h³ (cubic) or γ h."""
-    for k in range(h.shape[0]):
-        out[k] = gain * (h[k] * h[k] * h[k] if cubic else h[k])
-
-
-def near_obstacles(pts: np.ndarray, filt: np.ndarray, radius: float, obstacles, tree=None):
-    """(robot, obstacle) candidates: filtered robots whose point is within `radius` + the
-    obstacle's bound of its centre. One k-d tree query over the obstacle centres for all robots,
-    asking for more neighbours until the last one asked for is out of range (so none is missed)."""
-    tree = tree if tree is not None else cKDTree(obstacles.center)
-    idx = np.flatnonzero(filt)
-    m = len(obstacles)
-    reach = radius + obstacles.bound_max
-    k = min(m, 4)
+    o = obstacles.obstacles if obstacles is not None else _NO_OBSTACLES
+    grid = obstacles if obstacles is not None else _NO_CELLS
+    use_grid = obstacles is not None and len(pose) * len(o) > BRUTE_FORCE_OBSTACLE_PAIRS
     while True:
-        d, o = tree.query(pts[idx], k=np.arange(1, k + 1), distance_upper_bound=reach)
-        if k == m or not np.isfinite(d[:, -1]).any():
-            break
-        k = min(m, 2 * k)
-    row, col = np.nonzero(np.isfinite(d))
-    return np.ascontiguousarray(idx[row]), np.ascontiguousarray(o[row, col].astype(np.intp))
+        k, violated = _tick_rows(ws.pts, ws.cs, pose, nominal, rho, filt, l, barrier.reach, barrier.gain, barrier.cubic,
+                                 len(pose) <= BRUTE_FORCE_ROBOTS, o.kind, o.center, o.half, o.cos_yaw, o.sin_yaw,
+                                 o.bound, use_grid, grid.cell, grid.keys, grid.order, grid.large, ws.keys, ws.order_n,
+                                 ws.I, ws.J, ws.AI, ws.AJ, ws.H, ws.b, ws.fi, ws.fj, ws.r, ws.work)
+        if k <= ws.rows:
+            return k, violated
+        ws.ensure(k)
 
 
 @numba.njit(cache=True, nogil=True)
-def _pair_row(i, j, pts, theta, rho, filt, l, reach, k, I, J, AI, AJ, H):
-    """Write the robot–robot constraint of pair (i, j) into row k if it is in range; the next row."""
-    if not (filt[i] or filt[j]):
-        return k
-    ex, ey = pts[i, 0] - pts[j, 0], pts[i, 1] - pts[j, 1]
-    D = rho[i] + rho[j]
-    if math.sqrt(ex * ex + ey * ey) - D > reach:
-        return k
-    I[k], J[k], H[k] = i, j, ex * ex + ey * ey - D * D
-    c, s = math.cos(theta[i]), math.sin(theta[i])  # gradient −2e for robot i, times J_i
-    AI[k, 0], AI[k, 1] = -2.0 * (ex * c + ey * s), -2.0 * l * (ey * c - ex * s)
-    c, s = math.cos(theta[j]), math.sin(theta[j])  # +2e for robot j
-    AJ[k, 0], AJ[k, 1] = 2.0 * (ex * c + ey * s), 2.0 * l * (ey * c - ex * s)
-    return k + 1
+def _tick_rows(pts, cs, pose, nominal, rho, filt, l, reach, gain, cubic, brute, kind, center, half, cyaw, syaw, bound,
+               use_grid, ocell, okeys, oorder, olarge, keys, order, I, J, AI, AJ, H, B, fi, fj, r, work):
+    """The rows of one tick (see `_rows`); returns (count, violated). Rows are written only while
+    they fit the buffers: a count beyond them asks for larger ones. pts and cs (N, 2) receive the
+    projected points and (cos θ, sin θ).
 
-
-@numba.njit(cache=True, nogil=True)
-def _pair_rows(pts, theta, pairs, rho, filt, l, reach, I, J, AI, AJ, H):
-    """Robot–robot rows of the candidate pairs (from a k-d tree); returns the row count."""
+    The pairs and obstacles in range are listed first (I, J; an obstacle's row keeps its signed
+    distance and normal in H and AJ), then every row is written in one flat loop: the loops stay
+    free of calls, which cost more than the arithmetic here."""
+    n, cap = pose.shape[0], I.shape[0]
+    for i in range(n):
+        cs[i, 0], cs[i, 1] = math.cos(pose[i, 2]), math.sin(pose[i, 2])
+        pts[i, 0], pts[i, 1] = pose[i, 0] + l * cs[i, 0], pose[i, 1] + l * cs[i, 1]
     k = 0
-    for p in range(pairs.shape[0]):
-        k = _pair_row(pairs[p, 0], pairs[p, 1], pts, theta, rho, filt, l, reach, k, I, J, AI, AJ, H)
-    return k
-
-
-@numba.njit(cache=True, nogil=True)
-def _all_pair_rows(pts, theta, rho, filt, l, reach, I, J, AI, AJ, H):
-    """Robot–robot rows over every pair (small fleets); returns the row count."""
-    k = 0
-    for i in range(pts.shape[0]):
-        for j in range(i + 1, pts.shape[0]):
-            k = _pair_row(i, j, pts, theta, rho, filt, l, reach, k, I, J, AI, AJ, H)
-    return k
-
-
-@numba.njit(cache=True, nogil=True)
-def _obstacle_row(i, o, pts, theta, kind, center, half, cyaw, syaw, rho, l, reach, k, I, J, AI, AJ, H):
-    """Write the constraint of robot i against obstacle o into row k if it is in range; the next row."""
-    sd, nx, ny = point_obstacle(pts[i, 0], pts[i, 1], kind[o], center[o, 0], center[o, 1], half[o, 0],
-                                half[o, 1], cyaw[o], syaw[o])
-    if sd - rho[i] > reach:
-        return k
-    h, slope = obstacle_barrier(sd, rho[i])
-    I[k], J[k], H[k] = i, -1, h
-    gx, gy = -slope * nx, -slope * ny
-    c, s = math.cos(theta[i]), math.sin(theta[i])
-    AI[k, 0], AI[k, 1] = gx * c + gy * s, l * (gy * c - gx * s)
-    AJ[k, 0], AJ[k, 1] = 0.0, 0.0
-    return k + 1
+    if brute:
+        for i in range(n):
+            for j in range(i + 1, n):
+                ex, ey = pts[i, 0] - pts[j, 0], pts[i, 1] - pts[j, 1]
+                if (filt[i] or filt[j]) and math.sqrt(ex * ex + ey * ey) - (rho[i] + rho[j]) <= reach:
+                    if k < cap:
+                        I[k], J[k] = i, j
+                    k += 1
+    else:  # cell list of the projected points, cells as wide as the largest pair cut-off
+        cell = 2.0 * rho.max() + reach
+        cells.sort_into_cells(pts, cell, keys[:n], order[:n])
+        for i in range(n):
+            cx, cy = cells.coords(pts[i, 0], pts[i, 1], cell)
+            for dx in range(-1, 2):
+                for dy in range(-1, 2):
+                    lo, hi = cells.cell_range(keys[:n], cx + dx, cy + dy)
+                    for q in range(lo, hi):
+                        j = order[q]
+                        if j <= i:
+                            continue
+                        ex, ey = pts[i, 0] - pts[j, 0], pts[i, 1] - pts[j, 1]
+                        if (filt[i] or filt[j]) and math.sqrt(ex * ex + ey * ey) - (rho[i] + rho[j]) <= reach:
+                            if k < cap:
+                                I[k], J[k] = i, j
+                            k += 1
+    m = kind.shape[0]
+    for i in range(n if m else 0):
+        if not filt[i]:
+            continue
+        if use_grid:
+            cx, cy = cells.coords(pts[i, 0], pts[i, 1], ocell)
+        for c in range(10 if use_grid else m):  # every obstacle in index order, or the 3 × 3 cells and the large ones
+            if use_grid:
+                if c < 9:
+                    lo, hi = cells.cell_range(okeys, cx + c // 3 - 1, cy + c % 3 - 1)
+                else:
+                    lo, hi = 0, olarge.shape[0]
+            else:
+                lo, hi = c, c + 1
+            for q in range(lo, hi):
+                o = q if not use_grid else (oorder[q] if c < 9 else olarge[q])
+                dx, dy = pts[i, 0] - center[o, 0], pts[i, 1] - center[o, 1]
+                far = rho[i] + reach + bound[o]
+                if not dx * dx + dy * dy <= far * far:  # centres too far apart for the shape to be in range
+                    continue
+                sd, nx, ny = point_obstacle(pts[i, 0], pts[i, 1], kind[o], center[o, 0], center[o, 1], half[o, 0],
+                                            half[o, 1], cyaw[o], syaw[o])
+                if sd - rho[i] > reach:
+                    continue
+                if k < cap:
+                    I[k], J[k], H[k], AJ[k, 0], AJ[k, 1] = i, -1, sd, nx, ny
+                k += 1
+    if k > cap:
+        return k, False
+    violated = False
+    for q in range(k):
+        i, j = I[q], J[q]
+        if j >= 0:  # pair: gradient −2e for robot i, +2e for robot j, times J_i and J_j
+            ex, ey = pts[i, 0] - pts[j, 0], pts[i, 1] - pts[j, 1]
+            D = rho[i] + rho[j]
+            H[q] = ex * ex + ey * ey - D * D
+            c, s = cs[i, 0], cs[i, 1]
+            AI[q, 0], AI[q, 1] = -2.0 * (ex * c + ey * s), -2.0 * l * (ey * c - ex * s)
+            c, s = cs[j, 0], cs[j, 1]
+            AJ[q, 0], AJ[q, 1] = 2.0 * (ex * c + ey * s), 2.0 * l * (ey * c - ex * s)
+        else:  # obstacle: gradient −h'(s) n
+            h, slope = obstacle_barrier(H[q], rho[i])
+            gx, gy = -slope * AJ[q, 0], -slope * AJ[q, 1]
+            H[q] = h
+            c, s = cs[i, 0], cs[i, 1]
+            AI[q, 0], AI[q, 1] = gx * c + gy * s, l * (gy * c - gx * s)
+            AJ[q, 0], AJ[q, 1] = 0.0, 0.0
+        h = H[q]
+        B[q] = gain * (h * h * h if cubic else h)
+        lhs = AI[q, 0] * nominal[i, 0] + AI[q, 1] * nominal[i, 1]  # r = b − A û: the row in δ = u − û
+        if j >= 0:
+            lhs += AJ[q, 0] * nominal[j, 0] + AJ[q, 1] * nominal[j, 1]
+        fi[q], fj[q] = filt[i], j >= 0 and filt[j]
+        r[q] = B[q] - lhs
+        work[q] = r[q] < 0.0
+        violated |= work[q]
+    return k, violated
 
 
 @numba.njit(cache=True, nogil=True)
@@ -298,31 +329,6 @@ def obstacle_barrier(s, rho):
     if s >= 0.0:
         return (s + rho) * (s + rho) - 4.0 * rho * rho, 2.0 * (s + rho)
     return 2.0 * rho * s - 3.0 * rho * rho, 2.0 * rho
-
-
-@numba.njit(cache=True, nogil=True)
-def _obstacle_rows(pts, theta, cand_i, cand_o, kind, center, half, cyaw, syaw, rho, l, reach, k, I, J, AI, AJ, H):
-    """Robot–obstacle rows of the candidates (from a k-d tree), appended after row k."""
-    for p in range(cand_i.shape[0]):
-        k = _obstacle_row(cand_i[p], cand_o[p], pts, theta, kind, center, half, cyaw, syaw, rho, l, reach,
-                          k, I, J, AI, AJ, H)
-    return k
-
-
-@numba.njit(cache=True, nogil=True)
-def _all_obstacle_rows(pts, theta, filt, kind, center, half, cyaw, syaw, bound, rho, l, reach, k, I, J, AI, AJ, H):
-    """Robot–obstacle rows over every filtered robot and obstacle (few of them), appended after row k;
-    a pair whose centres are farther apart than the reach plus the obstacle's bound is skipped."""
-    for i in range(pts.shape[0]):
-        if not filt[i]:
-            continue
-        for o in range(kind.shape[0]):
-            dx, dy = pts[i, 0] - center[o, 0], pts[i, 1] - center[o, 1]
-            far = rho[i] + reach + bound[o]
-            if dx * dx + dy * dy > far * far:
-                continue
-            k = _obstacle_row(i, o, pts, theta, kind, center, half, cyaw, syaw, rho, l, reach, k, I, J, AI, AJ, H)
-    return k
 
 
 @dataclass
@@ -339,46 +345,32 @@ class Filtered:
     failed: bool = False
 
 
-def safe_command(pose: np.ndarray, cmd: np.ndarray, barrier: Barrier, obstacles=None, obstacle_tree=None,
+def safe_command(pose: np.ndarray, cmd: np.ndarray, barrier: Barrier, obstacles=None,
                  workspace: qp.Workspace | None = None) -> Filtered:
     """The certificate's command for one tick: closest to `cmd` (N, 2) that keeps every barrier.
-    `workspace` (the filter's, reused every tick) defaults to a fresh one."""
+    `obstacles`: an ObstacleSet, or its ObstacleCells (the filter's, built once); `workspace` (the
+    filter's, reused every tick) defaults to a fresh one."""
     nominal = np.ascontiguousarray(cmd, dtype=float)
     n = len(nominal)
     ws = workspace if workspace is not None else qp.Workspace(n, barrier.projection)
-    K = _rows(pose, barrier, obstacles, obstacle_tree, ws)
-    out, infeasible, failed = nominal.copy(), False, False
-    needed = bool(K) and _free_rhs(ws.I[:K], ws.J[:K], ws.AI[:K], ws.AJ[:K], ws.b[:K], barrier.filtered, nominal,
-                                    ws.fi[:K], ws.fj[:K], ws.r[:K])
-    if needed:
-        infeasible, failed = _solve(ws, K, nominal, out)
-    else:
+    if isinstance(obstacles, ObstacleSet):
+        obstacles = ObstacleCells.of(obstacles, barrier)
+    K, violated = _rows(pose, nominal, barrier, obstacles, ws)
+    if not violated:
         ws.note_tick(False, 0, 0, 0, False, False)
-    active, correction = np.empty(n, dtype=np.bool_), np.empty(n)
-    _finish(out, nominal, barrier.projection ** 2, ACTIVE_TOL, active, correction)
+        return Filtered(nominal.copy(), np.zeros(n, dtype=bool), np.zeros(n), False, False)
+    infeasible, failed = _solve(ws, K, nominal)
+    out, active, correction = np.empty((n, 2)), np.empty(n, dtype=np.bool_), np.empty(n)
+    _finish(nominal, ws.delta, barrier.projection ** 2, ACTIVE_TOL, out, active, correction)
     return Filtered(out, active, correction, infeasible, failed)
 
 
 @numba.njit(cache=True, nogil=True)
-def _free_rhs(I, J, AI, AJ, B, filt, nominal, fi, fj, r):
-    """The rows over the free robots only, in the change δ = u − û: r = b − A û (an unfiltered
-    robot's command is a constant). Returns whether any row is violated (r < 0)."""
-    violated = False
-    for k in range(I.shape[0]):
-        i, j = I[k], J[k]
-        lhs = AI[k, 0] * nominal[i, 0] + AI[k, 1] * nominal[i, 1]
-        if j >= 0:
-            lhs += AJ[k, 0] * nominal[j, 0] + AJ[k, 1] * nominal[j, 1]
-        fi[k], fj[k] = filt[i], j >= 0 and filt[j]
-        r[k] = B[k] - lhs
-        violated |= r[k] < 0.0
-    return violated
-
-
-@numba.njit(cache=True, nogil=True)
-def _finish(out, nominal, l2, tol, active, correction):
-    """correction = |J (u − û)| per robot; below `tol` the controller's command is kept exactly."""
+def _finish(nominal, delta, l2, tol, out, active, correction):
+    """out = û + δ, correction = |J (u − û)| per robot; below `tol` the controller's command is
+    kept exactly."""
     for i in range(out.shape[0]):
+        out[i, 0], out[i, 1] = nominal[i, 0] + delta[i, 0], nominal[i, 1] + delta[i, 1]
         dv, dw = out[i, 0] - nominal[i, 0], out[i, 1] - nominal[i, 1]
         c = math.sqrt(dv * dv + l2 * dw * dw)
         active[i] = c > tol
@@ -393,9 +385,10 @@ MAX_ROUNDS = 50  # constraint-generation rounds before the whole set is solved
 VIOLATION_TOL = 1e-10  # (m²/s) a constraint violated by less than this at a round's solution is not added
 
 
-def _solve(ws: qp.Workspace, K: int, nominal: np.ndarray, out: np.ndarray) -> tuple[bool, bool]:
-    """Solve the QP by constraint generation, writing the command into `out`; returns (infeasible:
-    the solver proved the QP has no solution, failed: the solver stopped without an answer).
+def _solve(ws: qp.Workspace, K: int, nominal: np.ndarray) -> tuple[bool, bool]:
+    """Solve the QP by constraint generation, leaving the change of command δ in ws.delta; returns
+    (infeasible: the solver proved the QP has no solution, failed: the solver stopped without an
+    answer).
 
     Far more constraints are in range than bind, so each round solves only a working set: first
     the constraints the controller's command violates, then, each round, those the last solution
@@ -407,28 +400,20 @@ def _solve(ws: qp.Workspace, K: int, nominal: np.ndarray, out: np.ndarray) -> tu
     that too, those robots stop.
     """
     I, J, AI, AJ, fi, fj, r = ws.I[:K], ws.J[:K], ws.AI[:K], ws.AJ[:K], ws.fi[:K], ws.fj[:K], ws.r[:K]
-    work, res = ws.work[:K], ws.residual[:K]
-    np.less(r, 0.0, out=work)
+    work = ws.work[:K]
     status, count, calls, largest = qp.SOLVED, 0, 0, 0
     for round_ in range(MAX_ROUNDS + 1):
         if round_ == MAX_ROUNDS:
             work[:] = True
-        ws.delta[:] = 0.0
-        count = qp.components(I, J, fi, fj, work, ws.parent, ws.slot, ws.comp[:K], ws.start, ws.order)
-        start, order = ws.start, ws.order
-        nbig = qp.closed_form(I, J, AI, AJ, fi, fj, r, start, order, count, ws.l, ws.delta, ws.big)
+        count, nbig = qp.closed_form_round(I, J, AI, AJ, fi, fj, r, work, ws.parent, ws.slot, ws.comp, ws.start,
+                                           ws.order, ws.l, ws.delta, ws.big)
         for c in ws.big[:nbig]:
-            rows = order[start[c]:start[c + 1]]
+            rows = ws.order[ws.start[c]:ws.start[c + 1]]
             largest = max(largest, len(rows))
             calls += 1
             status = max(status, qp.solve_rows(ws, rows, relaxed=False))
-        if status != qp.SOLVED:
+        if status != qp.SOLVED or not qp.grow(I, J, AI, AJ, fi, fj, r, ws.delta, work, VIOLATION_TOL):
             break
-        qp.residual(I, J, AI, AJ, fi, fj, r, ws.delta, res)
-        new = (res < -VIOLATION_TOL) & ~work
-        if not new.any():
-            break
-        work |= new
     infeasible, failed = status == qp.INFEASIBLE, status == qp.FAILED
     if status != qp.SOLVED:  # relax every constraint of the robots involved
         touched = np.zeros(ws.n, dtype=bool)
@@ -441,8 +426,6 @@ def _solve(ws: qp.Workspace, K: int, nominal: np.ndarray, out: np.ndarray) -> tu
             ws.delta[touched] = -nominal[touched]
             failed = True
     ws.note_tick(True, count, calls, largest, infeasible, failed)
-    moved = ws.delta.any(axis=1)
-    out[moved] = nominal[moved] + ws.delta[moved]
     return infeasible, failed
 
 
@@ -487,7 +470,7 @@ class SafetyFilter:
         self.n = len(scenario.robots)
         obstacles = scenario.obstacles or ()
         self.obstacles = ObstacleSet.of(obstacles) if obstacles else None
-        self.tree = cKDTree(self.obstacles.center) if self.obstacles is not None else None
+        self.cells = ObstacleCells.of(self.obstacles, self.barrier)
         self.workspace = qp.Workspace(self.n, self.barrier.projection)
         self.last: Filtered | None = None
 
@@ -498,7 +481,7 @@ class SafetyFilter:
                 "safety_failed": ((), np.dtype(bool))}
 
     def __call__(self, k: int, state, raw: np.ndarray) -> np.ndarray:
-        self.last = safe_command(state.pose, raw, self.barrier, self.obstacles, self.tree, self.workspace)
+        self.last = safe_command(state.pose, raw, self.barrier, self.cells, self.workspace)
         return self.last.cmd
 
     def record(self, k: int, out: dict[str, np.ndarray]) -> None:

@@ -55,7 +55,7 @@ def rps_certificate():
     solvers.options.update(saved)
 
 
-def _compare_with_rps(rps_certificate, pose, cmd):
+def _compare_with_rps(rps_certificate, pose, cmd, workspace=None):
     """Our command and rps's for one fleet: asserts they agree to TOL; returns (our answer, worst
     projected-point difference)."""
     n = len(pose)
@@ -63,7 +63,7 @@ def _compare_with_rps(rps_certificate, pose, cmd):
     ref = rps_certificate(cmd.T.copy(), pose.T.copy()).T
     barrier = Barrier(np.full(n, D / 2), RPS_L, RPS_GAIN, True,
                       quiet_reach(0.2, D / 2, RPS_GAIN, True), np.ones(n, dtype=bool))
-    out = safe_command(pose, cmd, barrier)
+    out = safe_command(pose, cmd, barrier, workspace=workspace)
     ours = out.cmd.copy()
     ours[:, 1] = np.clip(ours[:, 1], -np.pi, np.pi)
     np.testing.assert_allclose(ours[:, 0], ref[:, 0], rtol=0, atol=TOL)
@@ -98,30 +98,24 @@ def test_matches_robotarium_certificate(rps_certificate):
     assert 0.3 < changed / total < 0.8  # the constraints were really exercised
 
 
-def test_matches_robotarium_certificate_with_several_components(rps_certificate, monkeypatch):
+def test_matches_robotarium_certificate_with_several_components(rps_certificate):
     """Fleets of three to five clusters 3 m apart (rps sees every pair; ours only those in range):
     several components bind at once, solved in closed form and by the solver in the same tick,
     and the commands still equal rps's."""
     rng = np.random.default_rng(17)
     D = RPS_RADIUS + RPS_L
-    sizes = []
-    closed_form = qp.closed_form
-
-    def counted(I, J, AI, AJ, fi, fj, r, start, order, count, *rest):
-        sizes.append(np.diff(start[:count + 1]).tolist())
-        return closed_form(I, J, AI, AJ, fi, fj, r, start, order, count, *rest)
-
-    monkeypatch.setattr(qp, "closed_form", counted)
-    worst = 0.0
+    worst, several, mixed = 0.0, 0, 0
     for _ in range(40):
         clusters = int(rng.integers(3, 6))
         pose = np.concatenate([_fleet(rng, int(rng.integers(2, 6)), 0.3, D, RPS_L) + [3.0 * c, 0.0, 0.0]
                                for c in range(clusters)])
-        worst = max(worst, _compare_with_rps(rps_certificate, pose, _rps_commands(rng, pose))[1])
+        ws = qp.Workspace(len(pose), RPS_L)
+        worst = max(worst, _compare_with_rps(rps_certificate, pose, _rps_commands(rng, pose), ws)[1])
+        several += ws.stats["component_ticks"]
+        mixed += 0 < ws.stats["solver_calls"] < ws.stats["components"]
     assert worst <= TOL
-    first_rounds = [s for s in sizes if len(s) > 1]
-    assert len(first_rounds) > 20  # ticks with several binding components
-    assert any(min(s) <= 2 < max(s) for s in first_rounds)  # closed form and solver in one tick
+    assert several > 20  # ticks with several binding components
+    assert mixed > 5  # closed form and solver in one tick
 
 
 def _p3dx_barrier(n, gain=2.0, cubic=False, l=0.05, reach=None, filtered=None):

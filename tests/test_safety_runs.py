@@ -12,7 +12,7 @@ from mjformation.robot import apply_limits
 from mjformation.safety import barrier_of, projected_points
 from mjformation.simulate import simulate
 
-SAFETY_KEYS = {"safe_cmd", "safety_active", "safety_correction", "safety_infeasible"}
+SAFETY_KEYS = {"safe_cmd", "safety_active", "safety_correction", "safety_infeasible", "safety_failed"}
 BARRIER_TOL = 1e-3  # m: the certificate is continuous-time; a held command (10 ms) may overshoot by O(dt²)
 
 
