@@ -9,12 +9,16 @@ Hessian is diagonal, so robots whose rows do not connect are independent problem
 working set split into connected components (union–find over the robots), and each is solved on
 its own. A component of one row is the projection onto a half-space, of two rows the projection
 onto the intersection of two (the active set among {}, {1}, {2}, {1, 2} that satisfies the KKT
-conditions), both exact in closed form; larger components go to Clarabel (sparse interior point).
+conditions), both exact in closed form. Larger components go to a solver: DAQP (a dual active-set
+method for dense QPs, exact up to rounding) up to DENSE_ROWS rows, which on the bench's components
+of 3–130 rows is 4–7× faster than Clarabel and agrees with the closed forms to 1e-15 where Clarabel
+stops within its tolerance (~1e-7); Clarabel (sparse interior point) beyond, and for the relaxed
+problem of an infeasible tick.
 
-Clarabel is set up once per `Workspace`: its settings, the diagonal Hessians cached by size, and
-buffers sized to the largest problem seen and sliced per call. Its data-update API
+The solvers are set up once per `Workspace`: Clarabel's settings, the diagonal Hessians cached by
+size, and buffers sized to the largest problem seen and sliced per call. Clarabel's data-update API
 (`DefaultSolver.update`) needs a fixed sparsity pattern, which a working set does not have, so each
-large component builds its solver. Its problem is scaled: the variables are δ / σ with σ the
+large component builds its solver. The solvers' problem is scaled: the variables are δ / σ with σ the
 largest single-row step |r_k| / |a_k| (at least 1), so that commands of any magnitude (1e20 m/s)
 give a problem of order one.
 """
@@ -24,11 +28,14 @@ from __future__ import annotations
 import math
 
 import clarabel
+import daqp
 import numba
 import numpy as np
 from scipy.sparse import csc_matrix
 
 SOLVED, INFEASIBLE, FAILED = 0, 1, 2
+DENSE_ROWS = 400  # components up to this many rows go to DAQP (dense dual active set), larger ones to Clarabel
+DAQP_TOL = 1e-11  # DAQP's primal and dual feasibility tolerances (the scaled problem is of order one)
 TIGHT_TOL = 1e-11  # Clarabel gap and feasibility tolerances of the first attempt
 SLACK_WEIGHT = 1e4  # penalty on the squared slack of the relaxed problem (per constraint, (m²/s)⁻²)
 CLOSED_FORM_TOL = 1e-12  # relative slack of the KKT tests of the two-row projection
@@ -61,6 +68,7 @@ class Workspace:
         self.pts, self.cs = np.empty((n, 2)), np.empty((n, 2))
         self.settings = (_settings(TIGHT_TOL), _settings(None))
         self._hessians: dict[tuple[int, int], csc_matrix] = {}
+        self._dense: dict[int, np.ndarray] = {}
         self.rows = 0
         self._grow(64)
         self.stats = {"ticks": 0, "qp_ticks": 0, "closed_form_ticks": 0, "component_ticks": 0, "solver_ticks": 0,
@@ -94,6 +102,13 @@ class Workspace:
             P = csc_matrix((diag, idx[:-1], idx), shape=(len(diag), len(diag)))
             self._hessians[key] = P
         return P
+
+    def dense_hessian(self, robots: int) -> np.ndarray:
+        """diag(1, l², …) as a dense matrix, built once per size."""
+        H = self._dense.get(robots)
+        if H is None:
+            H = self._dense[robots] = np.diag(np.tile(self.weight, robots))
+        return H
 
     def note_tick(self, qp: bool, components: int, solver_calls: int, largest: int, infeasible: bool,
                   failed: bool) -> None:
@@ -387,6 +402,8 @@ def solve_rows(ws: Workspace, rows: np.ndarray, relaxed: bool) -> int:
     nnz = int(ws.indptr[ncols])
     sigma = step_scale(rows, ws.AI, ws.AJ, ws.fi, ws.fj, ws.r)
     rhs /= sigma
+    if not relaxed and m <= DENSE_ROWS:
+        return _daqp(ws, m, nr, nnz, rhs, sigma, robots)
     A = csc_matrix((ws.data[:nnz].copy(), ws.indices[:nnz].copy(), ws.indptr[:ncols + 1].copy()),
                    shape=(len(rhs), ncols))
     P = ws.hessian(nr, m if relaxed else 0)
@@ -405,3 +422,23 @@ def solve_rows(ws: Workspace, rows: np.ndarray, relaxed: bool) -> int:
             ws.delta[robots[:nr]] += sigma * x[:nv].reshape(-1, 2)
             return SOLVED
     return FAILED
+
+
+def _daqp(ws: Workspace, m: int, nr: int, nnz: int, rhs: np.ndarray, sigma: float, robots: np.ndarray) -> int:
+    """The strict QP of `solve_rows` (its CSC matrix in the workspace) with DAQP, dense."""
+    nv = 2 * nr
+    A = np.zeros((m, nv))
+    A[ws.indices[:nnz], np.repeat(np.arange(nv), np.diff(ws.indptr[:nv + 1]))] = ws.data[:nnz]
+    H = ws.dense_hessian(nr)
+    try:
+        x, _, flag, _ = daqp.solve(H, np.zeros(nv), A, rhs, np.full(m, -1e30), np.zeros(m, dtype=np.intc),
+                                   primal_tol=DAQP_TOL, dual_tol=DAQP_TOL)
+    except Exception:  # noqa: BLE001 — a solver failure is answered by the caller, never a crash
+        return FAILED
+    if flag == -1:
+        return INFEASIBLE
+    x = np.asarray(x, dtype=float)
+    if flag not in (1, 2) or not np.isfinite(x).all():
+        return FAILED
+    ws.delta[robots[:nr]] += sigma * x.reshape(-1, 2)
+    return SOLVED

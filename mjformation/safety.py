@@ -407,11 +407,12 @@ def _solve(ws: qp.Workspace, K: int, nominal: np.ndarray) -> tuple[bool, bool]:
             work[:] = True
         count, nbig = qp.closed_form_round(I, J, AI, AJ, fi, fj, r, work, ws.parent, ws.slot, ws.comp, ws.start,
                                            ws.order, ws.l, ws.delta, ws.big)
-        for c in ws.big[:nbig]:
-            rows = ws.order[ws.start[c]:ws.start[c + 1]]
-            largest = max(largest, len(rows))
-            calls += 1
-            status = max(status, qp.solve_rows(ws, rows, relaxed=False))
+        if nbig:
+            sizes = ws.start[ws.big[:nbig] + 1] - ws.start[ws.big[:nbig]]
+            largest = max(largest, int(sizes.max()))
+            for rows in _batches(ws.order, ws.start, ws.big[:nbig], sizes):
+                calls += 1
+                status = max(status, qp.solve_rows(ws, rows, relaxed=False))
         if status != qp.SOLVED or not qp.grow(I, J, AI, AJ, fi, fj, r, ws.delta, work, VIOLATION_TOL):
             break
     infeasible, failed = status == qp.INFEASIBLE, status == qp.FAILED
@@ -427,6 +428,20 @@ def _solve(ws: qp.Workspace, K: int, nominal: np.ndarray) -> tuple[bool, bool]:
             failed = True
     ws.note_tick(True, count, calls, largest, infeasible, failed)
     return infeasible, failed
+
+
+def _batches(order, start, big, sizes):
+    """The rows of the components `big`, gathered into batches of up to qp.DENSE_ROWS rows (a
+    component larger than that alone): one solver call per batch solves its independent blocks."""
+    batch, count = [], 0
+    for c, size in zip(big.tolist(), sizes.tolist()):
+        if batch and count + size > qp.DENSE_ROWS:
+            yield np.concatenate(batch)
+            batch, count = [], 0
+        batch.append(order[start[c]:start[c + 1]])
+        count += size
+    if batch:
+        yield np.concatenate(batch) if len(batch) > 1 else batch[0]
 
 
 # --- the filter in the run loop -------------------------------------------------------------------
