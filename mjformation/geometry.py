@@ -104,6 +104,12 @@ def wrap_scalar(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
+def circumscribed_radius(length, width) -> np.ndarray:
+    """Radius of the circle around a rectangle's centre (the axle midpoint, for a footprint) that
+    contains it."""
+    return np.hypot(np.asarray(length, dtype=float), np.asarray(width, dtype=float)) / 2.0
+
+
 def footprints_overlap(pose: np.ndarray, size: np.ndarray):
     """The first pair (i, j) of robots whose rectangular footprints intersect, or None.
 
@@ -114,7 +120,7 @@ def footprints_overlap(pose: np.ndarray, size: np.ndarray):
     n = len(pose)
     if n < 2:
         return None
-    radius = np.hypot(size[:, 0], size[:, 1]) / 2.0
+    radius = circumscribed_radius(size[:, 0], size[:, 1])
     order = np.argsort(pose[:, 0])  # sweep along x: only neighbours within 2 r_max can touch
     reach = 2.0 * radius.max()
     xs = pose[order, 0]
@@ -122,26 +128,38 @@ def footprints_overlap(pose: np.ndarray, size: np.ndarray):
         stop = np.searchsorted(xs, xs[a] + reach, side="right")
         for b in range(a + 1, stop):
             i, j = sorted((int(order[a]), int(order[b])))
-            if np.hypot(*(pose[i, :2] - pose[j, :2])) < radius[i] + radius[j] and _rectangles_intersect(
-                pose[i], size[i], pose[j], size[j]
-            ):
+            if np.hypot(*(pose[i, :2] - pose[j, :2])) < radius[i] + radius[j] and rectangles_intersect(
+                rect_corners(pose[[i]], size[[i]] / 2.0), rect_corners(pose[[j]], size[[j]] / 2.0),
+                pose[[i], 2], pose[[j], 2]
+            )[0]:
                 return i, j
     return None
 
 
-def _rectangles_intersect(p, s, q, t) -> bool:
-    """Separating-axis test for two oriented rectangles (centre, heading; length, width)."""
+def rect_corners(pose: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """(K, 4, 2) corners of rectangles centred at pose[:, :2], turned by pose[:, 2], half sizes half."""
+    c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+    signs = np.array([(1, 1), (1, -1), (-1, -1), (-1, 1)], dtype=float)
+    lx = signs[None, :, 0] * half[:, None, 0]
+    ly = signs[None, :, 1] * half[:, None, 1]
+    return np.stack([pose[:, None, 0] + c[:, None] * lx - s[:, None] * ly,
+                     pose[:, None, 1] + s[:, None] * lx + c[:, None] * ly], axis=-1)
 
-    def corners(c, size):
-        u = np.array([np.cos(c[2]), np.sin(c[2])])
-        v = np.array([-u[1], u[0]])
-        hl, hw = size[0] / 2.0, size[1] / 2.0
-        return np.array([c[:2] + a * hl * u + b * hw * v for a, b in ((1, 1), (1, -1), (-1, -1), (-1, 1))])
 
-    A, B = corners(p, s), corners(q, t)
-    for c in (p, q):
-        for axis in (np.array([np.cos(c[2]), np.sin(c[2])]), np.array([-np.sin(c[2]), np.cos(c[2])])):
-            pa, pb = A @ axis, B @ axis
-            if pa.max() < pb.min() or pb.max() < pa.min():
-                return False
-    return True
+def point_rect_distance(p: np.ndarray, pose: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """Distance (≥ 0, 0 inside) from points p (K, ..., 2) to rectangles (K,) given by centre pose and half sizes."""
+    c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+    extra = (slice(None),) + (None,) * (p.ndim - 2)
+    rx, ry = p[..., 0] - pose[extra + (0,)], p[..., 1] - pose[extra + (1,)]
+    qx, qy = c[extra] * rx + s[extra] * ry, -s[extra] * rx + c[extra] * ry
+    return np.hypot(np.maximum(np.abs(qx) - half[extra + (0,)], 0.0), np.maximum(np.abs(qy) - half[extra + (1,)], 0.0))
+
+
+def rectangles_intersect(A: np.ndarray, B: np.ndarray, pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
+    """Separating-axis test of rectangles with corners A, B (K, 4, 2) and headings pa, pb (K,)."""
+    hit = np.ones(len(A), dtype=bool)
+    for theta in (pa, pa + np.pi / 2, pb, pb + np.pi / 2):
+        axis = np.stack([np.cos(theta), np.sin(theta)], axis=-1)[:, None, :]
+        a, b = (A * axis).sum(-1), (B * axis).sum(-1)
+        hit &= ~((a.max(1) < b.min(1)) | (b.max(1) < a.min(1)))
+    return hit

@@ -22,10 +22,14 @@ from typing import Literal
 import numba
 import numpy as np
 
-from .schema import ScenarioError, join, option
+from . import cells
+from .geometry import circumscribed_radius, point_rect_distance, rect_corners, rectangles_intersect
+from .schema import WORLD_EXTENT, ScenarioError, check_range, join, option
 
 BOX, CYLINDER = 0, 1
 HEIGHT = 0.5  # m: how tall the obstacles stand in the physics world and in videos
+MIN_SIZE, MAX_SIZE = 1e-3, 1e4  # m: the range of a box side or a cylinder diameter (MuJoCo refuses tiny geoms)
+MAX_YAW = 1e3  # rad: a box's heading
 
 
 # --- scenario keys --------------------------------------------------------------------------------
@@ -41,13 +45,17 @@ class Obstacle:
     name: str | None = option(None, "name in metrics and videos; default obstacle<index>")
 
     def check(self, path: str) -> None:
+        for k, c in enumerate(self.center):
+            check_range(join(path, f"center.{k}"), c, -WORLD_EXTENT, WORLD_EXTENT, "m")
         if self.shape == "box":
             if self.size is None:
                 raise ScenarioError(join(path, "size"), "is required for a box")
             if self.radius is not None:
                 raise ScenarioError(join(path, "radius"), "is for cylinders (a box has `size`)")
-            if min(self.size) <= 0:
-                raise ScenarioError(join(path, "size"), f"side lengths must be positive, got {list(self.size)}")
+            for k, side in enumerate(self.size):
+                check_range(join(path, f"size.{k}"), side, MIN_SIZE, MAX_SIZE, "m")
+            if self.yaw is not None:
+                check_range(join(path, "yaw"), self.yaw, -MAX_YAW, MAX_YAW, "rad")
         else:
             if self.radius is None:
                 raise ScenarioError(join(path, "radius"), "is required for a cylinder")
@@ -55,8 +63,7 @@ class Obstacle:
                 raise ScenarioError(join(path, "size"), "is for boxes (a cylinder has `radius`)")
             if self.yaw is not None:
                 raise ScenarioError(join(path, "yaw"), "is for boxes (a cylinder has no heading)")
-            if self.radius <= 0:
-                raise ScenarioError(join(path, "radius"), f"must be positive, got {self.radius:g}")
+            check_range(join(path, "radius"), self.radius, MIN_SIZE / 2, MAX_SIZE / 2, "m")
 
 
 def check_names(obstacles, path: str = "obstacles") -> list[str]:
@@ -172,35 +179,6 @@ def point_obstacle(px, py, kind, cx, cy, hx, hy, c, s):
     return sd, c * nx - s * ny, s * nx + c * ny
 
 
-def _rect_corners(pose: np.ndarray, half: np.ndarray) -> np.ndarray:
-    """(K, 4, 2) corners of rectangles centred at pose[:, :2], turned by pose[:, 2], half sizes half."""
-    c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
-    signs = np.array([(1, 1), (1, -1), (-1, -1), (-1, 1)], dtype=float)
-    lx = signs[None, :, 0] * half[:, None, 0]
-    ly = signs[None, :, 1] * half[:, None, 1]
-    return np.stack([pose[:, None, 0] + c[:, None] * lx - s[:, None] * ly,
-                     pose[:, None, 1] + s[:, None] * lx + c[:, None] * ly], axis=-1)
-
-
-def _point_rect_distance(p: np.ndarray, pose: np.ndarray, half: np.ndarray) -> np.ndarray:
-    """Distance (≥ 0, 0 inside) from points p (K, ..., 2) to rectangles (K,) given by centre pose and half sizes."""
-    c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
-    extra = (slice(None),) + (None,) * (p.ndim - 2)
-    rx, ry = p[..., 0] - pose[extra + (0,)], p[..., 1] - pose[extra + (1,)]
-    qx, qy = c[extra] * rx + s[extra] * ry, -s[extra] * rx + c[extra] * ry
-    return np.hypot(np.maximum(np.abs(qx) - half[extra + (0,)], 0.0), np.maximum(np.abs(qy) - half[extra + (1,)], 0.0))
-
-
-def _rects_intersect(A: np.ndarray, B: np.ndarray, pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
-    """Separating-axis test of rectangles with corners A, B (K, 4, 2) and headings pa, pb (K,)."""
-    hit = np.ones(len(A), dtype=bool)
-    for theta in (pa, pa + np.pi / 2, pb, pb + np.pi / 2):
-        axis = np.stack([np.cos(theta), np.sin(theta)], axis=-1)[:, None, :]
-        a, b = (A * axis).sum(-1), (B * axis).sum(-1)
-        hit &= ~((a.max(1) < b.min(1)) | (b.max(1) < a.min(1)))
-    return hit
-
-
 def footprint_clearance(pose: np.ndarray, size: np.ndarray, obs: ObstacleSet, idx: np.ndarray) -> np.ndarray:
     """Gap between robot footprints and obstacles, 0 where they touch or overlap.
 
@@ -220,53 +198,76 @@ def footprint_clearance(pose: np.ndarray, size: np.ndarray, obs: ObstacleSet, id
     cyl = obs.kind[idx] == CYLINDER
     if cyl.any():
         k = idx[cyl]
-        d = _point_rect_distance(obs.center[k][:, None, :], pose[cyl], half_r[cyl])[:, 0]
+        d = point_rect_distance(obs.center[k][:, None, :], pose[cyl], half_r[cyl])[:, 0]
         out[cyl] = np.maximum(d - obs.half[k, 0], 0.0)
     box = ~cyl
     if box.any():
         k = idx[box]
         ob_pose = np.column_stack([obs.center[k], obs.yaw[k]])
-        A = _rect_corners(pose[box], half_r[box])
-        B = _rect_corners(ob_pose, obs.half[k])
-        d = np.minimum(_point_rect_distance(A, ob_pose, obs.half[k]).min(1),
-                       _point_rect_distance(B, pose[box], half_r[box]).min(1))
-        out[box] = np.where(_rects_intersect(A, B, pose[box, 2], ob_pose[:, 2]), 0.0, d)
+        A = rect_corners(pose[box], half_r[box])
+        B = rect_corners(ob_pose, obs.half[k])
+        d = np.minimum(point_rect_distance(A, ob_pose, obs.half[k]).min(1),
+                       point_rect_distance(B, pose[box], half_r[box]).min(1))
+        out[box] = np.where(rectangles_intersect(A, B, pose[box, 2], ob_pose[:, 2]), 0.0, d)
     return out
 
 
-def candidate_pairs(pose: np.ndarray, reach: np.ndarray, obs: ObstacleSet, tree=None):
-    """(robot, obstacle) index pairs whose centres are within reach[i] + bound of each other.
+def _split(obs: ObstacleSet, cutoff: float):
+    """Obstacle indices whose bound is at most `cutoff` (small) and the others (large)."""
+    small = obs.bound <= cutoff
+    return np.flatnonzero(small), np.flatnonzero(~small)
 
-    A k-d tree over the obstacle centres (pass `tree` to reuse one) answers it for all robots at
-    once; pairs come back sorted by robot, then obstacle.
-    """
-    from scipy.spatial import cKDTree
 
+def candidate_pairs(pose: np.ndarray, reach: np.ndarray, obs: ObstacleSet, cells_=None):
+    """(robot, obstacle) index pairs whose centres are within reach[i] + bound of each other,
+    sorted by robot, then obstacle.
+
+    The obstacles of bound up to max(reach) are found through a cell list of their centres (pass
+    `cells_` = `_cells(obs, reach)` to reuse one), the larger ones are paired with every robot."""
+    pose = np.asarray(pose, dtype=float).reshape(-1, 3)
+    reach = np.broadcast_to(np.asarray(reach, dtype=float), (len(pose),))
     if len(obs) == 0 or len(pose) == 0:
         return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp)
-    tree = tree if tree is not None else cKDTree(obs.center)
-    radius = float(np.max(reach) + obs.bound.max())
-    robots = cKDTree(np.asarray(pose, dtype=float)[:, :2])
-    m = robots.sparse_distance_matrix(tree, radius, output_type="ndarray")
-    i, o = m["i"].astype(np.intp), m["j"].astype(np.intp)
-    dist = np.hypot(*(pose[i, :2] - obs.center[o]).T) if len(i) else np.zeros(0)
-    keep = dist <= np.asarray(reach)[i] + obs.bound[o] if len(i) else np.zeros(0, dtype=bool)
+    small, large, grid, radius = cells_ if cells_ is not None else _cells(obs, reach)
+    i, q = cells.near(obs.center[small], pose[:, :2], radius, grid)
+    o = small[q]
+    if len(large):
+        i = np.concatenate([i, np.repeat(np.arange(len(pose)), len(large))])
+        o = np.concatenate([o, np.tile(large, len(pose))])
+    d = np.hypot(*(pose[i, :2] - obs.center[o]).T) if len(i) else np.zeros(0)
+    keep = d <= reach[i] + obs.bound[o]
     i, o = i[keep], o[keep]
     order = np.lexsort((o, i))
     return i[order], o[order]
 
 
-def clearance_series(pose: np.ndarray, size: np.ndarray, obs: ObstacleSet, chunk: int = 200_000):
-    """Per tick the smallest footprint–obstacle gap and where it is.
+def _cells(obs: ObstacleSet, reach) -> tuple:
+    """The cell list `candidate_pairs` uses: (small, large, cells of the small ones' centres, radius)."""
+    r = float(np.max(reach)) if np.size(reach) else 0.0
+    small, large = _split(obs, max(r, 1e-9))
+    radius = r + (float(obs.bound[small].max()) if len(small) else 0.0)
+    return small, large, cells.cells_of(obs.center[small], radius if radius > 0 else 1.0), radius
+
+
+def clearance_series(pose: np.ndarray, size: np.ndarray, obs: ObstacleSet, slack: float = 0.0):
+    """Per tick the smallest footprint–obstacle gap and where it is, and every touching pair.
 
     Args:
       pose: (T, N, 3) robot poses over a run; size: (N, 2) footprints.
 
     Returns:
-      (gap, robot, obstacle, touching): gap (T,) smallest gap at each tick (inf without
+      (gap, robot, obstacle, touching, pairs): gap (T,) smallest gap at each tick (inf without
       obstacles); robot and obstacle (T,) indices of that pair; touching (T, N) the lowest-index
-      obstacle each robot's footprint touches or overlaps at each tick, −1 if none.
+      obstacle each robot's footprint touches or overlaps at each tick, −1 if none; pairs (K, 3)
+      every (tick, robot, obstacle) that touches or overlaps (or, with `slack`, comes within it).
+
+    Pruned by space, never every pair: the touching pairs are among those whose centres are within
+    the footprint's and the obstacle's circumscribed radii (a cell list); the smallest gap of a
+    robot is found among its nearest obstacle centres (a k-d tree, asking for more until the next
+    centre cannot be closer: its gap is at least its centre distance minus both radii).
     """
+    from scipy.spatial import cKDTree
+
     pose = np.asarray(pose, dtype=float)
     T, n = pose.shape[:2]
     gap = np.full(T, np.inf)
@@ -274,34 +275,58 @@ def clearance_series(pose: np.ndarray, size: np.ndarray, obs: ObstacleSet, chunk
     touching = np.full((T, n), -1, dtype=np.int32)
     m = len(obs)
     if m == 0 or T == 0 or n == 0:
-        return gap, who[:, 0], who[:, 1], touching
-    per = max(1, chunk // (n * m))
-    ii, oo = np.meshgrid(np.arange(n), np.arange(m), indexing="ij")
-    ii, oo = ii.ravel(), oo.ravel()
-    for a in range(0, T, per):
-        p = pose[a:a + per]
-        t = len(p)
-        d = footprint_clearance(p[:, ii].reshape(-1, 3), np.tile(size[ii], (t, 1)), obs, np.tile(oo, t)).reshape(t, n, m)
-        flat = d.reshape(t, -1)
-        best = np.argmin(flat, axis=1)
-        gap[a:a + t] = flat[np.arange(t), best]
-        who[a:a + t] = np.column_stack([ii[best], oo[best]])
-        hit = d <= 0.0
-        first = np.where(hit.any(axis=2), np.argmax(hit, axis=2), -1)
-        touching[a:a + t] = first
-    return gap, who[:, 0], who[:, 1], touching
+        return gap, who[:, 0], who[:, 1], touching, np.zeros((0, 3), dtype=np.intp)
+    size = np.asarray(size, dtype=float).reshape(n, 2)
+    radius = circumscribed_radius(size[:, 0], size[:, 1])
+    grid = _cells(obs, radius + slack)
+    small, large = grid[0], grid[1]
+    tree = cKDTree(obs.center[small]) if len(small) else None
+    b_small = float(obs.bound[small].max()) if len(small) else 0.0
+    pairs = []
+    for t in range(T):
+        p = pose[t]
+        i, o = candidate_pairs(p, radius + slack, obs, grid)  # may touch
+        if len(i):
+            hit = footprint_clearance(p[i], size[i], obs, o) <= slack
+            if hit.any():
+                pairs.append(np.column_stack([np.full(hit.sum(), t), i[hit], o[hit]]))
+                first = np.unique(i[hit], return_index=True)[1]  # sorted by robot, then obstacle
+                touching[t, i[hit][first]] = o[hit][first]
+        ci, co = _nearest_candidates(p, size, radius, obs, small, large, tree, b_small)
+        d = footprint_clearance(p[ci], size[ci], obs, co)
+        d = np.where(np.isnan(d), np.inf, d)
+        k = int(np.argmin(d))
+        gap[t], who[t] = d[k], (ci[k], co[k])
+    pairs = np.concatenate(pairs) if pairs else np.zeros((0, 3), dtype=np.intp)
+    return gap, who[:, 0], who[:, 1], touching, pairs
 
 
-def footprint_radius(length, width) -> np.ndarray:
-    """Radius of the circle around the axle midpoint that contains the footprint rectangle."""
-    return np.hypot(np.asarray(length, dtype=float), np.asarray(width, dtype=float)) / 2.0
+def _nearest_candidates(p, size, radius, obs, small, large, tree, b_small):
+    """(robot, obstacle) pairs among which every robot's smallest gap lies: its k nearest small
+    obstacles, k doubled until the best exact gap among them is at most the k-th centre's distance
+    minus both radii (a lower bound of every farther obstacle's gap), and every large one."""
+    n = len(p)
+    ci, co = [np.repeat(np.arange(n), len(large))], [np.tile(large, n)]
+    if tree is not None:
+        k = min(len(small), 4)
+        while True:
+            d, q = tree.query(p[:, :2], k=k)
+            d, q = d.reshape(n, k), small[q.reshape(n, k)]
+            rows = np.repeat(np.arange(n), k)
+            best = footprint_clearance(p[rows], size[rows], obs, q.ravel()).reshape(n, k).min(axis=1)
+            if k == len(small) or (best <= d[:, -1] - radius - b_small).all():
+                break
+            k = min(len(small), 2 * k)
+        ci.append(rows)
+        co.append(q.ravel())
+    return np.concatenate(ci), np.concatenate(co)
 
 
 def starts_inside(pose: np.ndarray, size: np.ndarray, obs: ObstacleSet):
     """The first (robot, obstacle) pair whose footprint touches or overlaps the obstacle, or None."""
     if len(obs) == 0 or len(pose) == 0:
         return None
-    reach = footprint_radius(size[:, 0], size[:, 1])
+    reach = circumscribed_radius(size[:, 0], size[:, 1])
     i, o = candidate_pairs(pose, reach, obs)
     if len(i) == 0:
         return None
@@ -335,66 +360,13 @@ def describe(ob) -> str:
 
 
 __all__ = ["Obstacle", "ObstacleSet", "signed_distance", "footprint_clearance", "clearance_series",
-           "candidate_pairs", "starts_inside", "footprint_radius", "check_names", "check_obstacles",
+           "candidate_pairs", "starts_inside", "check_names", "check_obstacles",
            "obstacle_at_start", "HEIGHT"]
 
 
 # --- in the physics world, plots and metrics ------------------------------------------------------
 
-GEOM_PREFIX = "obstacle_"  # MuJoCo geom name of obstacle `name`: obstacle_<name>
-RGBA = (0.45, 0.45, 0.5, 1.0)
-CHASSIS_BITS = 2  # contype/conaffinity of the chassis boxes (models/robot.xml): obstacles touch only them
-
-
-def add_geoms(spec, obstacles) -> None:
-    """Static geoms on the world body, HEIGHT tall, that collide with the chassis boxes only."""
-    import mujoco
-
-    for name, ob in zip(check_names(obstacles), obstacles):
-        g = spec.worldbody.add_geom()
-        g.name = GEOM_PREFIX + name
-        (cx, cy) = (float(c) for c in ob.center)
-        if ob.shape == "box":
-            g.type = mujoco.mjtGeom.mjGEOM_BOX
-            g.size = [ob.size[0] / 2.0, ob.size[1] / 2.0, HEIGHT / 2.0]
-            yaw = float(ob.yaw or 0.0)
-            g.quat = [math.cos(yaw / 2.0), 0.0, 0.0, math.sin(yaw / 2.0)]
-        else:
-            g.type = mujoco.mjtGeom.mjGEOM_CYLINDER
-            g.size = [ob.radius, HEIGHT / 2.0, 0.0]
-        g.pos = [cx, cy, HEIGHT / 2.0]
-        g.contype, g.conaffinity = CHASSIS_BITS, CHASSIS_BITS
-        g.condim = 3
-        g.rgba = list(RGBA)
-
-
-def geom_obstacle_index(model, obstacles) -> np.ndarray:
-    """(ngeom,) obstacle index of every geom of a compiled world, −1 for the others."""
-    import mujoco
-
-    out = np.full(model.ngeom, -1, dtype=np.intp)
-    for k, name in enumerate(check_names(obstacles)):
-        gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, GEOM_PREFIX + name)
-        if gid < 0:
-            raise ValueError(f"world model lacks the geom of obstacle {name!r}: is it built by build_world?")
-        out[gid] = k
-    return out
-
-
-def robot_obstacle_contacts(geoms: np.ndarray, geom_robot: np.ndarray, geom_obstacle: np.ndarray, row: np.ndarray) -> int:
-    """Robot–obstacle pairs among MuJoCo's contacts (geom id pairs (ncon, 2)): writes each robot's
-    lowest-index touching obstacle into `row` (N,) (left −1 where none) and returns the pair count."""
-    if len(geoms) == 0:
-        return 0
-    rob, obs = geom_robot[geoms], geom_obstacle[geoms]
-    a = (rob[:, 0] >= 0) & (obs[:, 1] >= 0)
-    b = (rob[:, 1] >= 0) & (obs[:, 0] >= 0)
-    if not (a.any() or b.any()):
-        return 0
-    pairs = np.unique(np.concatenate([np.column_stack([rob[a, 0], obs[a, 1]]), np.column_stack([rob[b, 1], obs[b, 0]])]), axis=0)
-    first = np.unique(pairs[:, 0], return_index=True)[1]  # sorted by robot, then obstacle
-    row[pairs[first, 0]] = pairs[first, 1]
-    return len(pairs)
+CONTACT_SLACK = 0.005  # m: a footprint this close to an obstacle counts as MuJoCo's contact (penetration, margin)
 
 
 def draw(ax, obstacles, **style) -> None:
@@ -419,7 +391,11 @@ def draw(ax, obstacles, **style) -> None:
 def obstacle_metrics(result) -> dict:
     """metrics.json's obstacle entries: `min_clearance` (smallest footprint–obstacle gap: distance,
     robot, obstacle, t) on both backends, and `obstacle_contacts` (ticks, first_t, pairs): MuJoCo's
-    chassis–obstacle contacts on physics, footprint overlap (gap 0) on the kinematic backend."""
+    chassis–obstacle contacts on physics, footprint overlap (gap 0) on the kinematic backend.
+
+    `pairs` lists every robot–obstacle pair that touched. On physics the record keeps each robot's
+    lowest-index obstacle per tick and the number of touching pairs; where a tick counts more pairs
+    than robots, the others are the pairs whose footprints are within CONTACT_SLACK of touching."""
     sc, a = result.scenario, result.arrays
     if not sc.obstacles or len(a["t"]) == 0:
         return {}
@@ -429,18 +405,24 @@ def obstacle_metrics(result) -> dict:
     pose = a["pose"]
     ok = np.isfinite(pose).all(axis=(1, 2))
     last = len(t) if ok.all() else int(np.argmin(ok))
-    gap, robot, obstacle, touching = clearance_series(pose[:last], size, obs)
+    gap, robot, obstacle, touching, pairs = clearance_series(pose[:last], size, obs)
     out: dict = {"min_clearance": None}
-    if last:
-        k = int(np.argmin(gap))
+    if last and np.isfinite(gap).any():
+        k = int(np.argmin(np.where(np.isnan(gap), np.inf, gap)))
         out["min_clearance"] = {"distance": float(gap[k]), "robot": names[robot[k]], "obstacle": obs.names[obstacle[k]],
                                 "t": float(t[k])}
     if "obstacle_contact_with" in a:
-        touching, ticks = a["obstacle_contact_with"], np.flatnonzero(a["obstacle_contacts"] > 0)
+        touching, counts = a["obstacle_contact_with"], a["obstacle_contacts"]
+        ticks = np.flatnonzero(counts > 0)
+        ks, i = np.nonzero(touching >= 0)
+        found = {(int(r), int(touching[k, r])) for k, r in zip(ks.tolist(), i.tolist())}
+        more = np.flatnonzero(counts[:last] > (touching[:last] >= 0).sum(axis=1))
+        if len(more):
+            slack = clearance_series(pose[more], size, obs, slack=CONTACT_SLACK)[4]
+            found |= {(int(r), int(o)) for _, r, o in slack.tolist()}
     else:
         ticks = np.flatnonzero((touching >= 0).any(axis=1))
-    ks, i = np.nonzero(touching >= 0)
-    pairs = sorted({(int(r), int(touching[k, r])) for k, r in zip(ks.tolist(), i.tolist())})
+        found = {(int(r), int(o)) for _, r, o in pairs.tolist()}
     out["obstacle_contacts"] = {"ticks": int(len(ticks)), "first_t": float(t[ticks[0]]) if len(ticks) else None,
-                                "pairs": [[names[r], obs.names[o]] for r, o in pairs]}
+                                "pairs": [[names[r], obs.names[o]] for r, o in sorted(found)]}
     return out

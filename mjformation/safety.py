@@ -54,14 +54,20 @@ import numba
 import numpy as np
 
 from . import cells, qp
-from .obstacles import ObstacleSet, footprint_radius, point_obstacle
-from .schema import ScenarioError, join, option
+from .geometry import circumscribed_radius
+from .obstacles import ObstacleSet, point_obstacle
+from .schema import ScenarioError, check_range, join, option
 
 ACTIVE_TOL = 1e-6  # m/s: a change of the projected point's velocity below this counts as unchanged
 DEFAULT_GAIN = 1.0  # γ of the linear class-K function (1/s): low enough that the p3dx can brake (see README)
 DEFAULT_PROJECTION = 0.05  # l (m)
 BRUTE_FORCE_ROBOTS = 48  # up to this many robots every pair is checked in one compiled loop, beyond a k-d tree
 BRUTE_FORCE_OBSTACLE_PAIRS = 4096  # up to this many robot × obstacle pairs likewise
+
+
+# physical ranges of the numbers of `safety:` (lower bounds exclusive): (low, high, unit)
+SAFETY_RANGES = {"safety_radius": (0.0, 100.0, "m"), "gain": (1e-6, 1e6, "(1/s; cubic: 1/(s m⁴))"),
+                 "projection_distance": (0.0, 10.0, "m"), "range": (0.0, 1e4, "m")}
 
 
 # --- scenario keys --------------------------------------------------------------------------------
@@ -82,10 +88,10 @@ class SafetySpec:
         None, "robots whose commands the filter may change (default: all); the others are moving obstacles to them")
 
     def check(self, path: str) -> None:
-        for key in ("safety_radius", "gain", "projection_distance", "range"):
+        for key, (low, high, unit) in SAFETY_RANGES.items():
             value = getattr(self, key)
-            if value is not None and not value > 0:
-                raise ScenarioError(join(path, key), f"must be positive, got {value:g}")
+            if value is not None:
+                check_range(join(path, key), value, low, high, unit, open_low=True)
         if self.robots is not None and len(set(self.robots)) != len(self.robots):
             raise ScenarioError(join(path, "robots"), "names a robot twice")
 
@@ -455,7 +461,7 @@ def barrier_of(scenario) -> Barrier:
     if spec.safety_radius is not None:
         radius = np.full(len(presets), float(spec.safety_radius))
     else:
-        radius = footprint_radius([p.length for p in presets], [p.width for p in presets]) + l
+        radius = circumscribed_radius([p.length for p in presets], [p.width for p in presets]) + l
     cubic = spec.class_k == "cubic"
     if spec.range is not None:
         reach = float(spec.range)

@@ -39,6 +39,18 @@ def join(path: str, key: Any) -> str:
     return f"{path}.{key}" if path else str(key)
 
 
+WORLD_EXTENT = 1e6  # m: the largest |x| or |y| of a position given in a scenario (robots, obstacles)
+
+
+def check_range(path: str, value: float, low: float, high: float, unit: str = "", *, open_low: bool = False) -> None:
+    """Refuse a number outside [low, high] (or (low, high] with open_low), NaN and infinities included."""
+    ok = (low < value if open_low else low <= value) and value <= high
+    if not ok:
+        side = "(" if open_low else "["
+        unit = f" {unit}" if unit else ""
+        raise ScenarioError(path, f"must be in {side}{low:g}, {high:g}]{unit}, got {value:g}")
+
+
 def option(default: Any = dataclasses.MISSING, doc: str = "", *, parse=None, factory=None, shown: str | None = None):
     """A dataclass field with documentation and, optionally, a custom parser `parse(value, path)`.
 

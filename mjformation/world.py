@@ -32,7 +32,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from mjformation import obstacles
+from mjformation import geoms
 from mjformation.resources import model_path
 from mjformation.robot import Preset
 from mjformation.scenario import RobotOverride
@@ -233,7 +233,7 @@ def build_world(scenario) -> mujoco.MjSpec:
     floor = world.geom("floor")
     floor.friction = [mu, WHEEL_FRICTION_TORSION, WHEEL_FRICTION_ROLLING]
     _add_patches(world, phys.patches)
-    obstacles.add_geoms(world, scenario.obstacles or ())
+    geoms.add_obstacles(world, scenario.obstacles or ())
     robot = load_robot_spec()
     robot.option.timestep = timestep  # same options in parent and child: no attach conflict
     _set_history(robot, steps_per_tick(float(scenario.control_dt), timestep))

@@ -11,8 +11,9 @@ import pytest
 from conftest import run_cli, small_consensus, write_yaml
 from mjformation import api
 from mjformation.schema import ScenarioError
+from mjformation.geoms import robot_obstacle_contacts
 from mjformation.obstacles import (Obstacle, ObstacleSet, clearance_series, footprint_clearance,
-                                   robot_obstacle_contacts, signed_distance)
+                                   signed_distance)
 
 BOX = Obstacle(shape="box", center=(2.0, 1.0), size=(1.0, 0.5))
 TILTED = Obstacle(shape="box", center=(2.0, 0.0), size=(1.0, 1.0), yaw=math.pi / 4)
@@ -95,10 +96,11 @@ def test_clearance_series_and_contact_record():
     pose = np.zeros((3, 2, 3))
     pose[:, 1, 0] = 5.0
     pose[1, 0, 0] = -0.6  # robot 0 onto the post (footprint 0.4 long)
-    gap, robot, obstacle, touching = clearance_series(pose, np.tile([0.4, 0.2], (2, 1)), obs)
+    gap, robot, obstacle, touching, pairs = clearance_series(pose, np.tile([0.4, 0.2], (2, 1)), obs)
     assert gap[1] == 0.0 and robot[1] == 0 and obstacle[1] == 0
     assert gap[0] == pytest.approx(1.0 - 0.3 - 0.2)
     assert touching.tolist() == [[-1, -1], [0, -1], [-1, -1]]
+    assert pairs.tolist() == [[1, 0, 0]]
     # MuJoCo's contact pairs (geom ids): robot geoms 0–1, obstacle geoms 2–3
     geom_robot, geom_obstacle = np.array([0, 1, -1, -1]), np.array([-1, -1, 0, 1])
     row = np.full(2, -1)
@@ -107,17 +109,24 @@ def test_clearance_series_and_contact_record():
 
 
 BAD = [  # (obstacles, safety, what the one error line says)
-    ([{"shape": "cylinder", "center": [3, 3], "radius": -0.2}], None, "obstacles.0.radius: must be positive"),
-    ([{"shape": "box", "center": [3, 3], "size": [0, 1]}], None, "obstacles.0.size: side lengths must be positive"),
+    ([{"shape": "cylinder", "center": [3, 3], "radius": -0.2}], None, "obstacles.0.radius: must be in [0.0005, 5000] m"),
+    ([{"shape": "box", "center": [3, 3], "size": [0, 1]}], None, "obstacles.0.size.0: must be in [0.001, 10000] m"),
+    ([{"shape": "box", "center": [3, 3], "size": [1e-16, 1]}], None, "obstacles.0.size.0: must be in [0.001, 10000] m"),
+    ([{"shape": "box", "center": [1.4e154, 3], "size": [1, 1]}], None, "obstacles.0.center.0: must be in [-1e+06, 1e+06] m"),
+    ([{"shape": "box", "center": [3, 3], "size": [1, 1], "yaw": 1e300}], None, "obstacles.0.yaw: must be in [-1000, 1000]"),
     (None, {"robots": ["F1", "F9"]}, "safety.robots.1: unknown robot 'F9'"),
     ([{"shape": "box", "center": [3, 3], "radius": 1}], None, "obstacles.0.size: is required for a box"),
     ([{"shape": "cylinder", "center": [3, 3], "radius": 1, "yaw": 1}], None, "obstacles.0.yaw: is for boxes"),
     ([{"shape": "cone", "center": [3, 3]}], None, "obstacles.0.shape: must be one of box, cylinder"),
     ([{"shape": "cylinder", "center": [3, 3], "radius": 1, "name": "a"},
       {"shape": "cylinder", "center": [6, 3], "radius": 1, "name": "a"}], None, "duplicate obstacle name 'a'"),
-    (None, {"gain": 0}, "safety.gain: must be positive"),
-    (None, {"safety_radius": -1}, "safety.safety_radius: must be positive"),
-    (None, {"projection_distance": 0}, "safety.projection_distance: must be positive"),
+    (None, {"gain": 0}, "safety.gain: must be in (1e-06, 1e+06]"),
+    (None, {"gain": 1e-261, "class_k": "cubic"}, "safety.gain: must be in (1e-06, 1e+06]"),
+    (None, {"safety_radius": -1}, "safety.safety_radius: must be in (0, 100] m"),
+    (None, {"safety_radius": 9e307}, "safety.safety_radius: must be in (0, 100] m"),
+    (None, {"projection_distance": 0}, "safety.projection_distance: must be in (0, 10] m"),
+    (None, {"projection_distance": 1.4e154}, "safety.projection_distance: must be in (0, 10] m"),
+    (None, {"range": 2e4}, "safety.range: must be in (0, 10000] m"),
     (None, {"class_k": "quadratic"}, "safety.class_k: must be one of linear, cubic"),
 ]
 

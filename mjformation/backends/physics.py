@@ -65,7 +65,7 @@ import math
 import mujoco
 import numpy as np
 
-from mjformation import obstacles
+from mjformation import geoms
 from mjformation.world import WorldIndex, build_world, robot_physics_of
 
 from .. import _kernels
@@ -129,7 +129,7 @@ class PhysicsBackend(Backend):
         self._chassis_geom = np.zeros(m.ngeom, dtype=bool)
         self._chassis_geom[ix.chassis_geom] = True
         # obstacles: geom → obstacle index (None without obstacles: nothing more is recorded)
-        self._geom_obstacle = obstacles.geom_obstacle_index(m, scenario.obstacles) if scenario.obstacles else None
+        self._geom_obstacle = geoms.geom_obstacle_index(m, scenario.obstacles) if scenario.obstacles else None
 
         # preallocated buffers and their views (no allocation on the hot path)
         z = np.zeros
@@ -231,7 +231,7 @@ class PhysicsBackend(Backend):
         if self._geom_obstacle is not None:
             row = out["obstacle_contact_with"][k]
             row.fill(-1)
-            out["obstacle_contacts"][k] = obstacles.robot_obstacle_contacts(
+            out["obstacle_contacts"][k] = geoms.robot_obstacle_contacts(
                 self.data.contact.geom, self.index.geom_robot, self._geom_obstacle, row)
         if self._true_rows is not None:
             self._true_rows[0][k] = self.true_pose

@@ -22,6 +22,7 @@ import math
 import mujoco
 import numpy as np
 
+from ..geoms import CHASSIS_BITS, add_box
 from .constants import ARENA, CENTER_OFFSET, DISTANCE_SENSORS, GRAVITY, IMU_POSITION, MAGNETIC_FIELD
 
 WALL_THICKNESS = 0.05  # m
@@ -32,7 +33,6 @@ SENSOR_HEIGHT = 0.03  # m above the floor: inside every robot's chassis box (0.0
 IMU_HEIGHT = 0.03
 WALL_RGBA = (0.35, 0.35, 0.38, 1.0)
 OBSTACLE_RGBA = (0.5, 0.5, 0.5, 1.0)
-SENSOR_BITS = 2  # contact bits of the walls: those of the chassis boxes (world.py / robot.xml)
 
 
 def boundary_segments(arena=ARENA) -> np.ndarray:
@@ -53,14 +53,9 @@ def _segment_box(spec: mujoco.MjSpec, name: str, a, b, thickness: float, height:
     angle = math.atan2(d[1], d[0])
     normal = np.array([d[1], -d[0]]) / length  # to the right of a→b
     centre = (a + b) / 2.0 + outward * normal
-    g = spec.worldbody.add_geom()
-    g.name = name
-    g.type = mujoco.mjtGeom.mjGEOM_BOX
-    g.size = [length / 2.0 + (thickness if collides else 0.0), thickness / 2.0, height / 2.0]
-    g.pos = [centre[0], centre[1], height / 2.0]
-    g.quat = [math.cos(angle / 2.0), 0.0, 0.0, math.sin(angle / 2.0)]
-    g.rgba = list(rgba)
-    g.contype = g.conaffinity = SENSOR_BITS if collides else 0
+    g = add_box(spec, name, (centre[0], centre[1], height / 2.0),
+                (length / 2.0 + (thickness if collides else 0.0), thickness / 2.0, height / 2.0), angle, rgba,
+                CHASSIS_BITS if collides else 0)
     g.friction = [0.3, 0.005, 0.0001]
 
 

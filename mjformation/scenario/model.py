@@ -27,7 +27,8 @@ from ..obstacles import Obstacle, check_obstacles, obstacle_at_start
 from ..robot import DEFAULT_PRESET, PRESETS, FleetLimits, Preset
 from ..safety import SafetySpec
 from ..ticks import whole_ratio
-from ..schema import ScenarioError, build, convert, join, option, parse_number, shorten, suggest, to_plain
+from ..schema import (WORLD_EXTENT, ScenarioError, build, check_range, convert, join, option, parse_number, shorten,
+                      suggest, to_plain)
 
 SCHEMA_VERSION = 1
 NAME_RE = re.compile(r"[A-Za-z0-9_-]+")
@@ -53,6 +54,7 @@ def _non_negative(obj, path: str, *keys: str) -> None:
 
 MAX_TICKS = 100_000_000  # 10^8 ticks: 11.6 days at 100 Hz; result arrays ≈ 7 GB per robot-decade
 MAX_ROBOTS = 10_000
+MAX_HEADING = 1e3  # rad: the largest |θ| of a start pose
 MAX_STEPS_PER_TICK = 100_000
 # MuJoCo 4 composes (attach) and writes (to_xml) a world in time quadratic in the robots: ~3 s at
 # 400, ~30 s at 1,000, hours at 10,000, inside C code that no signal interrupts
@@ -90,6 +92,8 @@ class RobotEntry:
     def check(self, path: str) -> None:
         if not ROBOT_NAME_RE.fullmatch(self.name):
             raise ScenarioError(join(path, "name"), f"{self.name!r} is not a valid robot name ([A-Za-z][A-Za-z0-9_]*)")
+        for k, (c, bound) in enumerate(zip(self.pose, (WORLD_EXTENT, WORLD_EXTENT, MAX_HEADING))):
+            check_range(join(path, f"pose.{k}"), c, -bound, bound, "rad" if k == 2 else "m")
         if self.robot is not None and self.robot not in PRESETS:
             raise ScenarioError(join(path, "robot"), f"unknown preset {self.robot!r}{suggest(self.robot, PRESETS)}")
 
