@@ -124,3 +124,26 @@ def test_min_clearance_names_the_nearest_obstacle():
     pose = np.zeros((3, 1, 3))
     m = obstacle_metrics(_result(pose, obs, {}))["min_clearance"]
     assert m["obstacle"] == "near" and m["distance"] == pytest.approx(3.0 - 0.5 - 0.2275)
+
+
+def test_export_mjcf_at_the_ends_of_the_obstacle_ranges_loads_in_mujoco(tmp_path):
+    """The smallest and largest box and cylinder the schema accepts make a world MuJoCo loads; one
+    below the range is refused with one line, exit 2."""
+    import mujoco
+
+    from conftest import run_cli, write_yaml
+    from mjformation.obstacles import MAX_SIZE, MIN_SIZE
+
+    data = small_consensus()
+    data["obstacles"] = [{"shape": "box", "center": [10, 0], "size": [MIN_SIZE, MIN_SIZE]},
+                         {"shape": "cylinder", "center": [-10, 0], "radius": MIN_SIZE / 2},
+                         {"shape": "box", "center": [0, 2 * MAX_SIZE], "size": [MAX_SIZE, MAX_SIZE], "yaw": 0.3},
+                         {"shape": "cylinder", "center": [0, -2 * MAX_SIZE], "radius": MAX_SIZE / 2}]
+    code, _, err = run_cli(["export-mjcf", str(write_yaml(tmp_path / "s.yaml", data)), "--out", str(tmp_path / "w.xml")],
+                           tmp_path)
+    assert code == 0, err
+    assert mujoco.MjModel.from_xml_path(str(tmp_path / "w.xml")).ngeom > 4
+    data["obstacles"][0]["size"] = [MIN_SIZE / 2, MIN_SIZE]
+    code, _, err = run_cli(["export-mjcf", str(write_yaml(tmp_path / "t.yaml", data)), "--out", str(tmp_path / "v.xml")],
+                           tmp_path)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "obstacles.0.size.0" in err
