@@ -5,8 +5,8 @@ An obstacle is a box (`center`, `size` = [length, width], `yaw`) or a vertical c
 
 - the safety filter (mjformation.safety): signed distance and outward normal from points;
 - the kinematic backend's clearance and overlap: robot footprint rectangle against box or cylinder;
-- the physics world (mjformation.world): static geoms the chassis boxes collide with;
-- plots and videos, which draw them.
+- the physics world: static geoms the chassis boxes collide with (built in mjformation.geoms);
+- plots and videos, which draw them (`draw`), and metrics.json (`obstacle_metrics`).
 
 `ObstacleSet` holds a scenario's obstacles as arrays (one row per obstacle), so every geometric
 question is a handful of array operations over (point, obstacle) or (robot, obstacle) pairs.

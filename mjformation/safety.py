@@ -28,7 +28,7 @@ independent components, solved in closed form (one or two binding constraints) o
 (rps), which solves the same problem in the projected points' velocities: with α cubic and
 ρ_i = (safety_radius_rps + l)/2 the commands agree (tests/test_safety.py).
 
-Cost grows with neighbours, not N²: a k-d tree finds the pairs and obstacles within range; beyond
+Cost grows with neighbours, not N²: cell lists find the pairs and obstacles within range; beyond
 the default range no command within the robots' speed limits could violate the barrier, so those
 constraints cannot bind. If the controller's command already satisfies every constraint it is the
 solution and no QP is solved; otherwise the QP is solved over a working set of constraints, grown
@@ -61,7 +61,7 @@ from .schema import ScenarioError, check_range, join, option
 ACTIVE_TOL = 1e-6  # m/s: a change of the projected point's velocity below this counts as unchanged
 DEFAULT_GAIN = 1.0  # γ of the linear class-K function (1/s): low enough that the p3dx can brake (see README)
 DEFAULT_PROJECTION = 0.05  # l (m)
-BRUTE_FORCE_ROBOTS = 48  # up to this many robots every pair is checked in one compiled loop, beyond a k-d tree
+BRUTE_FORCE_ROBOTS = 48  # up to this many robots every pair is checked in one compiled loop, beyond a cell list
 BRUTE_FORCE_OBSTACLE_PAIRS = 4096  # up to this many robot × obstacle pairs likewise
 
 

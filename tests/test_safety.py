@@ -310,13 +310,16 @@ def test_constraint_generation_gives_the_whole_problems_answer(monkeypatch):
     np.testing.assert_allclose(safe_command(pose, cmd, barrier).cmd, whole, atol=1e-7)
 
 
-def test_k_d_tree_and_every_pair_give_the_same_constraints(monkeypatch):
-    """The spatial queries (k-d trees) find exactly the constraints the all-pairs loops find."""
+def test_cell_lists_and_every_pair_give_the_same_constraints(monkeypatch):
+    """The spatial queries (cell lists, with an obstacle larger than a cell) find exactly the
+    constraints the all-pairs loops find."""
     rng = np.random.default_rng(4)
     pose = _fleet(rng, 30, 4.0, 0.7, 0.05)
     obs = ObstacleSet.of([Obstacle(shape="cylinder", center=tuple(rng.uniform(-4, 4, 2)), radius=0.2) for _ in range(10)]
                          + [Obstacle(shape="box", center=tuple(rng.uniform(-4, 4, 2)), size=(0.5, 0.3), yaw=1.0)
-                            for _ in range(10)])
+                            for _ in range(10)]
+                         + [Obstacle(shape="box", center=(0.0, -12.0), size=(30.0, 0.5), yaw=0.1)])
+    pose[:3, 1] = -10.0  # three robots near the long wall
     barrier = _p3dx_barrier(30, filtered=rng.uniform(size=30) < 0.8)
 
     def rows(c):
@@ -326,6 +329,6 @@ def test_k_d_tree_and_every_pair_give_the_same_constraints(monkeypatch):
     every = rows(constraints(pose, barrier, obs))
     monkeypatch.setattr(safety, "BRUTE_FORCE_ROBOTS", 0)
     monkeypatch.setattr(safety, "BRUTE_FORCE_OBSTACLE_PAIRS", 0)
-    tree = rows(constraints(pose, barrier, obs))
+    cells = rows(constraints(pose, barrier, obs))
     assert len(every) > 50 and (every[:, 1] < 0).sum() > 5
-    np.testing.assert_allclose(tree, every, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(cells, every, rtol=0, atol=1e-12)
