@@ -9,7 +9,9 @@ Hessian is diagonal, so robots whose rows do not connect are independent problem
 working set split into connected components (union–find over the robots), and each is solved on
 its own. A component of one row is the projection onto a half-space, of two rows the projection
 onto the intersection of two (the active set among {}, {1}, {2}, {1, 2} that satisfies the KKT
-conditions), both exact in closed form. Larger components go to a solver: DAQP (a dual active-set
+conditions), both exact in closed form; a component of three to ENUMERATED_ROWS rows is solved
+exactly by searching its active sets (smallest first) for the one that meets the KKT conditions.
+Larger components go to a solver: DAQP (a dual active-set
 method for dense QPs, exact up to rounding) up to DENSE_ROWS rows, which on the bench's components
 of 3–130 rows is 4–7× faster than Clarabel and agrees with the closed forms to 1e-15 where Clarabel
 stops within its tolerance (~1e-7); Clarabel (sparse interior point) beyond, and for the relaxed
@@ -38,7 +40,8 @@ DENSE_ROWS = 400  # components up to this many rows go to DAQP (dense dual activ
 DAQP_TOL = 1e-11  # DAQP's primal and dual feasibility tolerances (the scaled problem is of order one)
 TIGHT_TOL = 1e-11  # Clarabel gap and feasibility tolerances of the first attempt
 SLACK_WEIGHT = 1e4  # penalty on the squared slack of the relaxed problem (per constraint, (m²/s)⁻²)
-CLOSED_FORM_TOL = 1e-12  # relative slack of the KKT tests of the two-row projection
+CLOSED_FORM_TOL = 1e-12  # relative slack of the KKT tests of the closed forms
+ENUMERATED_ROWS = 6  # components of 3 to this many rows: exact KKT search over their active sets
 _INFEASIBLE_STATUS = ("PrimalInfeasible", "AlmostPrimalInfeasible", "DualInfeasible", "AlmostDualInfeasible")
 
 
@@ -225,17 +228,93 @@ def _step(k, lam, I, J, AI, AJ, fi, fj, il2, delta):
 
 
 @numba.njit(cache=True, nogil=True)
+def _active_set_search(rows, I, J, AI, AJ, fi, fj, r, il2, delta, G, M, lam):
+    """The exact solution of a small component by its active set: the first set S (smallest
+    first) whose rows' Gram matrix G_SS = A_S W⁻¹ A_Sᵀ is regular, whose multipliers λ_S (from
+    G_SS λ = −r_S) are non-negative and whose δ = −W⁻¹ A_Sᵀ λ satisfies every other row satisfies
+    the KKT conditions, so δ is the optimum (a strictly convex QP's optimum has multipliers on an
+    independent set of rows). Writes δ and returns True, or False if no set qualifies (infeasible,
+    or degenerate to rounding: the solver decides)."""
+    m = rows.shape[0]
+    for a in range(m):
+        for b in range(a, m):
+            G[a, b] = G[b, a] = _dot(rows[a], rows[b], I, J, AI, AJ, fi, fj, il2)
+    scale = 0.0
+    for a in range(m):
+        scale = max(scale, abs(r[rows[a]]))
+    tol = CLOSED_FORM_TOL * scale
+    idx = np.empty(m, dtype=np.intp)
+    for size in range(1, m + 1):
+        for mask in range(1, 1 << m):
+            n = 0
+            for a in range(m):
+                if mask >> a & 1:
+                    idx[n] = a
+                    n += 1
+            if n != size:
+                continue
+            for p in range(n):  # G_SS λ = −r_S, Gaussian elimination with partial pivoting
+                for q in range(n):
+                    M[p, q] = G[idx[p], idx[q]]
+                lam[p] = -r[rows[idx[p]]]
+            regular = True
+            for p in range(n):
+                piv = p
+                for q in range(p + 1, n):
+                    if abs(M[q, p]) > abs(M[piv, p]):
+                        piv = q
+                if not abs(M[piv, p]) > 1e-12 * G[idx[p], idx[p]]:
+                    regular = False
+                    break
+                if piv != p:
+                    for q in range(n):
+                        M[p, q], M[piv, q] = M[piv, q], M[p, q]
+                    lam[p], lam[piv] = lam[piv], lam[p]
+                for q in range(p + 1, n):
+                    f = M[q, p] / M[p, p]
+                    for c in range(p, n):
+                        M[q, c] -= f * M[p, c]
+                    lam[q] -= f * lam[p]
+            if not regular:
+                continue
+            for p in range(n - 1, -1, -1):
+                v = lam[p]
+                for q in range(p + 1, n):
+                    v -= M[p, q] * lam[q]
+                lam[p] = v / M[p, p]
+            ok = True
+            for p in range(n):
+                ok &= lam[p] >= 0.0
+            for a in range(m):  # every row: a_a δ = −Σ G[a, s] λ_s ≤ r_a
+                if not ok:
+                    break
+                v = 0.0
+                for p in range(n):
+                    v -= G[a, idx[p]] * lam[p]
+                ok = v <= r[rows[a]] + tol
+            if ok:
+                for p in range(n):
+                    _step(rows[idx[p]], lam[p], I, J, AI, AJ, fi, fj, il2, delta)
+                return True
+    return False
+
+
+@numba.njit(cache=True, nogil=True)
 def closed_form(I, J, AI, AJ, fi, fj, r, start, order, count, l, delta, big):
-    """Solve every component of one or two rows exactly, writing δ; the others (and any that is
-    degenerate: parallel rows, a row without a free coefficient) are listed in `big` for the
-    solver. δ must be zero on the components' robots. Returns the number listed in `big`."""
+    """Solve every component of one or two rows exactly in closed form, and of up to
+    ENUMERATED_ROWS rows by their active set, writing δ; the others (and any that is degenerate:
+    parallel rows, a row without a free coefficient) are listed in `big` for the solver. δ must be zero on the components' robots. Returns the number listed in `big`."""
     il2 = 1.0 / (l * l)
     nbig = 0
+    G, M = np.empty((ENUMERATED_ROWS, ENUMERATED_ROWS)), np.empty((ENUMERATED_ROWS, ENUMERATED_ROWS))
+    lam_s = np.empty(ENUMERATED_ROWS)
     for c in range(count):
         size = start[c + 1] - start[c]
         if size > 2:
-            big[nbig] = c
-            nbig += 1
+            if size > ENUMERATED_ROWS or not _active_set_search(order[start[c]:start[c + 1]], I, J, AI, AJ, fi, fj, r,
+                                                                il2, delta, G, M, lam_s):
+                big[nbig] = c
+                nbig += 1
             continue
         k1 = order[start[c]]
         g11 = _dot(k1, k1, I, J, AI, AJ, fi, fj, il2)

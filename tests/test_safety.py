@@ -99,15 +99,15 @@ def test_matches_robotarium_certificate(rps_certificate):
 
 
 def test_matches_robotarium_certificate_with_several_components(rps_certificate):
-    """Fleets of three to five clusters 3 m apart (rps sees every pair; ours only those in range):
-    several components bind at once, solved in closed form and by the solver in the same tick,
-    and the commands still equal rps's."""
+    """Fleets of three to five clusters of 2–8 robots 3 m apart (rps sees every pair; ours only
+    those in range): several components bind at once, solved exactly (closed form, active-set
+    search) and by the solver in the same tick, and the commands still equal rps's."""
     rng = np.random.default_rng(17)
     D = RPS_RADIUS + RPS_L
     worst, several, mixed = 0.0, 0, 0
     for _ in range(40):
         clusters = int(rng.integers(3, 6))
-        pose = np.concatenate([_fleet(rng, int(rng.integers(2, 6)), 0.3, D, RPS_L) + [3.0 * c, 0.0, 0.0]
+        pose = np.concatenate([_fleet(rng, int(rng.integers(2, 9)), 0.3, D, RPS_L) + [3.0 * c, 0.0, 0.0]
                                for c in range(clusters)])
         ws = qp.Workspace(len(pose), RPS_L)
         worst = max(worst, _compare_with_rps(rps_certificate, pose, _rps_commands(rng, pose), ws)[1])
@@ -115,7 +115,7 @@ def test_matches_robotarium_certificate_with_several_components(rps_certificate)
         mixed += 0 < ws.stats["solver_calls"] < ws.stats["components"]
     assert worst <= TOL
     assert several > 20  # ticks with several binding components
-    assert mixed > 5  # closed form and solver in one tick
+    assert mixed > 5  # exact small components and the solver in one tick
 
 
 def _p3dx_barrier(n, gain=2.0, cubic=False, l=0.05, reach=None, filtered=None):
@@ -214,28 +214,30 @@ def test_infeasible_problem_is_relaxed_and_finite():
     assert np.array_equal(out.cmd[1:], cmd[1:])
 
 
-def _triangle():
-    """Three robots driving at a common point: three pair constraints in one component (solver)."""
-    angles = np.array([0.0, 2 * np.pi / 3, 4 * np.pi / 3])
-    pose = np.column_stack([0.6 * np.cos(angles), 0.6 * np.sin(angles), angles + np.pi])
-    return np.concatenate([pose, [[8.0, 0.0, 0.0]]]), np.array([[1.0, 0.0]] * 3 + [[0.7, 0.1]])
+def _ring(n=3, radius=0.6):
+    """n robots on a ring driving at its centre, and one far away: the ring's pair constraints
+    make one component (three rows: active-set search; more than qp.ENUMERATED_ROWS: the solver)."""
+    angles = 2 * np.pi * np.arange(n) / n
+    pose = np.column_stack([radius * np.cos(angles), radius * np.sin(angles), angles + np.pi])
+    return np.concatenate([pose, [[8.0, 0.0, 0.0]]]), np.array([[1.0, 0.0]] * n + [[0.7, 0.1]])
 
 
 def test_solver_failure_is_told_from_infeasibility_and_stops_the_robots(monkeypatch):
     """If the solver fails on the strict and the relaxed problem, those robots get (0, 0), the tick
     is recorded as a failure (not as infeasible); a robot outside the problem keeps its command."""
     monkeypatch.setattr(qp, "solve_rows", lambda *a, **k: qp.FAILED)
-    pose, cmd = _triangle()
-    out = safe_command(pose, cmd, _p3dx_barrier(4))
+    pose, cmd = _ring(6, 1.0)
+    out = safe_command(pose, cmd, _p3dx_barrier(7))
     assert out.failed and not out.infeasible
-    assert np.array_equal(out.cmd, [[0.0, 0.0]] * 3 + [[0.7, 0.1]])
+    assert np.array_equal(out.cmd, [[0.0, 0.0]] * 6 + [[0.7, 0.1]])
 
 
 @pytest.mark.parametrize("speed", [1.0, 1e12, 1e20])
 def test_huge_commands_are_solved_not_infeasible(speed):
     """The solver's problem is scaled: commands of 1e20 m/s are solved, neither infeasible nor
-    failed, and meet the barriers; a pair (closed form) and a triangle (solver) alike."""
-    for pose, cmd in (_triangle(), (np.array([[0.0, 0.0, 0.0], [1.0, 0.0, np.pi]]), np.array([[1.0, 0.0]] * 2))):
+    failed, and meet the barriers; a pair (closed form), a triangle (active-set search) and a ring
+    of six (solver) alike."""
+    for pose, cmd in (_ring(), _ring(6, 1.0), (np.array([[0.0, 0.0, 0.0], [1.0, 0.0, np.pi]]), np.array([[1.0, 0.0]] * 2))):
         barrier = _p3dx_barrier(len(pose))
         out = safe_command(pose, cmd * speed, barrier)
         assert not out.infeasible and not out.failed and np.isfinite(out.cmd).all()
