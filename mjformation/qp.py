@@ -13,8 +13,8 @@ conditions), both exact in closed form; a component of three to ENUMERATED_ROWS 
 exactly by searching its active sets (smallest first) for the one that meets the KKT conditions.
 Larger components go to a solver: DAQP (a dual active-set
 method for dense QPs, exact up to rounding) up to DENSE_ROWS rows, which on the bench's components
-of 3–130 rows is 4–7× faster than Clarabel and agrees with the closed forms to 1e-15 where Clarabel
-stops within its tolerance (~1e-7); Clarabel (sparse interior point) beyond, and for the relaxed
+of 7–10 rows is 2–7× faster than Clarabel and agrees with quadprog (another active-set solver) to
+1e-15 where Clarabel stops within its tolerance (~5e-7); Clarabel (sparse interior point) beyond, and for the relaxed
 problem of an infeasible tick.
 
 The solvers are set up once per `Workspace`: Clarabel's settings, the diagonal Hessians cached by
