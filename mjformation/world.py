@@ -42,7 +42,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from mjformation import obstacles
+from mjformation import geoms
 from mjformation.resources import model_path
 from mjformation.robot import Preset
 from mjformation.scenario import RobotOverride
@@ -328,7 +328,7 @@ def build_world(scenario) -> mujoco.MjSpec:
         world.memory = ARENA_PER_BODY_PAIR * nbody * nbody + ARENA_PER_ROBOT * n
     world.geom("floor").friction = [mu, WHEEL_FRICTION_TORSION, WHEEL_FRICTION_ROLLING]
     _add_patches(world, phys.patches)
-    obstacles.add_geoms(world, scenario.obstacles or ())
+    geoms.add_obstacles(world, scenario.obstacles or ())
     poses = np.array([[float(c) for c in rb.pose] for rb in scenario.robots]).reshape(-1, 3)
     if len(poses):
         _place_cameras(world, poses)

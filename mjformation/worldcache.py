@@ -34,7 +34,7 @@ from . import __version__, world
 
 ENV = "MJFORMATION_CACHE"
 OFF = "off"
-_SOURCES = ("world.py", "obstacles.py", "worldcache.py")
+_SOURCES = ("world.py", "geoms.py", "obstacles.py", "robot.py", "worldcache.py")
 
 
 def cache_dir() -> Path | None:
