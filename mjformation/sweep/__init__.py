@@ -47,11 +47,12 @@ from pathlib import Path
 
 from .. import results
 from ..schema import ScenarioError
-from .execute import SweepInterrupted, _connect_dask, _execute_dask, _execute_local, _Stop, _StopFlag
+from .. import signals
+from .execute import SweepInterrupted, connect_dask, execute_dask, execute_local
 from .grid import MAX_RUNS, Point, SweepError, check_grid_size, grid, parse_param, run_id, split_values
-from .log import TIMING_KEYS, _Log, _write_synced, read_csv
+from .log import TIMING_KEYS, Log, read_csv, write_synced
 from .plots import default_metrics, plot_sweep
-from .task import FINISHED, _row_from_dir, run_point
+from .task import FINISHED, row_from_dir, run_point
 
 __all__ = ["FINISHED", "MAX_RUNS", "TIMING_KEYS", "Point", "SweepError", "SweepInterrupted", "add_arguments",
            "check_grid_size", "default_metrics", "grid", "parse_param", "plot_sweep", "read_csv", "run_cli",
@@ -60,8 +61,9 @@ __all__ = ["FINISHED", "MAX_RUNS", "TIMING_KEYS", "Point", "SweepError", "SweepI
 SWEEP_VERSION = 1
 
 
-def _check_out(out: Path, base: dict, backend: str, deviation: bool) -> None:
-    """Refuse an OUT that is not a directory, holds another sweep, or holds something else."""
+def _check_out(out: Path, definition: dict) -> None:
+    """Refuse an OUT that is not a directory, holds another sweep (another base scenario, backend,
+    deviation setting or grid: parameters, values and seeds), or holds something else."""
     if out.exists() and not out.is_dir():
         raise SweepError(f"{out}: exists and is not a directory")
     if (out / "sweep.json").exists():
@@ -69,14 +71,19 @@ def _check_out(out: Path, base: dict, backend: str, deviation: bool) -> None:
             old = json.loads((out / "sweep.json").read_text())
         except ValueError:
             old = {}
-        if old.get("base") != base or old.get("backend") != backend or old.get("deviation") != deviation:
-            raise SweepError(f"{out}: holds a sweep of another base scenario or backend; choose another --out")
+        differs = [what for what, key in (("base scenario", "base"), ("backend", "backend"),
+                                          ("deviation setting", "deviation"), ("--param grid", "params"),
+                                          ("--seeds", "seeds"))
+                   if old.get(key) != json.loads(json.dumps(definition[key], allow_nan=False))]
+        if differs:
+            raise SweepError(f"{out}: holds a sweep of another {' and '.join(differs)}; run the same command as "
+                             f"before to resume it, or choose another --out")
     elif out.is_dir() and any(out.iterdir()):
         raise SweepError(f"{out}: is not empty and holds no sweep; choose another --out")
-    results._check_writable(out.parent if not out.exists() else out, out.name)
+    results.check_output(out, directory=True)
 
 
-def _todo(points: list[Point], log: "_Log", out: Path, task: dict) -> tuple[list[dict], list[dict]]:
+def _todo(points: list[Point], log: "Log", out: Path, task: dict) -> tuple[list[dict], list[dict]]:
     """The tasks still to run, and the rows recovered from complete run directories whose row was
     lost. A point is done when its row says complete or diverged and its directory is complete."""
     todo, recovered = [], []
@@ -87,7 +94,7 @@ def _todo(points: list[Point], log: "_Log", out: Path, task: dict) -> tuple[list
         if row is not None and row.get("status") in FINISHED and complete:
             continue
         if row is None and complete:
-            row = _row_from_dir(p, run_dir)
+            row = row_from_dir(p, run_dir)
             if row is not None:
                 recovered.append(row)
                 continue
@@ -113,8 +120,8 @@ def sweep(scenario_path, params: list[str], out_dir, seeds: int = 1, backend: st
     if workers < 1:
         raise SweepError(f"workers must be at least 1, got {workers}")
     out = Path(out_dir)
-    with _StopFlag() as stop:
-        base_seed, base, parsed, points = _validated_grid(scenario_path, params, seeds, overrides, stop, out)
+    with signals.protected():  # a signal is recorded; the sweep stops at its next safe point
+        base_seed, base, parsed, points = _validated_grid(scenario_path, params, seeds, overrides, out)
         if deviation is None:
             deviation = backend == "physics"
         definition = {"sweep": SWEEP_VERSION,
@@ -123,30 +130,29 @@ def sweep(scenario_path, params: list[str], out_dir, seeds: int = 1, backend: st
                       "base_seed": base_seed, "overrides": list(overrides), "deviation": deviation,
                       "points": [{"id": p.id, "params": p.values, "seed": p.seed} for p in points],
                       "base": base}
-        _check_out(out, base, backend, deviation)
-        client = _connect_dask(dask) if dask and dask != "local" else None  # before OUT is created
+        _check_out(out, definition)
+        client = connect_dask(dask) if dask and dask != "local" else None  # before OUT is created
 
         def execute(todo, record, bar):
             if dask:
-                _execute_dask(todo, workers, client, record, bar, stop)
+                execute_dask(todo, workers, client, record, bar)
             else:
-                _execute_local(todo, workers, record, bar, stop)
+                execute_local(todo, workers, record, bar)
 
         try:
-            if stop.signum is not None:
-                raise SweepInterrupted(stop.signum, out, None, len(points))
+            if signals.pending() is not None:
+                raise SweepInterrupted(signals.pending(), out, None, len(points))
             task = {"base": base, "backend": backend, "deviation": deviation}
-            finished = _run_grid(out, points, [p for p, _ in parsed], definition, task, execute, stop, progress,
-                                 metrics)
+            finished = _run_grid(out, points, [p for p, _ in parsed], definition, task, execute, progress, metrics)
         finally:
             if client is not None:
                 client.close()
-        if stop.signum is not None:  # every run had ended: the caller was asked to stop anyway
-            raise SweepInterrupted(stop.signum, out, finished, len(points))
+        if signals.pending() is not None:  # every run had ended: the caller was asked to stop anyway
+            raise SweepInterrupted(signals.pending(), out, finished, len(points))
     return out
 
 
-def _validated_grid(scenario_path, params, seeds, overrides, stop, out):
+def _validated_grid(scenario_path, params, seeds, overrides, out):
     """(base seed, resolved base scenario, parsed params, points) once every point validates;
     SweepError / ScenarioError otherwise, SweepInterrupted if a signal came meanwhile."""
     from .. import api
@@ -168,8 +174,8 @@ def _validated_grid(scenario_path, params, seeds, overrides, stop, out):
     check_grid_size(parsed, seeds)
     points = grid(parsed, seeds, base_sc.seed)
     for p in points:
-        if stop.signum is not None:
-            raise SweepInterrupted(stop.signum, out, None, len(points))
+        if signals.pending() is not None:
+            raise SweepInterrupted(signals.pending(), out, None, len(points))
         try:
             api.load(base, p.overrides)
         except ScenarioError as exc:
@@ -177,18 +183,18 @@ def _validated_grid(scenario_path, params, seeds, overrides, stop, out):
     return base_sc.seed, base, parsed, points
 
 
-def _run_grid(out: Path, points: list[Point], params: list[str], definition: dict, task: dict, execute, stop,
+def _run_grid(out: Path, points: list[Point], params: list[str], definition: dict, task: dict, execute,
               progress: bool, metrics: list[str] | None) -> int:
     """Create or resume the sweep directory, run what is missing with `execute(todo, record, bar)`,
     then write the tables and plots; return the number of distinct points whose runs have finished
-    (complete or diverged). Raises SweepInterrupted, with that number, when `stop` reports a signal
+    (complete or diverged). Raises SweepInterrupted, with that number, when a signal is recorded
     during the runs."""
     (out / "runs").mkdir(parents=True, exist_ok=True)
     lock = _lock(out)
     try:
-        _write_synced(out / "sweep.json", json.dumps(definition, indent=2, allow_nan=False) + "\n")
+        write_synced(out / "sweep.json", json.dumps(definition, indent=2, allow_nan=False) + "\n")
         _clean_partials(out / "runs")
-        log = _Log(out, points, params)
+        log = Log(out, points, params)
         try:
             todo, recovered = _todo(points, log, out, task)
             log.rows.update((row["id"], row) for row in recovered)
@@ -207,9 +213,9 @@ def _run_grid(out: Path, points: list[Point], params: list[str], definition: dic
 
             bar = _bar(total, finished, str(out.name), progress)
             try:
-                stop.check()
+                signals.check()
                 execute(todo, record, bar)
-            except _Stop as exc:
+            except signals.Interrupted as exc:
                 raise SweepInterrupted(exc.signum, out, finished, total) from None
             finally:
                 bar.close()
@@ -264,12 +270,13 @@ def _clean_partials(runs: Path) -> None:
 
 def add_arguments(sp) -> None:
     """The `sweep` verb's arguments (shared by cli.py and `python -m mjformation.sweep`)."""
-    sp.add_argument("scenario", metavar="SCENARIO", help="base scenario YAML file")
+    sp.add_argument("scenario", metavar="SCENARIO", help="base scenario YAML file, or a bundled scenario's name")
     sp.add_argument("--param", dest="params", action="append", required=True, metavar="PATH=V1,V2,...",
                     help="a swept key and its values (split at commas outside brackets; each read as YAML)")
     sp.add_argument("--out", required=True, metavar="DIR", help="sweep directory (re-running resumes it)")
     sp.add_argument("--seeds", type=int, default=1, help=f"seeds per point: seed, seed+1, ... (default 1; at most {MAX_RUNS:,} runs in all)")
-    sp.add_argument("--backend", choices=("kinematic", "physics"), default="physics")
+    sp.add_argument("--backend", choices=("kinematic", "physics"), default="physics",
+                    help="physics (the default here; `run` defaults to kinematic) or kinematic")
     sp.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
     sp.add_argument("--dask", metavar="local|tcp://HOST:PORT", default=None,
                     help="run on Dask: a LocalCluster, or an existing scheduler (e.g. dask-jobqueue)")
@@ -283,13 +290,10 @@ def add_arguments(sp) -> None:
 
 
 def run_cli(args) -> int:
-    """Dispatch of the `sweep` verb: 0 done (failed points are rows), 2 invalid input, 130/143."""
-    try:
-        out = sweep(args.scenario, args.params, args.out, seeds=args.seeds, backend=args.backend,
-                    workers=args.workers, dask=args.dask, progress=not args.quiet and sys.stderr.isatty(),
-                    overrides=args.sets, metrics=args.metrics, deviation=False if args.no_deviation else None)
-    except SweepInterrupted as exc:
-        print(str(exc), file=sys.stderr)
-        return 128 + int(exc.signum)
+    """Dispatch of the `sweep` verb: 0 done (failed points are rows), 2 invalid input; a signal is
+    a SweepInterrupted (`signals.Interrupted`: the command line exits 128 + signum)."""
+    out = sweep(args.scenario, args.params, args.out, seeds=args.seeds, backend=args.backend,
+                workers=args.workers, dask=args.dask, progress=not args.quiet and sys.stderr.isatty(),
+                overrides=args.sets, metrics=args.metrics, deviation=False if args.no_deviation else None)
     print(out / "sweep.csv")
     return 0

@@ -1,5 +1,9 @@
 """Running a sweep's tasks: a local spawn process pool or Dask, and stopping either on SIGINT /
-SIGTERM (no new run starts, running ones end as `interrupted`, finished rows are kept)."""
+SIGTERM (no new run starts, running ones end as `interrupted`, finished rows are kept).
+
+The sweep runs inside a `signals.protected()` block: a signal is only recorded there (nothing is
+raised inside the executors' internals, which could leave their locks taken), and the executors
+poll it with `signals.check()` between waits; `signals.Interrupted` then stops the pool."""
 
 from __future__ import annotations
 
@@ -8,60 +12,34 @@ import os
 import signal
 from pathlib import Path
 
+from .. import signals
 from .grid import SweepError
-from .task import _error_row, _worker_init, run_point
+from .task import error_row, worker_init, run_point
 
 
-class SweepInterrupted(Exception):
+class SweepInterrupted(signals.Interrupted):
     """The sweep was stopped by SIGINT/SIGTERM; finished rows are kept. `signum` says which; `done`
     is the number of distinct points whose runs have finished (complete or diverged) of `total`,
-    None when the signal came before the sweep directory was looked at."""
+    None when the signal came before the sweep directory was looked at. The command line prints
+    `message` and exits 128 + signum, as for any `signals.Interrupted`."""
 
     def __init__(self, signum: int, out_dir: Path, done: int | None, total: int):
         name = signal.Signals(signum).name
         if done is None:
-            message = f"sweep interrupted by {name} before its runs started; run the same command again to start it"
+            text = f"sweep interrupted by {name} before its runs started; run the same command again to start it"
         else:
-            message = (f"sweep interrupted by {name}: {done}/{total} runs finished in {out_dir}; "
-                       f"run the same command again to resume")
-        super().__init__(message)
-        self.signum, self.out_dir, self.done, self.total = signum, out_dir, done, total
+            text = (f"sweep interrupted by {name}: {done}/{total} runs finished in {out_dir}; "
+                    f"run the same command again to resume")
+        BaseException.__init__(self, text)
+        self.signum, self.stage = int(signum), None
+        self.out_dir, self.done, self.total = out_dir, done, total
 
+    def __reduce__(self):
+        return type(self), (self.signum, self.out_dir, self.done, self.total)
 
-
-class _Stop(Exception):
-    def __init__(self, signum):
-        self.signum = signum
-
-
-class _StopFlag:
-    """SIGTERM and SIGINT set a flag (no exception raised inside executor internals: that could
-    leave their locks taken); the sweep checks it at its safe points. Left alone outside the main thread."""
-
-    def __init__(self):
-        self.signum = None
-        self._old = {}
-
-    def __enter__(self):
-        def handler(signum, frame):
-            if self.signum is None:
-                self.signum = signum
-
-        try:
-            for s in (signal.SIGTERM, signal.SIGINT):
-                self._old[s] = signal.signal(s, handler)
-        except ValueError:
-            pass
-        return self
-
-    def __exit__(self, *exc):
-        for s, h in self._old.items():
-            signal.signal(s, h)
-        return False
-
-    def check(self):
-        if self.signum is not None:
-            raise _Stop(self.signum)
+    @property
+    def message(self) -> str:
+        return str(self)
 
 
 def _local_pool(workers: int):
@@ -71,11 +49,11 @@ def _local_pool(workers: int):
 
     ctx = mp.get_context("spawn")
     stopping = ctx.Event()
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init, initargs=(stopping,))
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=worker_init, initargs=(stopping,))
     return pool, stopping
 
 
-def _execute_local(tasks, workers, record, bar, stop):
+def execute_local(tasks, workers, record, bar):
     """Run tasks on a spawn process pool; a crashed worker (BrokenProcessPool) gets its points
     retried one at a time in their own process, so a crash is pinned to its point. Each future's
     row is collected once: here while the sweep runs, or by `_stop_pool` if it is stopped first."""
@@ -90,7 +68,7 @@ def _execute_local(tasks, workers, record, bar, stop):
     pending = set(futures)  # not collected yet
     try:
         while pending:
-            stop.check()
+            signals.check()
             finished, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
             for fut in finished:
                 try:
@@ -100,24 +78,24 @@ def _execute_local(tasks, workers, record, bar, stop):
                     continue
                 record(row)
                 bar.update(1)
-    except _Stop:
+    except signals.Interrupted:
         _stop_pool(pool, stopping, pending, record)
         raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
     for task in suspects:
-        stop.check()
+        signals.check()
         single, stopping = _local_pool(1)
         fut = single.submit(run_point, task)
         try:
             while not fut.done():
-                stop.check()
+                signals.check()
                 wait([fut], timeout=0.2)
             try:
                 row = fut.result()
             except BrokenProcessPool as exc:
-                row = _error_row(task, f"worker process died ({exc})")
-        except _Stop:
+                row = error_row(task, f"worker process died ({exc})")
+        except signals.Interrupted:
             _stop_pool(single, stopping, {fut}, record)
             raise
         finally:
@@ -152,7 +130,7 @@ def _stop_pool(pool, stopping, pending, record, grace: float = 30.0):
                 os.kill(proc.pid, signal.SIGKILL)
 
 
-def _connect_dask(address: str):
+def connect_dask(address: str):
     """A client of an existing Dask scheduler, or SweepError (one line) if it cannot be reached;
     the wait is Dask's `distributed.comm.timeouts.connect` (30 s unless configured)."""
     from distributed import Client
@@ -163,7 +141,7 @@ def _connect_dask(address: str):
         raise SweepError(f"--dask {address}: cannot reach the scheduler ({exc})".replace("\n", " ")) from None
 
 
-def _execute_dask(tasks, workers, client, record, bar, stop):
+def execute_dask(tasks, workers, client, record, bar):
     """Run tasks on Dask: `client` of an existing scheduler, or None for a new LocalCluster."""
     from distributed import Client, LocalCluster, wait
 
@@ -179,7 +157,7 @@ def _execute_dask(tasks, workers, client, record, bar, stop):
         pending = set(futs)
         try:
             while pending:
-                stop.check()
+                signals.check()
                 with contextlib.suppress(Exception):  # distributed's TimeoutError: poll again
                     wait(list(pending), timeout=0.2, return_when="FIRST_COMPLETED")
                 for fut in [f for f in pending if f.done()]:
@@ -187,10 +165,10 @@ def _execute_dask(tasks, workers, client, record, bar, stop):
                     try:
                         row = fut.result()
                     except Exception as exc:  # noqa: BLE001 - a lost worker: the point is a failed row
-                        row = _error_row(futs[fut], f"dask task failed ({type(exc).__name__}: {exc})")
+                        row = error_row(futs[fut], f"dask task failed ({type(exc).__name__}: {exc})")
                     record(row)
                     bar.update(1)
-        except _Stop:
+        except signals.Interrupted:
             client.cancel(list(pending))
             raise
     finally:

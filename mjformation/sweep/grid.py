@@ -62,7 +62,7 @@ def parse_param(spec: str) -> tuple[str, list]:
             values.append(yaml.safe_load(text))
         except yaml.YAMLError:
             raise SweepError(f"--param {path}: cannot read value {text!r} as YAML") from None
-    if len({_canon(v) for v in values}) != len(values):
+    if len({canon(v) for v in values}) != len(values):
         raise SweepError(f"--param {path}: repeated value in {raw!r}")
     return path, values
 
@@ -79,12 +79,12 @@ class Point:
         return [f"{k}={json.dumps(v)}" for k, v in self.values.items()] + [f"seed={self.seed}"]
 
 
-def _canon(v) -> str:
+def canon(v) -> str:
     return json.dumps(v, sort_keys=True, separators=(",", ":"))
 
 
 def _slug(v) -> str:
-    s = v if isinstance(v, str) else _canon(v)
+    s = v if isinstance(v, str) else canon(v)
     s = re.sub(r"[^A-Za-z0-9.+-]+", "_", s).strip("_")
     return s or "_"
 
@@ -94,7 +94,7 @@ def run_id(values: dict, seed: int) -> str:
     full (path, value) set so that ids never collide."""
     slug = "_".join(f"{k.split('.')[-1]}-{_slug(v)}" for k, v in values.items())
     slug = (slug[:80] + "_" if slug else "") + f"s{seed}"
-    digest = hashlib.sha1(_canon([sorted(values.items()), seed]).encode()).hexdigest()[:8]
+    digest = hashlib.sha1(canon([sorted(values.items()), seed]).encode()).hexdigest()[:8]
     return f"{slug}_{digest}"
 
 

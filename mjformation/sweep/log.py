@@ -11,7 +11,7 @@ import os
 from pathlib import Path
 
 from .. import results
-from .grid import Point, _canon
+from .grid import Point, canon
 
 TIMING_KEYS = ("pid", "host", "start", "end", "wall_s")
 
@@ -25,17 +25,17 @@ def csv_cell(v) -> str:
     if isinstance(v, float):
         return repr(v) if math.isfinite(v) else ""
     if isinstance(v, (dict, list)):
-        return _canon(v)
+        return canon(v)
     return str(v)
 
 
-def _write_synced(path: Path, text: str) -> None:
+def write_synced(path: Path, text: str) -> None:
     """Replace `path` by `text` atomically, fsynced before the rename: resume trusts these files
     after a kill or a power cut."""
     results.write_file(path, lambda tmp: tmp.write_text(text), fsync=True)
 
 
-class _Log:
+class Log:
     """rows.jsonl (append + fsync per row), sweep.csv and timings.csv (atomic rewrite).
 
     rows.jsonl holds one line per run id: `start(redo)` rewrites it without the rows of the runs
@@ -65,7 +65,7 @@ class _Log:
         log = self.out / "rows.jsonl"
         text = "".join(json.dumps(r, allow_nan=False) + "\n" for r in self.rows.values())
         if not log.exists() or log.read_text() != text:
-            _write_synced(log, text)
+            write_synced(log, text)
         self._fh = open(log, "a")
 
     def close(self):
@@ -104,14 +104,14 @@ class _Log:
             p, m = r.get("params", {}), r.get("metrics", {})
             w.writerow([r["id"], *[csv_cell(p.get(k)) for k in params], r["seed"], r["status"], r.get("error", ""),
                         *[csv_cell(m.get(k)) for k in metric_cols]])
-        _write_synced(self.out / "sweep.csv", buf.getvalue())
+        write_synced(self.out / "sweep.csv", buf.getvalue())
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
         w.writerow(["id", *TIMING_KEYS])
         for r in rows:
             t = r.get("_timing") or {}
             w.writerow([r["id"], *[csv_cell(t.get(k)) for k in TIMING_KEYS]])
-        _write_synced(self.out / "timings.csv", buf.getvalue())
+        write_synced(self.out / "timings.csv", buf.getvalue())
 
 
 def read_csv(path) -> list[dict]:

@@ -5,10 +5,10 @@ from __future__ import annotations
 import difflib
 import math
 import re
-import sys
 from pathlib import Path
 
-from .grid import _canon
+from ..notes import note
+from .grid import canon
 from .task import FINISHED
 
 
@@ -49,14 +49,14 @@ def plot_sweep(out: Path, rows: list[dict], params: list[str], metrics: list[str
     x_key, others = params[0], params[1:]
     xs_all = [r["params"].get(x_key) for r in rows]
     numeric_x = all(_num(x) is not None for x in xs_all)
-    categories = list(dict.fromkeys(_canon(x) for x in xs_all))
+    categories = list(dict.fromkeys(canon(x) for x in xs_all))
     plots = out / "plots"
     plots.mkdir(exist_ok=True)
     columns = {k for r in rows for k in r.get("metrics", {})}
     for metric in (m for m in metrics if m not in columns):  # known only once the runs have given their metrics
         like = difflib.get_close_matches(metric, sorted(columns), n=1)
         hint = f" (did you mean {like[0]!r}?)" if like else ""
-        print(f"note: --metric {metric!r}: no such column in {out / 'sweep.csv'}, not plotted{hint}", file=sys.stderr)
+        note(f"--metric {metric!r}: no such column in {out / 'sweep.csv'}, not plotted{hint}")
     paths = []
     for metric in (m for m in metrics if m in columns):
         fig, ax = plt.subplots(figsize=(6, 4), layout="constrained")
@@ -69,7 +69,7 @@ def plot_sweep(out: Path, rows: list[dict], params: list[str], metrics: list[str
                 continue
             label = ", ".join(f"{k.split('.')[-1]}={r['params'].get(k)}" for k in others)
             x = r["params"].get(x_key)
-            groups.setdefault(label, []).append((float(x) if numeric_x else categories.index(_canon(x)), y))
+            groups.setdefault(label, []).append((float(x) if numeric_x else categories.index(canon(x)), y))
         if not groups:
             plt.close(fig)
             continue

@@ -69,7 +69,7 @@ def run_point(task: dict) -> dict:
     return row
 
 
-def _row_from_dir(point: Point, run_dir: Path) -> dict | None:
+def row_from_dir(point: Point, run_dir: Path) -> dict | None:
     """A finished run directory whose row was lost (killed between rename and the row append)."""
     try:
         m = json.loads((run_dir / "metrics.json").read_text())
@@ -82,7 +82,7 @@ def _row_from_dir(point: Point, run_dir: Path) -> dict | None:
 
 
 
-def _worker_init(stopping):
+def worker_init(stopping):
     """A pool worker outside a run ignores SIGINT and SIGTERM (the run loop installs its own
     handlers, so a signal during a run ends it as `interrupted`). Ctrl-C reaches the whole process
     group, and a worker that died of a signal while idle would break the pool and lose the rows of
@@ -94,6 +94,7 @@ def _worker_init(stopping):
 
 
 
-def _error_row(task, message):
+def error_row(task, message):
+    """The row of a point whose task failed outside `run_point` (a worker died, a Dask task was lost)."""
     return {"id": task["id"], "params": task["values"], "seed": task["seed"], "status": "error",
             "error": message, "metrics": {}, "_timing": {}}
