@@ -2,14 +2,17 @@
 
 Importing the package is cheap (no NumPy, MuJoCo, numba or matplotlib), so that the command line
 can install its signal handlers right after it; `register_controller` is imported on first use.
+Importing it changes nothing outside the package (no environment variable, no import hook, no
+other package's attribute): what rendering needs is set up by the code that renders.
+
+`MjformationNote` is the warning category of the package's notes (`mjformation.notes`).
 """
 __version__ = "0.1.0"
 
-from .media import read_video, watch_mediapy as _watch_mediapy
+from .media import read_video
+from .notes import MjformationNote
 
-_watch_mediapy()  # a notebook's `import mediapy` then works on the package's own ffmpeg
-
-__all__ = ["__version__", "read_video", "register_controller"]
+__all__ = ["MjformationNote", "__version__", "read_video", "register_controller"]
 
 
 def __getattr__(name: str):

@@ -36,7 +36,6 @@ import csv
 import json
 import os
 import re
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -44,6 +43,7 @@ import scipy.io
 import yaml
 
 from .metrics import flatten
+from .notes import note as warn
 from .results import check_output, check_place, controller_of, load, write_file, write_files
 
 FORMATS = ("csv", "mat")
@@ -189,7 +189,7 @@ def write_csv(run, out_dir) -> list[Path]:
 
     kind, scenario, note = controller_of(run)  # the controller type's own tables (l–φ: pairs.csv)
     if note:
-        print(note, file=sys.stderr)
+        warn(note)
     own = kind.tables(scenario, arrays) if scenario is not None else []
     if own and list(scenario.names) != names:  # the run's scenario.yaml does not describe its arrays
         where = f"{Path(run.path) / 'scenario.yaml'}: " if run.path is not None else ""

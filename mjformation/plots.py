@@ -24,7 +24,6 @@ from __future__ import annotations
 import functools
 import math
 import os
-import sys
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,6 +35,7 @@ from matplotlib.lines import Line2D
 
 from . import obstacles
 from .channel import delivered_fraction
+from .notes import note as warn
 from .results import check_output, controller_of, write_files
 
 FORMATS = ("png", "svg", "pdf")
@@ -516,7 +516,7 @@ def applicable(runs) -> list[str]:
     keys = ["headings", "speeds", "angular_velocities", "trajectories"]
     kind, _, note = controller_of(traces[0].run)
     if note:
-        print(note, file=sys.stderr)
+        warn(note)
     keys += list(kind.figures)
     if any("wheel_speed" in tr.run.arrays for tr in traces):
         keys += ["wheel_speeds", "slip"]

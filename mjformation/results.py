@@ -23,7 +23,6 @@ import platform
 import shutil
 import socket
 import subprocess
-import sys
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,6 +32,8 @@ import numpy as np
 import yaml
 
 from . import __version__, metrics
+from .jsontext import rounded
+from .notes import note
 from .runview import RunArrays
 
 RESULT_FILES = ("results.npz", "metrics.json", "scenario.yaml")
@@ -135,7 +136,7 @@ def transient(path, kind: str, keep_suffix: bool = False) -> Path:
 
 
 def _note(text: str) -> None:
-    print(f"note: {text}", file=sys.stderr)
+    note(text)
 
 
 # --- where a run goes -----------------------------------------------------------------------------
@@ -344,7 +345,7 @@ def metrics_of(result) -> dict:
         data["error"] = result.error
     data.update(metrics.compute(result))
     data["provenance"] = provenance(result)
-    return metrics.json_safe(data)
+    return rounded(metrics.json_safe(data))
 
 
 def write(result, target: Target, metrics_: dict | None = None) -> Path:
@@ -702,10 +703,10 @@ def controller_of(run: Run):
     try:
         scenario = load_scenario(run)  # imports the plugins it names, where they can be found
     except ValueError as exc:
-        return type_of(None), None, f"note: {run.path}: controller {name!r}: generic figures and tables only ({exc})"
+        return type_of(None), None, f"{run.path}: controller {name!r}: generic figures and tables only ({exc})"
     kind = scenario.controller_type
     if not kind.registered:
-        return kind, None, f"note: controller {name!r} is not registered here: generic figures and tables only"
+        return kind, None, f"controller {name!r} is not registered here: generic figures and tables only"
     return kind, scenario, None
 
 

@@ -11,13 +11,13 @@ scene slots (`overlays`), and draws each frame with them.
 from __future__ import annotations
 
 import math
-import sys
 
 import numpy as np
 
 from .. import results
 from . import overlays
 from .camera import CAMERAS, fleet_camera
+from ..notes import note
 from .gl import RenderError, make_renderer
 from .overlays import GHOST_TRAIL_Z, PALETTE, TRAIL_Z, Stamp, link_alpha, rgba
 
@@ -243,8 +243,8 @@ class FrameRenderer:
             self.edge_alpha = link_alpha(np.asarray(age, dtype=float)[:T][self.ticks], fresh)
         kind = sc.controller_type
         if not kind.registered:
-            print(f"note: controller {kind.name!r} is not registered here (its plugin is not loaded): "
-                  "the video shows its links, no desired slots", file=sys.stderr)
+            note(f"controller {kind.name!r} is not registered here (its plugin is not loaded): "
+                 "the video shows its links, no desired slots")
         self.slots = kind.overlay(sc)  # desired positions of some robots (l–φ: each follower's slot)
         self._trails = self._trail_segments(trail_tolerance_px, max_trail_segments) if trails else None
         n_dyn = self._count_dynamic()
