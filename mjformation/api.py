@@ -9,15 +9,16 @@
     frames, fps = mjf.read_video(mjf.render_run(out.path))
 """
 
-from __future__ import annotations
+from dataclasses import dataclass as _dataclass
+from pathlib import Path as _Path
 
-from dataclasses import dataclass
-from pathlib import Path
+from . import results as _results, scenario as _scenario, signals as _signals
+from .notes import MjformationNote
+from .signals import Interrupted  # what a signal before the simulation raises
+from .simulate import Result, simulate as _simulate
 
-from . import results, scenario as _scenario
-from . import signals
-from .signals import Interrupted  # noqa: F401  (what a signal before the simulation raises)
-from .simulate import Result, simulate
+__all__ = ["Interrupted", "MjformationNote", "Outcome", "Result", "export", "export_mjcf", "frames", "load",
+           "load_run", "plot", "read_video", "render_run", "run", "view"]
 
 
 def load(source, overrides: list[str] = ()) -> _scenario.Scenario:
@@ -30,12 +31,12 @@ def load(source, overrides: list[str] = ()) -> _scenario.Scenario:
     return _scenario.load(resolve_scenario(str(source)), list(overrides))
 
 
-@dataclass
+@_dataclass
 class Outcome:
     """A finished run: the in-memory Result, and where it was written (None if not written)."""
 
     result: Result
-    path: Path | None
+    path: _Path | None
     metrics: dict
     late_signal: int | None = None  # SIGINT/SIGTERM that arrived after the tick loop had ended
 
@@ -57,54 +58,57 @@ def run(sc, backend: str = "kinematic", out=None, overwrite: bool = False, progr
     diverged and interrupted runs are written with their status, and a signal while they are
     written waits until the directory is in place (`late_signal`). A signal before the simulation
     starts raises Interrupted: nothing simulated, nothing written. Called from interruptible code
-    (signals.py), a signal is raised as Interrupted once the run is written; code that reads the
-    signal from the Outcome instead calls this in a `signals.protected()` block and `take()`s it."""
-    with signals.protected() as guard:
-        target = results.plan(sc.name, backend, out, overwrite) if write else None
-        result = simulate(sc, backend, progress=progress)
-        metrics = results.metrics_of(result)
+    (_signals.py), a signal is raised as Interrupted once the run is written; code that reads the
+    signal from the Outcome instead calls this in a `_signals.protected()` block and `take()`s it."""
+    with _signals.protected() as guard:
+        target = _results.plan(sc.name, backend, out, overwrite) if write else None
+        result = _simulate(sc, backend, progress=progress)
+        metrics = _results.metrics_of(result)
         if target is None:
             outcome = Outcome(result, None, metrics)
         else:
-            path = results.write(result, target, metrics)
+            path = _results.write(result, target, metrics)
             outcome = Outcome(result, path, metrics)
-        late = signals.pending()
+        late = _signals.pending()
         if late is not None and result.status != "interrupted":
             outcome.late_signal = late
         guard.stage = outcome.stop_note
         return outcome
 
 
-def load_run(path) -> results.Run:
-    return results.load(path)
+def load_run(path) -> _results.Run:
+    return _results.load(path)
 
 
-def plot(run_dirs, out_dir, fmt: str = "png") -> list[Path]:
+def plot(run_dirs, out_dir, fmt: str = "png") -> list[_Path]:
     from .plots import write_plots
 
-    runs = [results.load(p) for p in run_dirs]
-    return write_plots(runs, Path(out_dir), fmt=fmt)
+    runs = [_results.load(p) for p in run_dirs]
+    return write_plots(runs, _Path(out_dir), fmt=fmt)
 
 
-def export(run_dir, fmt: str, out=None) -> list[Path]:
+def export(run_dir, fmt: str, out=None) -> list[_Path]:
     from .export import export_run
 
-    run = results.load(run_dir)
-    out = Path(out) if out is not None else Path(run_dir) / ("export" if fmt == "csv" else "results.mat")
+    run = _results.load(run_dir)
+    out = _Path(out) if out is not None else _Path(run_dir) / ("export" if fmt == "csv" else "_results.mat")
     produced = export_run(run, fmt, out)
-    return produced if isinstance(produced, list) else [Path(produced)]
+    return produced if isinstance(produced, list) else [_Path(produced)]
 
 
-def export_mjcf(sc, path) -> Path:
+def export_mjcf(sc, path) -> _Path:
     from .world import export_mjcf as _export, build_world
 
     sc.check_for_physics()  # the world a physics run would build, refused where such a run is
-    results.check_output(path)  # before the world is composed
-    return Path(_export(build_world(sc), path))
+    _results.check_output(path)  # before the world is composed
+    return _Path(_export(build_world(sc), path))
 
 
-def render_run(run_dir, out=None, progress: bool = False, copy_to_renders: bool = False, **options) -> Path:
+def render_run(run_dir, out=None, progress: bool = False, copy_to_renders: bool = False, **options) -> _Path:
     from .render import render_run as _render
+    from .render.gl import configure
+
+    configure()  # MUJOCO_GL, where unset: what the video is drawn with (MuJoCo may already be imported)
 
     return _render(run_dir, out=out, progress=progress, copy_to_renders=copy_to_renders, **options)
 
@@ -112,6 +116,9 @@ def render_run(run_dir, out=None, progress: bool = False, copy_to_renders: bool 
 def frames(run_dir, *, width: int = 640, height: int = 480, fps: float = 30, **options):
     """The video frames of a run as one uint8 array (F, H, W, 3), for `mediapy.show_video`."""
     from .render import frames as _frames
+    from .render.gl import configure
+
+    configure()
 
     return _frames(run_dir, width=width, height=height, fps=fps, **options)
 
@@ -126,14 +133,18 @@ def read_video(path):
 
 def view(run_dir, speed: float = 1.0) -> None:
     """Replay a run in MuJoCo's interactive viewer (a window: needs a display)."""
-    import os
+    from .render.gl import has_display
 
-    run = results.load(run_dir)
-    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        raise results.RunDirError(
+    run = _results.load(run_dir)
+    if not has_display():
+        raise _results.RunDirError(
             f"{run_dir}: no display for the interactive viewer (DISPLAY is not set); "
             f"render a video instead: mjformation render {run_dir}"
         )
     from .viewer import replay
 
     replay(run, speed=speed)
+
+
+def __dir__():
+    return sorted(__all__)

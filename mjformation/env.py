@@ -70,28 +70,20 @@ Not modelled here (the run loop's features): the scenario's `communication` (the
 
 from __future__ import annotations
 
-import argparse
-import ctypes.util
 import math
-import os
-import sys
 import warnings
 from collections import OrderedDict
 
 import numpy as np
 
 
-def _has_display() -> bool:
-    if sys.platform.startswith("linux"):
-        return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-    return True
+# dm_control picks its GL backend from MUJOCO_GL when it is first imported; unset, it tries GLFW,
+# then EGL and OSMesa. `python -m mjformation.env` (a program that renders) sets it first, by the
+# package's one rule; an importer of this module chooses for itself.
+if __name__ == "__main__":
+    from mjformation.render.gl import configure
 
-
-# Headless (no display) and MUJOCO_GL unset: off-screen rendering (physics.render) through EGL, as
-# the rest of mjformation does (render.py), when an EGL library is there. dm_control reads MUJOCO_GL
-# when it is first imported.
-if not os.environ.get("MUJOCO_GL") and not _has_display() and ctypes.util.find_library("EGL"):
-    os.environ["MUJOCO_GL"] = "egl"
+    configure(window=True)
 
 with warnings.catch_warnings():  # headless: dm_control probes GLFW first and warns; EGL/OSMesa follow
     warnings.filterwarnings("ignore", message=r".*DISPLAY environment variable is missing")
@@ -107,6 +99,7 @@ from .backends.physics import HEIGHT_TOL, HEIGHT_TOL_MIN, TIP_ANGLE, WINDUP, ste
 from .controllers.leader import Leader
 from .geometry import wrap
 from .robot import Limiter, wheel_speeds
+from .render.gl import has_display
 from .schema import ScenarioError
 from .world import WorldIndex, build_world
 
@@ -417,42 +410,45 @@ def expert_policy(env):
 # --- viewer ----------------------------------------------------------------------------------
 
 def main(argv=None) -> int:
-    """`python -m mjformation.env SCENARIO`: the environment in dm_control's interactive viewer."""
-    ap = argparse.ArgumentParser(prog="python -m mjformation.env", description=main.__doc__)
-    ap.add_argument("scenario", help="scenario YAML file")
-    ap.add_argument("--policy", choices=("expert", "zero", "random"), default="expert",
-                    help="who drives the followers: the scenario's law from observations (default), "
-                         "zero commands, or uniform random actions")
-    ap.add_argument("--seed", type=int, default=None)
-    ap.add_argument("--no-randomize", action="store_true", help="start at the scenario's poses exactly")
-    args = ap.parse_args(argv)
-    try:
-        env = make_env(args.scenario, seed=args.seed, randomize=not args.no_randomize)
-    except ScenarioError as exc:  # names the file and key itself
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except (OSError, ValueError) as exc:
-        print(f"error: {args.scenario}: {exc}", file=sys.stderr)
-        return 2
-    if not _has_display():
-        print("error: no display (DISPLAY/WAYLAND_DISPLAY unset): dm_control.viewer needs a window; "
-              "run on a machine with a display, or drive make_env(...) headless", file=sys.stderr)
-        return 2
-    spec = env.action_spec()
-    if args.policy == "expert":
-        policy = expert_policy(env)
-    elif args.policy == "zero":
-        def policy(time_step):
-            return np.zeros(spec.shape)
-    else:
-        rng = np.random.RandomState(args.seed)
+    """`python -m mjformation.env SCENARIO`: the environment in dm_control's interactive viewer.
+    Parsing, messages and exit codes are the command line's (`command.execute`)."""
+    from .command import execute, make_parser, parse
 
-        def policy(time_step):
-            return rng.uniform(spec.minimum, spec.maximum)
-    from dm_control import viewer
+    def work() -> tuple[int, list[str]]:
+        ap = make_parser(prog="python -m mjformation.env", description=main.__doc__.splitlines()[0])
+        ap.add_argument("scenario", help="scenario YAML file")
+        ap.add_argument("--policy", choices=("expert", "zero", "random"), default="expert",
+                        help="who drives the followers: the scenario's law from observations (default), "
+                             "zero commands, or uniform random actions")
+        ap.add_argument("--seed", type=int, default=None)
+        ap.add_argument("--no-randomize", action="store_true", help="start at the scenario's poses exactly")
+        args = parse(ap, argv)
+        try:
+            env = make_env(args.scenario, seed=args.seed, randomize=not args.no_randomize)
+        except ScenarioError as exc:  # names the file and key itself
+            return 2, [f"error: {exc}"]
+        except (OSError, ValueError) as exc:
+            return 2, [f"error: {args.scenario}: {exc}"]
+        if not has_display():
+            return 2, ["error: no display (DISPLAY/WAYLAND_DISPLAY unset): dm_control.viewer needs a window; "
+                       "run on a machine with a display, or drive make_env(...) headless"]
+        spec = env.action_spec()
+        if args.policy == "expert":
+            policy = expert_policy(env)
+        elif args.policy == "zero":
+            def policy(time_step):
+                return np.zeros(spec.shape)
+        else:
+            rng = np.random.RandomState(args.seed)
 
-    viewer.launch(env, policy=policy, title=f"mjformation: {env.task.scenario.name}")
-    return 0
+            def policy(time_step):
+                return rng.uniform(spec.minimum, spec.maximum)
+        from dm_control import viewer
+
+        viewer.launch(env, policy=policy, title=f"mjformation: {env.task.scenario.name}")
+        return 0, []
+
+    return execute(work, program=argv is None)
 
 
 if __name__ == "__main__":

@@ -1,22 +1,18 @@
 """Video files on a pip-only machine: the ffmpeg of the `imageio-ffmpeg` wheel, no system ffmpeg.
 
-- `mediapy` is pointed at that binary as soon as it is imported (`watch_mediapy`, called by
-  `import mjformation`), so a notebook's `mediapy.show_video(frames)` / `mediapy.write_video(...)`
-  work without an `apt install ffmpeg`. mediapy itself imports matplotlib and IPython (≈ 2 s), so
-  importing mjformation does not import it: the set-up waits for the user's own `import mediapy`.
-  A later `mediapy.set_ffmpeg(...)` of the user's wins, until a `render` (which always writes
-  with the package's ffmpeg).
+- `mediapy_module()` is mediapy pointed at that binary, at the point of use: `render` writes its
+  videos through it. Importing mjformation leaves mediapy alone (no import hook); a notebook that
+  wants `mediapy.show_video(frames)` / `mediapy.write_video(...)` without a system ffmpeg calls
+  `mjformation.media.mediapy_module()` (or `mediapy.set_ffmpeg(mjformation.media.ffmpeg_exe())`)
+  once.
 - `read_video(path)` reads a video back into frames. `mediapy.read_video` cannot be used here: it
   passes `-vsync`, an option that the wheel's ffmpeg (9.x) no longer accepts.
 """
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 from typing import NamedTuple
-
-_MEDIAPY = "mediapy"
 
 
 def ffmpeg_exe() -> str:
@@ -37,52 +33,6 @@ def mediapy_module():
     import mediapy
 
     return use_bundled_ffmpeg(mediapy)
-
-
-class _SetUpOnImport:
-    """A `sys.meta_path` finder: lets the other finders find `mediapy`, then runs
-    `use_bundled_ffmpeg` on the module right after its own code has run, so the set-up costs
-    nothing until mediapy is imported."""
-
-    def find_spec(self, name, path=None, target=None):
-        if name != _MEDIAPY:
-            return None
-        for finder in sys.meta_path:
-            if finder is self or not hasattr(finder, "find_spec"):
-                continue
-            spec = finder.find_spec(name, path, target)
-            if spec is not None:
-                break
-        else:
-            return None
-        loader = spec.loader
-        if loader is None or not hasattr(loader, "exec_module"):
-            return spec
-        run_module = loader.exec_module
-
-        def exec_module(module):
-            run_module(module)
-            _set_up_quietly(module)
-
-        loader.exec_module = exec_module  # this spec's own loader instance, made by its finder
-        return spec
-
-
-def _set_up_quietly(mediapy) -> None:
-    """The import-time set-up: if the wheel has no binary for this platform, mediapy is left as it
-    was (its own error names the missing ffmpeg when a video is written)."""
-    try:
-        use_bundled_ffmpeg(mediapy)
-    except (ImportError, RuntimeError, OSError):
-        pass
-
-
-def watch_mediapy() -> None:
-    """Make mediapy use the package's ffmpeg: now if it is already imported, else when it is."""
-    if _MEDIAPY in sys.modules:
-        _set_up_quietly(sys.modules[_MEDIAPY])
-    elif not any(isinstance(f, _SetUpOnImport) for f in sys.meta_path):
-        sys.meta_path.insert(0, _SetUpOnImport())
 
 
 class Video(NamedTuple):

@@ -311,12 +311,13 @@ def test_readme_notebook_lines_run_without_a_system_ffmpeg(tmp_path):
 
 
 @pytest.mark.parametrize("order", ["mediapy first", "mjformation first"])
-def test_mediapy_uses_the_package_ffmpeg_whichever_is_imported_first(tmp_path, order):
+def test_mediapy_uses_the_package_ffmpeg_once_set_up_at_the_point_of_use(tmp_path, order):
     imports = "import mediapy, mjformation" if order == "mediapy first" else "import mjformation, mediapy"
     code = textwrap.dedent(f"""
         {imports}
         import numpy as np
         from mjformation import media
+        assert media.mediapy_module() is mediapy
         frames = np.zeros((3, 16, 16, 3), np.uint8)
         frames[1] = 255
         mediapy.write_video("v.mp4", frames, fps=10)
