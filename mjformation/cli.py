@@ -15,7 +15,11 @@ from __future__ import annotations
 import sys
 
 from . import signals
-from .command import EXIT_DIVERGED, EXIT_INPUT, EXIT_OK, execute, input_error, make_parser, parse, resolve_scenario
+from .command import (EXIT_DIVERGED, EXIT_INPUT, EXIT_OK, execute, input_error, make_parser, parse, resolve_scenario,
+                      say)
+
+# verbs whose work draws with OpenGL (`render.gl.configure` before MuJoCo is imported), by option
+RENDERING = {"render": None, "run": "render", "compare": "no_video"}
 
 
 class InputError(ValueError):
@@ -27,7 +31,10 @@ def _parser():
 
     p = make_parser(
         prog="mjformation",
-        description="Formation controllers for differential-drive robots: exact kinematic unicycle vs MuJoCo physics.",
+        description="Formation controllers for differential-drive robots: exact kinematic unicycle vs MuJoCo physics. "
+                    "`run` defaults to the kinematic backend, `sweep`, `compare`-style studies and `robotarium` to "
+                    "physics; every verb's --help gives its options.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     sub = p.add_subparsers(dest="verb", required=True, metavar="VERB")
 
@@ -36,14 +43,19 @@ def _parser():
         sp.add_argument("--set", dest="sets", action="append", default=[], metavar="PATH=VALUE",
                         help="override a key, e.g. --set physics.friction=0.3 or --set robots.F1.pose=[0,1,0]")
 
-    r = sub.add_parser("run", help="run a scenario and write a run directory")
+    r = sub.add_parser("run", help="run a scenario and write a run directory (default backend: kinematic)")
     scenario_args(r)
-    r.add_argument("--backend", choices=("kinematic", "physics"), default="kinematic")
+    r.add_argument("--backend", choices=("kinematic", "physics"), default="kinematic",
+                   help="kinematic (the default here; `sweep` defaults to physics) or physics")
     r.add_argument("--out", metavar="DIR", help="run directory (default runs/<name>/<backend>/<stamp>/)")
     r.add_argument("--overwrite", action="store_true", help="replace results already in --out")
-    r.add_argument("--render", action="store_true", help="render video.mp4 after the run (and a copy in renders/)")
+    r.add_argument("--render", action="store_true",
+                   help="render video.mp4 into the run directory after the run, and copy it to "
+                        "./renders/<name>-<backend>-<the run's stamp>.mp4 (under the working directory, also with --out)")
+    r.add_argument("--no-renders-copy", dest="renders_copy", action="store_false",
+                   help="with --render: no copy in ./renders/")
     r.add_argument("--plots", action="store_true", help="write the paper-style plots into the run directory")
-    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--quiet", action="store_true", help="print only the paths written, no summary")
 
     v = sub.add_parser("validate", help="check a scenario file and print its resolved form")
     scenario_args(v)
@@ -105,6 +117,8 @@ def _parser():
     ex.add_argument("run", metavar="RUN_DIR")
     ex.add_argument("--format", choices=("csv", "mat"), required=True)
     ex.add_argument("--out", metavar="PATH", help="output directory (csv) or file (mat); default inside RUN_DIR")
+    p.epilog = "synopsis:\n" + "".join("  " + sp.format_usage().removeprefix("usage: ").replace("\n", "\n  ").rstrip(" ")
+                                       for sp in sub.choices.values())
     return p
 
 
@@ -133,6 +147,11 @@ def _command(argv) -> tuple[int, list[str]]:
     from .sweep import SweepError
 
     args = parse(_parser(), argv)
+    if args.verb in RENDERING and (RENDERING[args.verb] is None
+                                   or getattr(args, RENDERING[args.verb]) == (args.verb != "compare")):
+        from .render.gl import configure
+
+        configure()  # before MuJoCo is imported: the GL backend it picks is the one the video uses
     try:
         resolve_scenario(args)
         return _dispatch(args)
@@ -155,12 +174,12 @@ def _dispatch(args) -> tuple[int, list[str]]:
     if verb == "schema":
         from .scenario import format_reference
 
-        sys.stdout.write(format_reference())
+        say(format_reference().rstrip("\n"))
         return EXIT_OK, []
     if verb == "scenarios":
         from . import resources
 
-        sys.stdout.write(resources.listing())
+        say(resources.listing().rstrip("\n"))
         return EXIT_OK, []
     if verb == "validate":
         sc = api.load(args.scenario, args.sets)
@@ -174,17 +193,17 @@ def _dispatch(args) -> tuple[int, list[str]]:
                 lines.append(f"note: valid for the kinematic backend; --backend physics would refuse it: "
                              f"{exc.in_file(args.scenario)}")
         if not args.quiet:
-            sys.stdout.write(sc.to_yaml())
+            say(sc.to_yaml().rstrip("\n"))
         return EXIT_OK, lines
     if verb == "run":
         return _run(args)
     if verb == "export-mjcf":
         sc = api.load(args.scenario, args.sets)
-        print(api.export_mjcf(sc, args.out))
+        say(str(api.export_mjcf(sc, args.out)))
         return EXIT_OK, []
     if verb == "plot":
         for path in api.plot(args.runs, args.out, fmt=args.format):
-            print(path)
+            say(str(path))
         return EXIT_OK, []
     if verb == "render":
         width, height = _size(args.size)
@@ -194,7 +213,7 @@ def _dispatch(args) -> tuple[int, list[str]]:
             camera=args.camera, ghosts=args.ghosts, trails=args.trails, edges=args.edges,
             labels=args.labels, text=args.text, antialias=args.antialias, shadows=args.shadows, crf=args.crf,
         )
-        print(video)
+        say(str(video))
         return EXIT_OK, []
     if verb == "view":
         api.view(args.run, speed=args.speed)
@@ -205,7 +224,7 @@ def _dispatch(args) -> tuple[int, list[str]]:
         return {"compare": report, "sweep": sweep, "table1": table1}[verb].run_cli(args), []
     if verb == "export":
         for path in api.export(args.run, args.format, args.out):
-            print(path)
+            say(str(path))
         return EXIT_OK, []
     raise AssertionError(verb)
 
@@ -215,37 +234,94 @@ def _run(args) -> tuple[int, list[str]]:
     from pathlib import Path
 
     from . import api
-
     from .results import RunDirError, RunWriteError
+    from .schema import ScenarioError
 
     sc = api.load(args.scenario, args.sets)
+    lines = []
+    if args.backend == "kinematic":
+        try:
+            sc.check_for_physics()
+        except ScenarioError as exc:  # what validate says: the run is valid here, not on physics
+            lines.append(f"note: the kinematic backend runs it; --backend physics would refuse it: "
+                         f"{exc.in_file(args.scenario)}")
+    for line in lines:
+        print(line, file=sys.stderr)
+    progress = not args.quiet and sys.stderr.isatty()
     with signals.protected() as block:  # a signal during the run is read from its outcome
         try:
-            outcome = api.run(sc, backend=args.backend, out=args.out, overwrite=args.overwrite,
-                              progress=not args.quiet and sys.stderr.isatty())
+            outcome = api.run(sc, backend=args.backend, out=args.out, overwrite=args.overwrite, progress=progress)
         except RunWriteError as exc:  # the disk failed after the run: its metrics are what can be kept
-            sys.stdout.write(json.dumps(exc.metrics, indent=2, allow_nan=False) + "\n")
+            say(json.dumps(exc.metrics, indent=2, allow_nan=False))
             raise RunDirError(f"{exc}; its metrics.json is on stdout") from None
         block.take()
-    print(outcome.path)
-    result = outcome.result
-    if result.status == "interrupted":
-        return 128 + int(result.signum), [f"interrupted {outcome.stop_note}"]
-    if outcome.late_signal is not None:
-        return 128 + int(outcome.late_signal), [f"interrupted {outcome.stop_note}"]
+    result, path = outcome.result, Path(outcome.path)
+    if result.status == "interrupted" or outcome.late_signal is not None:
+        say(str(path))
+        return 128 + int(result.signum if result.status == "interrupted" else outcome.late_signal), [
+            f"interrupted {outcome.stop_note}"]
+    files = [path / name for name in ("results.npz", "metrics.json", "scenario.yaml")]
+    code, errors = EXIT_OK, []
     if result.status == "diverged":
-        return EXIT_DIVERGED, [f"error: {result.error}; partial results in {outcome.path}"]
-    if args.plots:
-        api.plot([outcome.path], Path(outcome.path) / "plots")
-    if args.render:
-        try:
-            video = api.render_run(outcome.path, progress=not args.quiet and sys.stderr.isatty(),
-                                   copy_to_renders=True, ghosts="auto" if args.backend == "physics" else None)
-        except Exception as exc:  # the results are safe: say how to render them later
-            return EXIT_INPUT, [f"error: rendering failed ({type(exc).__name__}: {exc}); the results are complete in "
-                                f"{outcome.path}; render later with: mjformation render {outcome.path}"]
-        print(video)
-    return EXIT_OK, []
+        code, errors = EXIT_DIVERGED, [f"error: {result.error}; partial results in {path}"]
+    else:
+        if args.plots:
+            files += api.plot([path], path / "plots")
+        if args.render:
+            try:
+                files += _render_after_run(path, sc, args, progress, outcome.metrics)
+            except Exception as exc:  # the results are safe: say how to render them later
+                code, errors = EXIT_INPUT, [_render_failed(exc, path)]
+    if args.quiet:
+        say(str(path))
+        for f in files[3:]:
+            say(str(f))
+    else:
+        from .runsummary import summary_lines
+
+        for line in summary_lines(outcome.metrics, sc.control_dt, sc.controller_type.summary(outcome.metrics), files):
+            say(line)
+    return code, errors
+
+
+def _render_after_run(path, sc, args, progress: bool, metrics: dict) -> list:
+    """`run --render`: video.mp4 in the run directory and, unless --no-renders-copy, its copy in
+    ./renders/ named with the run's own stamp; the files written."""
+    from . import api
+    from .render import copy_to_renders_dir
+
+    video = api.render_run(path, progress=progress, ghosts="auto" if args.backend == "physics" else None)
+    if not args.renders_copy:
+        return [video]
+    return [video, copy_to_renders_dir(video, sc.name, args.backend, stamp=run_stamp(path, metrics))]
+
+
+def run_stamp(path, metrics: dict) -> str:
+    """The run's own time stamp, YYYYmmdd-HHMMSS: its directory's name where that is a stamp (the
+    default runs/<name>/<backend>/<stamp>/, `-n` suffix dropped), else the time its metrics.json
+    records."""
+    import datetime as dt
+    import re
+    from pathlib import Path
+
+    name = Path(path).name
+    if re.fullmatch(r"\d{8}-\d{6}(-\d+)?", name):
+        return name[:15]
+    try:
+        return dt.datetime.fromisoformat((metrics.get("provenance") or {}).get("created")).strftime("%Y%m%d-%H%M%S")
+    except (TypeError, ValueError):
+        return dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+
+
+def _render_failed(exc: Exception, path) -> str:
+    """The one line of a render after `run` that failed. A RenderError says itself that the
+    results are complete and how to render later: it is given once, with this run's directory."""
+    from .render import RenderError
+
+    if isinstance(exc, RenderError):
+        return f"error: rendering failed: {str(exc).replace('RUN_DIR', str(path))}"
+    return (f"error: rendering failed ({type(exc).__name__}: {exc}); the results are complete in {path}; "
+            f"render later with: mjformation render {path}")
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -178,7 +178,7 @@ def test_run_writes_and_prints_the_directory(tmp_path, capsys):
     (["frobnicate"], "mjformation: argument VERB: invalid choice: 'frobnicate'"),
     ([], "mjformation: the following arguments are required: VERB"),
     (["run", "s.yaml", "--backend", "foo"], "mjformation run: argument --backend: invalid choice: 'foo'"),
-    (["run", "s.yaml", "--frobnicate"], "mjformation: unrecognized arguments: --frobnicate"),
+    (["run", "s.yaml", "--frobnicate"], "mjformation run: unrecognized arguments: --frobnicate"),
     (["export-mjcf", "s.yaml"], "mjformation export-mjcf: the following arguments are required: --out"),
 ])
 def test_usage_errors_are_one_error_line_and_exit_2(capsys, argv, says):

@@ -1,7 +1,9 @@
-"""The package's structure: import cycles, and who may ask which controller a scenario uses.
+"""The package's structure: import cycles, who may ask which controller a scenario uses, private
+names that cross module boundaries, and what importing a module may change.
 
 `python tests/test_structure.py` prints every import cycle of the package (module-level and
-function-level imports alike: a lazy import is still an arrow between two modules).
+function-level imports alike: a lazy import is still an arrow between two modules) and every
+private name one module takes from another.
 """
 
 from __future__ import annotations
@@ -180,6 +182,157 @@ def test_the_name_finder_finds_a_comparison(tmp_path):
         "kind == 'lphi'", "name in ('consensus', 'x')"]
 
 
+def private_crossings(package: Path = PACKAGE) -> list[str]:
+    """`file:line: module._name` for every private name (one leading underscore, not a dunder) that
+    a module takes from another module of the package: `from .x import _name`, or `x._name` where
+    `x` was imported as a package module. A package's `__init__` may use its own submodules' names
+    only through what they make public, like everyone else."""
+    modules = module_names(package)
+    hits = []
+    for module, file in modules.items():
+        is_package = file.name == "__init__.py"
+        tree = ast.parse(file.read_text(encoding="utf-8"), str(file))
+        aliases: dict[str, str] = {}  # local name -> package module it is bound to
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom):
+                if node.level:
+                    parts = module.split(".")
+                    keep = len(parts) - node.level + (1 if is_package else 0)
+                    base = ".".join(parts[:keep] + ([node.module] if node.module else []))
+                else:
+                    base = node.module or ""
+                if _owner(base, modules) is None:
+                    continue
+                for alias in node.names:
+                    full = f"{base}.{alias.name}"
+                    if full in modules:
+                        aliases[alias.asname or alias.name] = full
+                    elif _private(alias.name) and base != module:
+                        hits.append(f"{file.relative_to(package.parent)}:{node.lineno}: {base}.{alias.name}")
+            elif isinstance(node, ast.Import):
+                for alias in node.names:
+                    if alias.name in modules and alias.asname:
+                        aliases[alias.asname] = alias.name
+        for node in ast.walk(tree):
+            if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and _private(node.attr)
+                    and aliases.get(node.value.id) not in (None, module)):
+                hits.append(f"{file.relative_to(package.parent)}:{node.lineno}: {aliases[node.value.id]}.{node.attr}")
+    return sorted(set(hits))
+
+
+def _private(name: str) -> bool:
+    return name.startswith("_") and not (name.startswith("__") and name.endswith("__"))
+
+
+def test_the_private_name_finder_finds_both_forms(tmp_path):
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("from .a import _hidden, shown\n")
+    (pkg / "a.py").write_text("_hidden = 1\nshown = 2\n\ndef _own():\n    return _hidden\n")
+    (pkg / "b.py").write_text("from . import a\nimport numpy as np\nx = a._own() + a.shown + np._x\n")
+    assert private_crossings(pkg) == ["pkg/__init__.py:1: pkg.a._hidden", "pkg/b.py:3: pkg.a._own"]
+
+
+# Crossings in modules of the report and Robotarium front ends, made public by the changes to those
+# modules; an entry goes as soon as its crossing does (the test fails on any crossing not listed).
+PENDING = {
+    "mjformation/report/__init__.py:34: mjformation.report.pages._html",
+    "mjformation/report/__init__.py:34: mjformation.report.pages._markdown",
+    "mjformation/report/__init__.py:34: mjformation.report.pages._rel",
+    "mjformation/report/findings.py:10: mjformation.report.numbers._len",
+    "mjformation/report/findings.py:10: mjformation.report.numbers._len_or",
+    "mjformation/report/findings.py:10: mjformation.report.numbers._pct",
+    "mjformation/report/findings.py:10: mjformation.report.numbers._rad_or",
+    "mjformation/report/findings.py:10: mjformation.report.numbers._speed",
+    "mjformation/report/findings.py:10: mjformation.report.numbers._speed_or",
+    "mjformation/robotarium/runner.py:33: mjformation.robotarium.robotarium._CONTEXT",
+}
+
+
+def test_no_module_takes_a_private_name_of_another():
+    assert sorted(set(private_crossings()) - PENDING) == []
+
+
+# What a module's import must leave alone, checked in one fresh interpreter that imports every module
+# of the package in turn: os.environ, sys.meta_path / sys.path_hooks, and the attributes of every
+# module outside the package that was loaded before (a new submodule attribute is only the import
+# system recording a submodule). A module's third-party dependencies are imported before its
+# snapshot, so what they do to each other is not blamed on the package.
+_SIDE_EFFECTS = r"""
+import importlib, json, os, sys, types
+
+THIRD_PARTY = ["numpy", "yaml", "mujoco", "matplotlib", "matplotlib.pyplot", "scipy", "numba", "tqdm",
+               "dm_env", "dm_control.mujoco", "dm_control.rl.control", "imageio_ffmpeg", "clarabel", "mediapy",
+               "scipy.io"]
+
+def foreign():
+    return {n: m for n, m in list(sys.modules.items())
+            if isinstance(m, types.ModuleType) and n.split(".")[0] != "mjformation" and n != "__main__"
+            and not n.startswith("_cython")}  # Cython's shared runtime module records each fused function
+
+def snapshot():
+    attrs = {}
+    for name, mod in foreign().items():
+        try:
+            attrs[name] = {k: id(v) for k, v in list(vars(mod).items()) if not isinstance(v, types.ModuleType)}
+        except TypeError:
+            pass
+    return dict(os.environ), list(sys.meta_path), list(sys.path_hooks), attrs
+
+import string
+for dep in THIRD_PARTY:
+    try:
+        importlib.import_module(dep)
+    except Exception:
+        pass
+found = []
+for module in json.loads(sys.argv[1]):
+    env, meta, hooks, attrs = snapshot()
+    importlib.import_module(module)
+    env2, meta2, hooks2, attrs2 = snapshot()
+    if env2 != env:
+        found.append(f"{module}: os.environ {sorted(set(env) ^ set(env2) | {k for k in env if env2.get(k) != env[k]})}")
+    if meta2 != meta or hooks2 != hooks:
+        found.append(f"{module}: sys.meta_path / sys.path_hooks")
+    for name, before in attrs.items():
+        after = attrs2.get(name, {})
+        changed = sorted(k for k in set(before) | set(after) if before.get(k) != after.get(k)
+                         and not k.startswith("__") and not (k not in before and k not in vars(sys.modules[name])))
+        if changed:
+            found.append(f"{module}: {name}.{', '.join(changed)}")
+print(json.dumps(found))
+"""
+
+
+def import_side_effects(modules: list[str]) -> list[str]:
+    """What importing each of `modules` (in turn, in one fresh interpreter) changed outside the package."""
+    import json
+
+    env = {k: v for k, v in __import__("os").environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
+    proc = subprocess.run([sys.executable, "-c", _SIDE_EFFECTS, json.dumps(modules)], capture_output=True,
+                          text=True, timeout=300, env=env)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def test_the_side_effect_finder_sees_an_environment_variable_and_a_patched_module(tmp_path, monkeypatch):
+    pkg = tmp_path / "mjformation_probe"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    (pkg / "env.py").write_text("import os\nos.environ['PROBE_SET'] = '1'\n")
+    (pkg / "patch.py").write_text("import string\nstring.capwords = len\n")
+    monkeypatch.setenv("PYTHONPATH", f"{tmp_path}{__import__('os').pathsep}{ROOT}")
+    found = import_side_effects(["mjformation_probe.env", "mjformation_probe.patch"])
+    assert found == ["mjformation_probe.env: os.environ ['PROBE_SET']", "mjformation_probe.patch: string.capwords"]
+
+
+def test_importing_a_module_changes_nothing_outside_the_package():
+    modules = [m for m in module_names() if not m.endswith("__main__")]
+    assert import_side_effects(modules) == []
+
+
 if __name__ == "__main__":
     for cycle in cycles(import_graph()):
         print(" <-> ".join(cycle))
+    for hit in private_crossings():
+        print(hit)

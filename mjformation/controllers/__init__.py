@@ -16,7 +16,7 @@ from typing import Protocol
 import numpy as np
 
 from . import consensus, lphi  # noqa: F401  (the built-in laws register themselves)
-from .registry import REGISTRY, ControllerType, Overlay, TimeSeries, Tracking, register, type_of
+from .registry import REGISTRY, ControllerType, Overlay, TimeSeries, Tracking, register, type_of, types_with_key
 from .user import register_controller
 
 
@@ -35,4 +35,4 @@ def make_controller(scenario, channel=None) -> Controller:
 
 
 __all__ = ["Controller", "ControllerType", "TimeSeries", "Overlay", "Tracking", "REGISTRY", "register",
-           "register_controller", "type_of", "make_controller"]
+           "register_controller", "type_of", "types_with_key", "make_controller"]

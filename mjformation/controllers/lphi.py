@@ -227,6 +227,14 @@ def follower_columns(columns) -> list[str]:
     return sorted(c for c in columns if c.startswith("followers.") and c.endswith((".distance_error", ".angle_error")))
 
 
+def follower_summary(metrics) -> list[tuple[str, str]]:
+    """Each follower's final distance and angle error, for the summary after `mjformation run`."""
+    return [(f"{name} error", f"{m['distance_error']:.3g} m, {m['angle_error']:.3g} rad")
+            for name, m in (metrics.get("followers") or {}).items()
+            if isinstance(m, dict) and isinstance(m.get("distance_error"), (int, float))
+            and isinstance(m.get("angle_error"), (int, float))]
+
+
 @dataclass(frozen=True)
 class PairTracking(Tracking):
     """`Tracking` of the followers against their pair leaders, with the pairs' D_d and α_d."""
@@ -273,5 +281,5 @@ def lphi_policy(task):
 LPHI = register(ControllerType(
     "lphi", LphiConfig, Lphi, uses_graph=False, check=check_pairs, links=pair_links, metrics=follower_metrics,
     figures={key: _pair_figure(key) for key in _FIGURES}, overlay=slots_overlay, tables=pairs_table,
-    sweep_metrics=follower_columns, tracking=pair_tracking,
+    sweep_metrics=follower_columns, tracking=pair_tracking, summary=follower_summary,
 ))

@@ -86,6 +86,14 @@ def agreement_columns(columns: Iterable[str]) -> list[str]:
     return [c for c in ("heading_disagreement", "speed_disagreement", "convergence_time_heading") if c in set(columns)]
 
 
+def agreement_summary(metrics: Mapping) -> list[tuple[str, str]]:
+    """The agreement metrics of a run, as the lines of its summary after `mjformation run`."""
+    rows = [("heading disagreement", "heading_disagreement", "rad"), ("speed disagreement", "speed_disagreement", "m/s"),
+            ("heading converged at", "convergence_time_heading", "s")]
+    return [(label, f"{metrics[key]:.3g} {unit}") for label, key, unit in rows
+            if isinstance(metrics.get(key), (int, float))]
+
+
 def no_overlay(scenario) -> None:
     """Nothing drawn besides the links."""
 
@@ -125,7 +133,9 @@ class ControllerType:
       overlay(scenario) -> Overlay | None: desired slots drawn in videos;
       tables(scenario, arrays) -> [(file name, header, columns)]: CSV tables of `export`;
       sweep_metrics(columns) -> [column]: the metric columns a sweep plots by default;
-      tracking(scenario, followers) -> Tracking: the followers' task for `mjformation.env`.
+      tracking(scenario, followers) -> Tracking: the followers' task for `mjformation.env`;
+      summary(metrics) -> [(label, value)]: its key metrics (metrics.json's entries, formatted) in
+      the summary `mjformation run` prints.
     registered: False only for the stand-in `type_of` gives for a name nobody registered.
     """
 
@@ -142,6 +152,7 @@ class ControllerType:
     tables: Callable[[Any, Mapping[str, np.ndarray]], list] = no_tables
     sweep_metrics: Callable[[Iterable[str]], list[str]] = agreement_columns
     tracking: Callable[[Any, np.ndarray], Tracking] = leader_tracking
+    summary: Callable[[Mapping], list[tuple[str, str]]] = agreement_summary
     registered: bool = True
 
     def __post_init__(self):
@@ -171,6 +182,15 @@ def type_of(name: str) -> ControllerType:
     return ControllerType(str(name), type(None), _unregistered, uses_graph=True, doc="", registered=False)
 
 
+def types_with_key(key: str, but: str) -> list[str]:
+    """The registered types other than `but` whose configuration has the key `key` (for the hint
+    of an unknown key: `pairs` is l–φ's, not consensus's)."""
+    import dataclasses
+
+    return [name for name, kind in REGISTRY.items() if name != but and dataclasses.is_dataclass(kind.config)
+            and key in {f.name for f in dataclasses.fields(kind.config)}]
+
+
 def _unregistered(scenario, channel):
     raise ValueError(f"controller {scenario.controller.type!r} is not registered")
 
@@ -181,4 +201,4 @@ def _origin(kind: ControllerType) -> str:
 
 
 __all__ = ["ControllerType", "TimeSeries", "Overlay", "Tracking", "REGISTRY", "register", "type_of",
-           "leader_tracking"]
+           "leader_tracking", "agreement_summary", "types_with_key"]

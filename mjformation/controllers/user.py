@@ -160,7 +160,8 @@ def register_controller(name: str, *, config: type | None = None, uses_graph: bo
       metrics(scenario, arrays) -> dict of metrics.json entries (default: heading and speed
       agreement, `mjformation.metrics.agreement`); overlay(scenario) -> Overlay, desired slots drawn
       in videos; figures={key: build(scenario) -> TimeSeries}; tables(scenario, arrays) for
-      `export`; sweep_metrics(columns); check(scenario); links(scenario); tracking(scenario, followers).
+      `export`; sweep_metrics(columns); check(scenario); links(scenario); tracking(scenario, followers);
+      summary(metrics) -> [(label, value)], its key metrics in the summary after `mjformation run`.
     A name already registered (a built-in one included) is a ValueError.
     """
 

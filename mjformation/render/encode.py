@@ -41,16 +41,18 @@ def _encode(mediapy, tmp: Path, frames, out: Path, **kw) -> None:
         raise results.RunDirError(f"{out}: cannot be written ({reason[:300]}); nothing was written") from None
 
 
-def copy_to_renders_dir(video: Path, name: str, backend: str, root: Path | None = None) -> Path:
-    """Copy a video to <root or ./renders>/<name>-<backend>-<YYYYmmdd-HHMMSS>.mp4, never overwriting
-    (-1, -2, ... appended); returns the copy's path. `renders/` is relative to the working directory."""
+def copy_to_renders_dir(video: Path, name: str, backend: str, root: Path | None = None,
+                        stamp: str | None = None) -> Path:
+    """Copy a video to <root or ./renders>/<name>-<backend>-<stamp>.mp4, never overwriting
+    (-1, -2, ... appended); returns the copy's path. `renders/` is relative to the working directory;
+    `stamp` (YYYYmmdd-HHMMSS) defaults to now."""
     root = Path("renders") if root is None else Path(root)
     try:
         root.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise results.RunDirError(f"{root}: cannot be created ({exc.strerror or exc}); "
                                   f"the video is complete in {video}") from None
-    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    stamp = stamp or _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     base = f"{name}-{backend}-{stamp}"
     n = 0
     while True:

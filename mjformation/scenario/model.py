@@ -252,6 +252,11 @@ def _parse_controller(value: Any, path: str):
     config = controllers.REGISTRY[kind].config
     if config is FreeConfig:
         return build_free_config(value, path)
+    for key in value:
+        owners = controllers.types_with_key(key, kind) if isinstance(key, str) and key != "type" else []
+        if owners and key not in {f.name for f in dataclasses.fields(config)}:
+            raise ScenarioError(join(path, key), f"unknown key for controller {kind!r}: {key!r} belongs to "
+                                                 f"controller type {' and '.join(map(repr, owners))}")
     return build(config, value, path)
 
 

@@ -31,9 +31,21 @@ def read_yaml(path: str | Path) -> Any:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}" if mark else ""
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        tab = _tab_indented_line(data)
+        if "tab" in problem and tab is not None:
+            where, problem = f"line {tab}", "indented with a tab; YAML indents with spaces only (replace the tab by spaces)"
         raise ScenarioError(where, f"invalid YAML: {problem}", str(path)) from None
     except (RecursionError, ValueError, OverflowError) as exc:
         raise ScenarioError("", f"invalid YAML: {type(exc).__name__}: {str(exc)[:120]}", str(path)) from None
+
+
+def _tab_indented_line(data: bytes) -> int | None:
+    """The number of the first line whose indentation holds a tab, if any."""
+    for number, line in enumerate(data.splitlines(), 1):
+        indent = line[: len(line) - len(line.lstrip(b" \t"))]
+        if b"\t" in indent and line.strip():
+            return number
+    return None
 
 
 def _read_bounded(path: Path) -> bytes:
