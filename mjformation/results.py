@@ -32,6 +32,7 @@ import numpy as np
 import yaml
 
 from . import __version__, metrics
+from .controllers.user import load_recorded_plugins, plugin_digests
 from .jsontext import rounded
 from .notes import note
 from .runview import RunArrays
@@ -323,6 +324,7 @@ def provenance(result) -> dict:
         "wall_time_s": round(result.wall_time, 6),
         "host": socket.gethostname(),
         "created": _dt.datetime.now().astimezone().isoformat(timespec="seconds"),
+        **({"plugins": plugin_digests(result.scenario.plugins)} if result.scenario.plugins else {}),
     }
 
 
@@ -671,11 +673,15 @@ def _read_arrays(file: Path, headers: dict, spec) -> dict:
 
 
 def load_scenario(run: Run):
-    """The validated Scenario of a run (from its resolved scenario.yaml), built without importing
-    a plugin: for reading the run (drawing it, naming its links), not for running it again."""
-    if run.spec is not None:
-        return run.spec
-    return _read_back(Path(run.path or ".") / "scenario.yaml", run.scenario)
+    """The validated Scenario of a run (from its resolved scenario.yaml): for reading the run
+    (drawing it, naming its links), not for running it again. A user controller's plugin that the
+    run records is imported here, so that its hooks draw the run (`load` itself imports none);
+    one that is missing or has changed is a note (`controllers.user.load_recorded_plugins`)."""
+    spec = run.spec if run.spec is not None else _read_back(Path(run.path or ".") / "scenario.yaml", run.scenario)
+    if not spec.controller_type.registered and load_recorded_plugins(
+            (run.scenario or {}).get("plugins"), (run.metrics.get("provenance") or {}).get("plugins"), str(run.path)):
+        spec = run.spec = _read_back(Path(run.path or ".") / "scenario.yaml", run.scenario)  # with its hooks
+    return spec
 
 
 def rerun_scenario(run: Run):

@@ -10,8 +10,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
-from mjformation import api, register_controller
+from mjformation import MjformationNote, api, register_controller
 from mjformation.simulate import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -300,7 +301,6 @@ def test_a_metrics_hook_replaces_the_default_metrics(tmp_path):
 def test_a_run_whose_controller_is_not_registered_gets_the_generic_figures_and_tables(tmp_path, capsys):
     """A run directory of a controller whose plugin cannot be found here: the generic figures and
     tables, and a note saying why; never an error."""
-    import yaml
 
     from _fakeruns import consensus_run, load
     from mjformation import export, plots
@@ -311,13 +311,63 @@ def test_a_run_whose_controller_is_not_registered_gets_the_generic_figures_and_t
     data["controller"] = {"type": "theirs", "gain": 1.0}
     (path / "scenario.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
     run = load(path)
-    capsys.readouterr()
-    assert plots.applicable(run) == ["headings", "speeds", "angular_velocities", "trajectories"]
-    assert "note: " in capsys.readouterr().err
-    names = {p.name for p in export.export_run(run, "csv", tmp_path / "csv")}
-    assert names == {"robots.csv", "metrics.csv"} and "note: " in capsys.readouterr().err
+    with pytest.warns(MjformationNote, match="missing here"):
+        assert plots.applicable(run) == ["headings", "speeds", "angular_velocities", "trajectories"]
+    with pytest.warns(MjformationNote, match="not registered here"):
+        names = {p.name for p in export.export_run(run, "csv", tmp_path / "csv")}
+    assert names == {"robots.csv", "metrics.csv"}
     with pytest.raises(ValueError, match="`controller.type: lphi`"):
         plots.PLOTS["distances"](run)
+
+
+def _plugin_run(tmp_path):
+    """A run of a user controller whose plugin is a file of tmp_path: (run directory, plugin file)."""
+    plugin = tmp_path / "their_plugin.py"
+    plugin.write_text(textwrap.dedent(f"""
+        import numpy as np
+        from mjformation import register_controller
+        from mjformation.controllers import TimeSeries
+
+        def _figure(scenario):
+            return TimeSeries("zero", "zero", (1,), lambda arrays: np.zeros((len(arrays["t"]), 1)))
+
+        @register_controller("theirs_{tmp_path.name[-12:]}", figures={{"their_zero": _figure}})
+        def theirs(state, k, ctx):
+            cmd = np.zeros((len(state.pose), 2))
+            cmd[:, 0] = ctx.config.speed
+            return cmd
+    """))
+    data = yaml.safe_load((ROOT / "scenarios" / "paper_example1_consensus.yaml").read_text())
+    data.update(duration=0.3, plugins=[str(plugin)], controller={"type": f"theirs_{tmp_path.name[-12:]}", "speed": 0.2})
+    (tmp_path / "s.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
+    rc, _, err = cli("run", tmp_path / "s.yaml", "--out", tmp_path / "run", "--quiet", cwd=tmp_path)
+    assert rc == 0, err
+    return tmp_path / "run", plugin
+
+
+def test_reading_a_run_back_loads_its_recorded_plugin_and_says_when_it_changed_or_went(tmp_path):
+    run, plugin = _plugin_run(tmp_path)
+    rc, out, err = cli("plot", run, "--out", tmp_path / "p1", cwd=tmp_path)
+    assert rc == 0 and "their_zero.png" in out and err == "", err  # the plugin's own figure
+    plugin.write_text(plugin.read_text() + "# edited\n")
+    rc, out, err = cli("plot", run, "--out", tmp_path / "p2", cwd=tmp_path)
+    assert rc == 0 and "their_zero.png" in out and "has changed since the run" in err, err
+    plugin.unlink()
+    rc, out, err = cli("plot", run, "--out", tmp_path / "p3", cwd=tmp_path)
+    assert rc == 0 and "their_zero.png" not in out and "missing here" in err, err
+
+
+def test_an_error_in_a_plugin_names_its_line_and_the_nearest_key(tmp_path):
+    plugin = tmp_path / "typo.py"
+    plugin.write_text("import numpy as np\nfrom mjformation import register_controller\n\n"
+                      "@register_controller('typo_ctl')\ndef typo(state, k, ctx):\n"
+                      "    return np.zeros((len(state.pose), 2)) + ctx.config.sped\n")
+    data = yaml.safe_load((ROOT / "scenarios" / "paper_example1_consensus.yaml").read_text())
+    data.update(duration=0.1, plugins=[str(plugin)], controller={"type": "typo_ctl", "speed": 0.2})
+    (tmp_path / "s.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
+    rc, _, err = cli("run", tmp_path / "s.yaml", "--out", tmp_path / "run", cwd=tmp_path)
+    assert rc == 2 and err.count("\n") == 1, err
+    assert "(did you mean 'speed'?) (typo.py:6)" in err
 
 
 def test_a_plugin_already_imported_by_name_is_not_run_again(tmp_path, monkeypatch):

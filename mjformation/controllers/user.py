@@ -55,7 +55,10 @@ class FreeConfig:
         try:
             return self.__dict__["values"][name]
         except KeyError:
-            raise AttributeError(f"controller {self.__dict__.get('type')!r} has no key {name!r}") from None
+            from ..schema import suggest
+
+            raise AttributeError(f"controller {self.__dict__.get('type')!r} has no key {name!r}"
+                                 f"{suggest(name, self.__dict__.get('values', {}))}") from None
 
     def __eq__(self, other) -> bool:
         return isinstance(other, FreeConfig) and (self.type, self.values) == (other.type, other.values)
@@ -139,13 +142,18 @@ class GuardedController:
             raise ControllerError(message) from None
 
 
+_PACKAGE = Path(__file__).resolve().parents[1]
+
+
 def _describe(exc: BaseException) -> str:
     """`ZeroDivisionError: division by zero (my_controllers.py:12)`: the type, the message and
-    the innermost line of user code, so the one error line still says where to look."""
+    the innermost line of user code (not of mjformation's, such as the lookup of a misspelled
+    `ctx.config` key), so the one error line says where to look."""
     text = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
     frames = traceback.extract_tb(exc.__traceback__)
+    outside = [f for f in frames if _PACKAGE not in Path(f.filename).resolve().parents]
     if frames:
-        last = frames[-1]
+        last = (outside or frames)[-1]
         text += f" ({Path(last.filename).name}:{last.lineno})"
     return text
 
@@ -268,6 +276,50 @@ def _imported(file: Path):
         if where and Path(where).name == file.name and Path(where).resolve() == file:
             return module
     return None
+
+
+def plugin_digests(specs) -> dict[str, str | None]:
+    """The SHA-256 of each plugin file of a scenario (None for a module named by its dotted name),
+    recorded with a run so that a reader can tell whether the file has changed since."""
+    out = {}
+    for spec in specs:
+        file = Path(spec)
+        out[spec] = _sha256(file) if spec.endswith(".py") and file.is_file() else None
+    return out
+
+
+def _sha256(file: Path) -> str:
+    import hashlib
+
+    return hashlib.sha256(file.read_bytes()).hexdigest()
+
+
+def load_recorded_plugins(specs, digests: dict | None, where: str) -> bool:
+    """Import the plugins a run's scenario.yaml records, to read the run back with its controller's
+    hooks (figures, tables, video slots). Returns whether all were imported. A plugin file that is
+    missing, or fails to import, is a note (the reader falls back to the generic hooks); a file
+    whose SHA-256 differs from the one recorded with the run is imported, with a note that the
+    run's figures are drawn by the file as it is now."""
+    from ..notes import note
+
+    ok = True
+    for i, spec in enumerate(specs or ()):
+        recorded = (digests or {}).get(spec)
+        if spec.endswith(".py") and not Path(spec).is_file():
+            note(f"{where}: plugin {spec!r} recorded by the run is missing here (moved?); "
+                 f"its controller's own figures, tables and video slots are left out")
+            ok = False
+            continue
+        try:
+            import_plugin(spec, None, f"plugins[{i}]")
+        except ScenarioError as exc:
+            note(f"{where}: {exc}; its controller's own figures, tables and video slots are left out")
+            ok = False
+            continue
+        if recorded and spec.endswith(".py") and _sha256(Path(spec)) != recorded:
+            note(f"{where}: plugin {spec!r} has changed since the run (its SHA-256 differs from the one "
+                 f"recorded); the run is drawn with the plugin as it is now")
+    return ok
 
 
 def find_entry_point(kind: str) -> bool:
