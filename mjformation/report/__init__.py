@@ -167,7 +167,7 @@ def compare(scenario, out_dir, overrides=(), video: bool = True, overwrite: bool
 
 
 def add_arguments(sp) -> None:
-    sp.add_argument("scenario", metavar="SCENARIO", help="scenario YAML file")
+    sp.add_argument("scenario", metavar="SCENARIO", help="scenario YAML file, or a bundled scenario's name")
     sp.add_argument("--out", metavar="DIR", default=None, help="report directory (default reports/<name>/)")
     sp.add_argument("--set", dest="sets", action="append", default=[], metavar="PATH=VALUE")
     sp.add_argument("--no-video", action="store_true", help="do not render the ghost video")
