@@ -711,8 +711,9 @@ def controller_of(run: Run):
     except ValueError as exc:
         return type_of(None), None, f"{run.path}: controller {name!r}: generic figures and tables only ({exc})"
     kind = scenario.controller_type
-    if not kind.registered:
-        return kind, None, f"controller {name!r} is not registered here: generic figures and tables only"
+    if not kind.registered:  # a recorded plugin that could not be imported has said why already
+        recorded = (run.scenario or {}).get("plugins")
+        return kind, None, None if recorded else f"controller {name!r} is not registered here: generic figures and tables only"
     return kind, scenario, None
 
 

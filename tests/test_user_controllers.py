@@ -313,10 +313,10 @@ def test_a_run_whose_controller_is_not_registered_gets_the_generic_figures_and_t
     run = load(path)
     with pytest.warns(MjformationNote, match="missing here"):
         assert plots.applicable(run) == ["headings", "speeds", "angular_velocities", "trajectories"]
-    with pytest.warns(MjformationNote, match="not registered here"):
+    with pytest.warns(MjformationNote, match="missing here"):
         names = {p.name for p in export.export_run(run, "csv", tmp_path / "csv")}
     assert names == {"robots.csv", "metrics.csv"}
-    with pytest.raises(ValueError, match="`controller.type: lphi`"):
+    with pytest.raises(ValueError, match="`controller.type: lphi`"), pytest.warns(MjformationNote, match="missing here"):
         plots.PLOTS["distances"](run)
 
 
