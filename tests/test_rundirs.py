@@ -64,7 +64,7 @@ def _no_work(monkeypatch):
     def fail(*a, **k):
         pytest.fail("the work started before the refusal")
 
-    monkeypatch.setattr(api, "simulate", fail)
+    monkeypatch.setattr(api, "_simulate", fail)
     monkeypatch.setattr(world, "build_world", fail)
     monkeypatch.setattr(render, "FrameRenderer", fail)
 
@@ -210,7 +210,7 @@ def test_out_a_broken_link_is_refused_before_the_run(runs, tmp_path, capsys, mon
     (tmp_path / "loop").symlink_to("loop2")
     (tmp_path / "loop2").symlink_to("loop")
     out = {"dangling": tmp_path / "dangling", "loop": tmp_path / "loop", "under-a-loop": tmp_path / "loop" / "run"}[kind]
-    monkeypatch.setattr(api, "simulate", lambda *a, **k: pytest.fail("simulated before the refusal"))
+    monkeypatch.setattr(api, "_simulate", lambda *a, **k: pytest.fail("simulated before the refusal"))
     rc, _, err = _main(["run", scen, "--quiet", "--out", out], capsys)
     _one_error_line(rc, err, "dangling: a symbolic link to 'nowhere', which does not exist" if kind == "dangling"
                     else "loop: a loop of symbolic links")
@@ -395,9 +395,9 @@ def spin(state, k, ctx):
 '''
 
 
-def test_reading_a_run_back_never_imports_its_plugin(tmp_path, run_cli):
-    """render imported (and ran) the plugin a run's scenario names, and could not render the run
-    once the plugin file had moved; plot and export did not."""
+def test_reading_a_run_back_imports_its_recorded_plugin_and_goes_on_without_it_once_moved(tmp_path, run_cli):
+    """render, plot and export import the plugin a run records (its controller's hooks draw the
+    run); once the file has moved they still work, with a note, on the generic hooks."""
     plug = tmp_path / "plug"
     plug.mkdir()
     (plug / "spin.py").write_text(PLUGIN)
@@ -412,10 +412,11 @@ def test_reading_a_run_back_never_imports_its_plugin(tmp_path, run_cli):
                        (["plot", tmp_path / "run", "--out", tmp_path / "plots"], tmp_path / "plots" / "headings.png"),
                        (["export", tmp_path / "run", "--format", "csv"], tmp_path / "run" / "export" / "robots.csv")):
         rc, _, err = run_cli(argv, cwd=tmp_path)
-        # nothing but a note that the plugin is not loaded (generic figures and overlays only)
-        assert rc == 0 and all(ln.startswith("note: ") for ln in err.splitlines()), (argv[0], err)
-        assert made.is_file() and not (plug / "imported").exists(), argv[0]
+        assert rc == 0 and err == "", (argv[0], err)
+        assert made.is_file() and (plug / "imported").exists(), argv[0]
+        (plug / "imported").unlink()
     (plug / "spin.py").rename(plug / "moved.py")
     rc, _, err = run_cli(["render", tmp_path / "run", "--size", "64x48", "--quiet", "--out", tmp_path / "v.mp4"],
                          cwd=tmp_path)
-    assert rc == 0 and all(ln.startswith("note: ") for ln in err.splitlines()) and (tmp_path / "v.mp4").is_file(), err
+    assert rc == 0 and (tmp_path / "v.mp4").is_file(), err
+    assert err and all(ln.startswith("note: ") for ln in err.splitlines()) and "missing here" in err, err
