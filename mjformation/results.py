@@ -23,7 +23,6 @@ import platform
 import shutil
 import socket
 import subprocess
-import sys
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,6 +32,9 @@ import numpy as np
 import yaml
 
 from . import __version__, metrics
+from .controllers.user import load_recorded_plugins, plugin_digests
+from .jsontext import rounded
+from .notes import note
 from .runview import RunArrays
 
 RESULT_FILES = ("results.npz", "metrics.json", "scenario.yaml")
@@ -135,7 +137,7 @@ def transient(path, kind: str, keep_suffix: bool = False) -> Path:
 
 
 def _note(text: str) -> None:
-    print(f"note: {text}", file=sys.stderr)
+    note(text)
 
 
 # --- where a run goes -----------------------------------------------------------------------------
@@ -322,6 +324,7 @@ def provenance(result) -> dict:
         "wall_time_s": round(result.wall_time, 6),
         "host": socket.gethostname(),
         "created": _dt.datetime.now().astimezone().isoformat(timespec="seconds"),
+        **({"plugins": plugin_digests(result.scenario.plugins)} if result.scenario.plugins else {}),
     }
 
 
@@ -344,7 +347,7 @@ def metrics_of(result) -> dict:
         data["error"] = result.error
     data.update(metrics.compute(result))
     data["provenance"] = provenance(result)
-    return metrics.json_safe(data)
+    return rounded(metrics.json_safe(data))
 
 
 def write(result, target: Target, metrics_: dict | None = None) -> Path:
@@ -670,11 +673,15 @@ def _read_arrays(file: Path, headers: dict, spec) -> dict:
 
 
 def load_scenario(run: Run):
-    """The validated Scenario of a run (from its resolved scenario.yaml), built without importing
-    a plugin: for reading the run (drawing it, naming its links), not for running it again."""
-    if run.spec is not None:
-        return run.spec
-    return _read_back(Path(run.path or ".") / "scenario.yaml", run.scenario)
+    """The validated Scenario of a run (from its resolved scenario.yaml): for reading the run
+    (drawing it, naming its links), not for running it again. A user controller's plugin that the
+    run records is imported here, so that its hooks draw the run (`load` itself imports none);
+    one that is missing or has changed is a note (`controllers.user.load_recorded_plugins`)."""
+    spec = run.spec if run.spec is not None else _read_back(Path(run.path or ".") / "scenario.yaml", run.scenario)
+    if not spec.controller_type.registered and load_recorded_plugins(
+            (run.scenario or {}).get("plugins"), (run.metrics.get("provenance") or {}).get("plugins"), str(run.path)):
+        spec = run.spec = _read_back(Path(run.path or ".") / "scenario.yaml", run.scenario)  # with its hooks
+    return spec
 
 
 def rerun_scenario(run: Run):
@@ -702,10 +709,11 @@ def controller_of(run: Run):
     try:
         scenario = load_scenario(run)  # imports the plugins it names, where they can be found
     except ValueError as exc:
-        return type_of(None), None, f"note: {run.path}: controller {name!r}: generic figures and tables only ({exc})"
+        return type_of(None), None, f"{run.path}: controller {name!r}: generic figures and tables only ({exc})"
     kind = scenario.controller_type
-    if not kind.registered:
-        return kind, None, f"note: controller {name!r} is not registered here: generic figures and tables only"
+    if not kind.registered:  # a recorded plugin that could not be imported has said why already
+        recorded = (run.scenario or {}).get("plugins")
+        return kind, None, None if recorded else f"controller {name!r} is not registered here: generic figures and tables only"
     return kind, scenario, None
 
 
