@@ -53,14 +53,16 @@ class Outcome:
 
 def run(sc, backend: str = "kinematic", out=None, overwrite: bool = False, progress: bool = False,
         write: bool = True) -> Outcome:
-    """Run a scenario; write its directory (SPEC §8.3) unless write=False. Never loses results:
+    """Run a scenario; write its directory (SPEC §8.3) unless write=False; `out` is a directory or a
+    `results.Target` that `results.plan` chose and checked before. Never loses results:
     diverged and interrupted runs are written with their status, and a signal while they are
     written waits until the directory is in place (`late_signal`). A signal before the simulation
     starts raises Interrupted: nothing simulated, nothing written. Called from interruptible code
     (signals.py), a signal is raised as Interrupted once the run is written; code that reads the
     signal from the Outcome instead calls this in a `signals.protected()` block and `take()`s it."""
     with signals.protected() as guard:
-        target = results.plan(sc.name, backend, out, overwrite) if write else None
+        planned = isinstance(out, results.Target)  # planned by the caller (`results.plan`): used as is
+        target = (out if planned else results.plan(sc.name, backend, out, overwrite)) if write else None
         result = simulate(sc, backend, progress=progress)
         metrics = results.metrics_of(result)
         if target is None:

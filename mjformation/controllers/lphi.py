@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import wording
 from ..geometry import pair_errors, pair_geometry, pair_slots, relative_geometry, wrap
 from ..graph import Graph
 from ..metrics import FLOOR_ANGLE, FLOOR_DISTANCE, convergence_time
@@ -169,6 +170,21 @@ def follower_metrics(scenario, arrays) -> dict:
     }}
 
 
+def follower_findings(km, pm) -> list[str]:
+    """The comparison report's sentence per follower: final distance and angle errors and how
+    their convergence times differ (kinematic → physics)."""
+    fk, fp = km.get("followers") or {}, pm.get("followers") or {}
+    out = []
+    for f, b in fp.items():
+        a = fk.get(f, {})
+        s = (f"{f}: final distance error {wording.length_or(a.get('distance_error'))} → "
+             f"{wording.length_or(b.get('distance_error'))}, angle error {wording.angle_or(a.get('angle_error'))} → "
+             f"{wording.angle_or(b.get('angle_error'))}")
+        s += wording.convergence(a, b, ("convergence_time_distance", "distance"), ("convergence_time_angle", "angle"))
+        out.append(s + " (kinematic → physics).")
+    return out
+
+
 _FIGURES = {  # key: (quantity, what, paper figure, y label, desired-value symbol)
     "distances": ("D", "distances D to the pair leader and desired D_d", "cf. paper Fig. 16", "D (m)", "D_d"),
     "distance_errors": ("e_D", "distance errors e_D = D_d − D", "cf. paper Fig. 17", "e_D (m)", None),
@@ -273,5 +289,5 @@ def lphi_policy(task):
 LPHI = register(ControllerType(
     "lphi", LphiConfig, Lphi, uses_graph=False, check=check_pairs, links=pair_links, metrics=follower_metrics,
     figures={key: _pair_figure(key) for key in _FIGURES}, overlay=slots_overlay, tables=pairs_table,
-    sweep_metrics=follower_columns, tracking=pair_tracking,
+    sweep_metrics=follower_columns, tracking=pair_tracking, findings=follower_findings,
 ))

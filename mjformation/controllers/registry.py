@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import wording
 from ..geometry import wrap
 from ..metrics import agreement
 
@@ -86,6 +87,23 @@ def agreement_columns(columns: Iterable[str]) -> list[str]:
     return [c for c in ("heading_disagreement", "speed_disagreement", "convergence_time_heading") if c in set(columns)]
 
 
+def agreement_findings(km: Mapping, pm: Mapping) -> list[str]:
+    """The comparison report's sentence on the agreement metrics (kinematic → physics), or none
+    when neither run has them (a leader alone)."""
+    if km.get("heading_disagreement") is None and pm.get("heading_disagreement") is None:
+        return []
+    s = (f"Final heading disagreement {wording.angle_or(km.get('heading_disagreement'))} → "
+         f"{wording.angle_or(pm.get('heading_disagreement'))}, speed disagreement "
+         f"{wording.speed_or(km.get('speed_disagreement'))} → {wording.speed_or(pm.get('speed_disagreement'))}")
+    s += wording.convergence(km, pm, ("convergence_time_heading", "heading"), ("convergence_time_speed", "speed"))
+    return [s + " (kinematic → physics)."]
+
+
+def no_findings(km: Mapping, pm: Mapping) -> list[str]:
+    """No sentences of the controller's own in the comparison report."""
+    return []
+
+
 def no_overlay(scenario) -> None:
     """Nothing drawn besides the links."""
 
@@ -125,6 +143,8 @@ class ControllerType:
       overlay(scenario) -> Overlay | None: desired slots drawn in videos;
       tables(scenario, arrays) -> [(file name, header, columns)]: CSV tables of `export`;
       sweep_metrics(columns) -> [column]: the metric columns a sweep plots by default;
+      findings(kinematic metrics, physics metrics) -> [sentence]: what the comparison report says
+        about its metrics (default: the agreement sentence);
       tracking(scenario, followers) -> Tracking: the followers' task for `mjformation.env`.
     registered: False only for the stand-in `type_of` gives for a name nobody registered.
     """
@@ -141,6 +161,7 @@ class ControllerType:
     overlay: Callable[[Any], Overlay | None] = no_overlay
     tables: Callable[[Any, Mapping[str, np.ndarray]], list] = no_tables
     sweep_metrics: Callable[[Iterable[str]], list[str]] = agreement_columns
+    findings: Callable[[Mapping, Mapping], list[str]] = agreement_findings
     tracking: Callable[[Any, np.ndarray], Tracking] = leader_tracking
     registered: bool = True
 
@@ -181,4 +202,4 @@ def _origin(kind: ControllerType) -> str:
 
 
 __all__ = ["ControllerType", "TimeSeries", "Overlay", "Tracking", "REGISTRY", "register", "type_of",
-           "leader_tracking"]
+           "leader_tracking", "agreement_findings", "no_findings"]

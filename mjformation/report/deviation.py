@@ -86,3 +86,27 @@ def deviation_figure(kin: dict, phys: dict, contacts: list[dict]):
     for ax in (ax1, ax2):
         ax.grid(True, alpha=0.3)
     return fig
+
+
+def obstacle_contact_record(arrays: dict, obstacle_names) -> list[dict]:
+    """Robot–obstacle contacts by pair from the physics record (`obstacle_contact_with`, the
+    obstacle each robot's chassis touches per tick, −1 for none): [{robot, obstacle, first_t,
+    last_t, ticks}], in (robot, obstacle) index order; [] for a run that recorded none."""
+    if "obstacle_contact_with" not in arrays:
+        return []
+    names = [str(x) for x in arrays["names"]]
+    cw, t = np.asarray(arrays["obstacle_contact_with"]), arrays["t"]
+    ks, i = np.nonzero((cw >= 0) & (cw < len(obstacle_names)))
+    out = []
+    if len(ks) == 0:
+        return out
+    pair = i.astype(np.int64) * (len(obstacle_names) + 1) + cw[ks, i]
+    order = np.lexsort((ks, pair))  # by pair, then tick
+    pair, ks = pair[order], ks[order]
+    starts = np.flatnonzero(np.r_[True, pair[1:] != pair[:-1]])
+    ends = np.r_[starts[1:], len(pair)]
+    for a, b in zip(starts.tolist(), ends.tolist()):
+        r, o = divmod(int(pair[a]), len(obstacle_names) + 1)
+        out.append({"robot": names[r], "obstacle": str(obstacle_names[o]), "first_t": float(t[ks[a]]),
+                    "last_t": float(t[ks[b - 1]]), "ticks": int(b - a)})
+    return out

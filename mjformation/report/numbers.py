@@ -1,13 +1,12 @@
-"""Numbers as the comparison report writes them: the metrics table of both runs with their
-differences, table cells (`fmt`), and lengths, speeds and fractions in the units that read best."""
+"""Numbers as the comparison report's tables write them: the metrics table of both runs with their
+differences, and table cells (`fmt`). Numbers in sentences: `mjformation.wording`."""
 
 from __future__ import annotations
 
 import math
 
 from ..metrics import flatten_metrics
-
-NA = "—"
+from ..wording import NA
 
 
 def metric_rows(km: dict, pm: dict) -> list[dict]:
@@ -42,40 +41,3 @@ def fmt(x) -> str:
     if isinstance(x, float):
         return f"{x:.6g}"
     return str(x)
-
-
-def _len(x: float) -> str:
-    """A length in the unit that reads best."""
-    ax = abs(x)
-    if ax >= 1:
-        return f"{x:.2f} m"
-    if ax >= 0.01:
-        return f"{x * 100:.1f} cm"
-    if ax >= 1e-4:
-        return f"{x * 1000:.1f} mm"
-    return f"{x * 1e6:.1f} µm"
-
-
-def _speed(x: float) -> str:
-    return f"{x:.2f} m/s" if abs(x) >= 0.1 else f"{x * 1000:.1f} mm/s"
-
-
-def _pct(x):
-    return f"{100 * x:.1f} %"
-
-
-
-def fmt_num(x):
-    return NA if x is None else f"{x:.3g}"
-
-
-def _len_or(x):
-    return NA if x is None else _len(x)
-
-
-def _rad_or(x):
-    return NA if x is None else f"{x:.3g} rad"
-
-
-def _speed_or(x):
-    return NA if x is None else _speed(x)

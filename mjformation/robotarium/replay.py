@@ -19,7 +19,7 @@ from typing import Literal
 
 import numpy as np
 
-from ..controllers.registry import ControllerType, register
+from ..controllers.registry import ControllerType, no_findings, register
 from ..schema import ScenarioError, join, option, parse_number
 from .constants import REPLAY_TYPE as TYPE
 
@@ -103,4 +103,7 @@ class Replay:
         return self.cmd[k]
 
 
-REPLAY = register(ControllerType(TYPE, ReplayConfig, Replay, uses_graph=False, doc=(Replay.__doc__ or "").strip()))
+# A script has no leader (the `leader:` entry only satisfies the format): the comparison report says
+# nothing of the agreement with robot 0 that the default metrics measure.
+REPLAY = register(ControllerType(TYPE, ReplayConfig, Replay, uses_graph=False, doc=(Replay.__doc__ or "").strip(),
+                                 findings=no_findings))
