@@ -69,12 +69,17 @@ def _parser():
     rd.add_argument("--out", metavar="FILE.mp4", help="default RUN_DIR/video.mp4")
     rd.add_argument("--size", default="640x480", metavar="WxH", help="frame size, e.g. 1280x720")
     rd.add_argument("--fps", type=float, default=30.0, help="frames per simulated second, at most 1000")
-    rd.add_argument("--camera", default="follow", help="follow (top-down, zooms to the fleet), chase, top, perspective")
+    rd.add_argument("--camera", default="follow",
+                    help="follow (top-down, moves and zooms to keep the fleet in view; default), chase (behind the "
+                         "fleet), or a fixed camera of the world: top, perspective (they do not move)")
     rd.add_argument("--ghosts", metavar="auto|KINEMATIC_RUN_DIR",
                     help="draw the kinematic run's robots as translucent ghosts (auto: simulate it)")
-    rd.add_argument("--no-trails", dest="trails", action="store_false")
-    rd.add_argument("--no-edges", dest="edges", action="store_false", help="no graph edges / l-phi pairs and slots")
-    rd.add_argument("--no-labels", dest="labels", action="store_false")
+    big = "default: on for small fleets, off for large ones"
+    rd.add_argument("--trails", action=argparse.BooleanOptionalAction, default=None, help=f"robot trails ({big})")
+    rd.add_argument("--edges", action=argparse.BooleanOptionalAction, default=None,
+                    help=f"graph edges / l-phi pairs and slots ({big})")
+    rd.add_argument("--labels", action=argparse.BooleanOptionalAction, default=None, help=f"name labels ({big})")
+    rd.add_argument("--overwrite", action="store_true", help="replace an existing --out video")
     rd.add_argument("--no-text", dest="text", action="store_false", help="no time/scenario/backend stamp")
     rd.add_argument("--antialias", action="store_true", help="4x multisampling (slow on a CPU)")
     rd.add_argument("--shadows", action="store_true", help="shadows and reflections (slow on a CPU)")
@@ -193,6 +198,7 @@ def _dispatch(args) -> tuple[int, list[str]]:
             copy_to_renders=args.copy_to_renders, width=width, height=height, fps=args.fps,
             camera=args.camera, ghosts=args.ghosts, trails=args.trails, edges=args.edges,
             labels=args.labels, text=args.text, antialias=args.antialias, shadows=args.shadows, crf=args.crf,
+            overwrite=args.overwrite,
         )
         print(video)
         return EXIT_OK, []

@@ -381,3 +381,103 @@ def test_the_stamp_shortens_a_long_scenario_name_to_fit_the_frame(tmp_path):
         caption = fr.caption(0)
         assert caption.startswith("t=0.00 s") and caption.endswith("kinematic") and "…" in caption
         assert len(caption) <= fr._stamp.chars_fitting(160)
+
+
+# --- refusals and warnings ------------------------------------------------------------------------
+
+
+def test_render_refuses_an_existing_video_unless_overwrite(ex1_kin, tmp_path):
+    out = tmp_path / "v.mp4"
+    out.write_bytes(b"an older video")
+    with pytest.raises(RunDirError, match="exists .use --overwrite"):
+        render.render_run(ex1_kin, out, width=W, height=H, fps=2)
+    assert out.read_bytes() == b"an older video"
+    render.render_run(ex1_kin, out, width=W, height=H, fps=2, overwrite=True)
+    assert out.read_bytes()[4:8] == b"ftyp"
+
+
+def test_ghosts_of_another_controller_or_duration_are_named(ex1_phys, tmp_path, capsys):
+    run = load(ex1_phys)
+    assert render.ghost_mismatch(run, run) == []
+    other = _run_dir(tmp_path, EX2, ["duration=1"])
+    with pytest.raises(RunDirError, match="robots"):  # other robots: refused
+        render.ghost_source(run, other)
+    shorter = _run_dir(tmp_path, EX1, ["duration=1", "control_dt=0.02"])
+    render.ghost_source(run, shorter)
+    err = capsys.readouterr().err
+    assert "note: ghosts" in err and "covers 1 s, this run 2 s" in err and "control_dt is 0.02 s" in err
+
+
+def _run_dir(tmp_path, scenario, overrides):
+    sc = api.load(scenario, overrides)
+    return api.run(sc, backend="kinematic", out=tmp_path / f"{sc.name}-{len(overrides)}-{overrides[-1]}").path
+
+
+def test_the_stamp_fits_a_640_pixel_frame_with_ghosts():
+    stamp = render.overlays.Stamp(480)
+    n = stamp.chars_fitting(640)
+    frame = np.zeros((480, 640, 3), dtype=np.uint8)
+    stamp.apply(frame, "M" * n)
+    lit = np.nonzero(frame[: stamp.h + 2 * stamp.pad].max(axis=(0, 2)) > 0)[0]
+    assert lit.max() < 640 - stamp.pad  # the last glyph is drawn whole, inside the padding
+    assert stamp.chars_fitting(640) * stamp._glyph("M").shape[1] <= 640 - 2 * stamp.pad
+
+
+# --- large fleets ---------------------------------------------------------------------------------
+
+
+def test_fleet_defaults_switch_overlays_at_the_documented_size():
+    small, big = render.overlays.fleet_defaults(50), render.overlays.fleet_defaults(51)
+    assert (small.trails, small.edges, small.labels, small.markers) == (True, True, True, False)
+    assert (big.trails, big.edges, big.labels, big.markers) == (False, False, False, True)
+    forced = render.overlays.fleet_defaults(5000, labels=True, edges=True)
+    assert forced.labels and forced.edges and not forced.trails and forced.markers
+    assert render.LARGE_FLEET == 50
+
+
+def test_marker_length_reads_at_any_zoom_without_covering_neighbours():
+    pose = np.zeros((100, 3))
+    pose[:, 0], pose[:, 1] = np.repeat(np.arange(10.0), 10), np.tile(np.arange(10.0), 10)  # 1 m grid
+    radius = np.full(100, 0.05)
+    L = render.overlays.marker_length(pose, radius, px=0.001)  # close up: 9 px of 1 mm, over the body
+    assert np.allclose(L, 0.1)
+    L = render.overlays.marker_length(pose, radius, px=0.5)  # far: capped below the spacing
+    assert np.all(L <= 0.8 * 0.9 + 1e-12) and np.all(L > 0.1)
+
+
+def test_counting_dynamic_slots_is_linear_in_robots():
+    lay = render.overlays.fleet_defaults(10_000)
+    assert render.renderer.count_dynamic(lay, 10_000, 9_999, 0, ghosts=False) == 10_000  # markers only
+    lay = render.overlays.fleet_defaults(10_000, trails=True, edges=True, labels=True)
+    assert render.renderer.count_dynamic(lay, 10_000, 9_999, 0, ghosts=True) == 2 * 10_000 + 9_999 + 10_000 + 10_000 + 10_000
+
+
+def _swarm(tmp_path, n: int, duration: float = 1.0):
+    rng = np.random.default_rng(1)
+    side = int(np.ceil(np.sqrt(n)))
+    robots = [{"name": f"r{i}", "pose": [1.2 * (i % side), 1.2 * (i // side), float(rng.uniform(-np.pi, np.pi))]}
+              for i in range(n)]
+    sc = api.load({"schema": 1, "name": f"swarm-{n}", "duration": duration, "control_dt": 0.05, "robots": robots,
+                   "leader": {"robot": "r0", "inputs": [[0, 0.4, 0.0]]},
+                   "graph": {"edges": [[f"r{(i - 1) // 2}", f"r{i}"] for i in range(1, n)]},
+                   "controller": {"type": "consensus"}})
+    return api.run(sc, backend="kinematic", out=tmp_path / f"swarm-{n}").path
+
+
+def test_a_swarm_of_a_few_hundred_robots_is_seen_with_its_headings(tmp_path):
+    """200 robots at 320×240: no labels, edges or trails; every robot's heading marker is drawn in
+    its speed colour, and the robots themselves are in the frame."""
+    run = load(_swarm(tmp_path, 200))
+    with render.FrameRenderer(run, width=320, height=240, fps=2, text=False) as fr:
+        assert (fr.trails, fr.edges, fr.labels) == (False, False, False) and fr.markers is not None
+        last = fr.n_frames - 1
+        frame = fr.render(last).copy()
+        assert fr.last_ngeom - fr._base == 200  # one marker per robot, nothing else
+        seg = fr.segmentation(last)
+        seen = len(np.unique(seg[seg >= 0]))
+        assert seen >= 0.9 * 200  # the robots read between their markers
+        colours = fr.markers[last][:, :3]
+    # the frame shows the markers in their speed colours (viridis, shaded by the light)
+    palette = (np.unique(colours, axis=0) * 255).astype(int)  # (C, 3)
+    near = np.abs(frame.astype(int)[:, :, None, :] - palette[None, None]).max(axis=3).min(axis=2) < 50
+    assert near.sum() > 5 * 200

@@ -149,3 +149,97 @@ def test_compare_refuses_existing_results(short_compare):
 
     with pytest.raises(RunDirError):
         report.compare(SCEN / "paper_example1_consensus.yaml", short_compare, overrides=["duration=2"], video=False)
+
+
+# --- the summary's rules, on numbers made for them ---------------------------------------------------
+
+
+def _evidence(km=None, pm=None, dev_max=0.3, contacts=(), obstacle_contacts=(), controller="consensus"):
+    from mjformation.controllers import type_of
+
+    names = ["L", "F1"]
+    dev = {n: {"position_deviation_rms": 0.1, "position_deviation_final": dev_max, "position_deviation_max": dev_max,
+               "position_deviation_t_max": 4.0, "heading_deviation_final": 0.1} for n in names}
+    dev["position_deviation_rms_max"] = 0.1
+    base = {"status": "complete", "min_separation": {"distance": 1.0, "pair": ["L", "F1"], "t": 1.0},
+            "robot_contacts": {"ticks": 0, "first_t": None, "pairs": []}, "slip_lateral_rms": 0.001,
+            "slip_lateral_max": 0.2, "slip_longitudinal_rms": 0.001, "slip_longitudinal_max": 0.3}
+    return report.Evidence(names, 0.01, {"status": "complete", **(km or {})}, {**base, **(pm or {})}, dev,
+                           list(contacts), list(obstacle_contacts), None, {"names": np.array(names)}, type_of(controller))
+
+
+def test_an_obstacle_contact_is_named_and_blamed_before_slip():
+    oc = [{"robot": "L", "obstacle": "post1", "first_t": 8.05, "last_t": 10.0, "ticks": 122}]
+    ev = _evidence(km={"obstacle_contacts": {"ticks": 191}},
+                   pm={"obstacle_contacts": {"ticks": 122, "first_t": 8.05, "pairs": [["L", "post1"]]}},
+                   obstacle_contacts=oc)
+    text = " ".join(report.summarize(ev))
+    assert "L pressed against post1 from t=8.05 s (122 ticks" in text and "191 ticks" in text
+    assert "Cause: the obstacles" in text and "Cause: slip" not in text
+    assert text.startswith("No two robots touched")
+    # the same numbers without the obstacle: slip is the cause again
+    plain = " ".join(report.summarize(_evidence()))
+    assert "Cause: slip" in plain and "obstacle" not in plain and plain.startswith("No robots touched")
+
+
+def test_clearance_when_no_robot_touches_an_obstacle():
+    mc = {"distance": 0.235, "robot": "L", "obstacle": "post1", "t": 9.15}
+    ev = _evidence(km={"min_clearance": mc, "obstacle_contacts": {"ticks": 0}},
+                   pm={"min_clearance": mc, "obstacle_contacts": {"ticks": 0}})
+    assert any(s.startswith("No robot touched an obstacle on physics; the smallest clearance is 23.5 cm between L and post1")
+               for s in report.summarize(ev))
+
+
+def test_the_safety_filter_is_reported_and_blamed_when_it_acts_differently():
+    def guard(active, infeasible=0):
+        return {"safety": {"active_fraction": {"total": active}, "infeasible_ticks": infeasible,
+                           "largest_correction": {"value": 0.14, "robot": "F1", "t": 7.1},
+                           "first_infeasible_t": 3.0 if infeasible else None}}
+    calm = {"slip_lateral_max": 0.001, "slip_longitudinal_max": 0.001}
+    ev = _evidence(km=guard(0.05), pm={**calm, **guard(0.20, infeasible=4)})
+    text = " ".join(report.summarize(ev))
+    assert "The safety filter changed the commands in 20.0 % of robot-ticks on physics (5.0 % on kinematic)" in text
+    assert "0.14 m/s for F1 at t=7.10 s" in text and "no safe command existed in 4 ticks on physics" in text
+    assert "Cause: the safety filter" in text
+    same = " ".join(report.summarize(_evidence(km=guard(0.05), pm={**calm, **guard(0.05)})))
+    assert "Cause: the safety filter" not in same and "Cause: the robots' dynamics" in same
+
+
+def test_robot_names_keep_their_case_and_a_leaderless_script_has_no_heading_sentence():
+    import mjformation.robotarium.replay  # noqa: F401 - registers the Robotarium replay type
+    from mjformation.robotarium.constants import REPLAY_TYPE
+
+    contacts = [{"pair": ["r0", "r1"], "first_t": 12.08, "last_t": 13.17, "ticks": 26}]
+    agree = {"heading_disagreement": 3.14, "speed_disagreement": 0.1}
+    ev = _evidence(km=agree, pm={**agree, "robot_contacts": {"ticks": 26, "first_t": 12.08}}, contacts=contacts,
+                   controller=REPLAY_TYPE)
+    text = report.summarize(ev)
+    assert text[0].startswith("r0 and r1 touched from t=12.08 s")
+    assert not any("heading disagreement" in s for s in text)
+    # a consensus run's own agreement sentence comes from its type's findings hook
+    assert any(s.startswith("Final heading disagreement") for s in report.summarize(_evidence(km=agree, pm=agree)))
+    assert not any("heading disagreement" in s for s in report.summarize(_evidence()))  # no agreement metrics
+
+
+def test_obstacle_contact_record_by_pair():
+    cw = np.full((5, 2), -1)
+    cw[1:4, 0] = 1
+    cw[2, 1] = 0
+    cw[4, 1] = 1
+    rec = report.obstacle_contact_record({"names": np.array(["L", "F1"]), "t": np.arange(5) * 0.5,
+                                          "obstacle_contact_with": cw}, ["post0", "post1"])
+    assert rec == [{"robot": "L", "obstacle": "post1", "first_t": 0.5, "last_t": 1.5, "ticks": 3},
+                   {"robot": "F1", "obstacle": "post0", "first_t": 1.0, "last_t": 1.0, "ticks": 1},
+                   {"robot": "F1", "obstacle": "post1", "first_t": 2.0, "last_t": 2.0, "ticks": 1}]
+    assert report.obstacle_contact_record({"names": np.array(["L"]), "t": np.zeros(1)}, ["a"]) == []
+
+
+def test_markdown_html_and_json_are_views_of_one_comparison(short_compare):
+    cmp = json.loads((short_compare / "comparison.json").read_text())
+    md = (short_compare / "report.md").read_text()
+    html = (short_compare / "report.html").read_text()
+    for sentence in cmp["summary"]:
+        assert f"- {sentence}" in md
+        assert sentence.replace("'", "&#x27;") in html
+    for name in cmp["robots"]:
+        assert f"<td>{name}</td>" in html and f"| {name} |" in md

@@ -29,8 +29,32 @@ LINK_FADE = 0.5  # s: how much staleness (beyond fresh) fades an arrow from 1 to
 # tests/test_render.py checks the tip): the length is scaled by this to reach the receiver.
 ARROW_LENGTH_SCALE = 2.0
 
+# Beyond this many robots a frame of the whole fleet has no room for a name label per robot, its
+# links cover the robots and its trails merge into a smear: by default they are not drawn, and each
+# robot gets a heading marker coloured by its speed (`fleet_defaults`, `draw_markers`).
+LARGE_FLEET = 50
+
 _EDGE = np.array(EDGE_RGBA, dtype=np.float32)
 _WHITE = np.array([1, 1, 1, 1], dtype=np.float32)
+
+
+@dataclass(frozen=True)
+class Layers:
+    """Which overlays a video draws: trails, links (and desired slots), labels, heading markers."""
+
+    trails: bool
+    edges: bool
+    labels: bool
+    markers: bool
+
+
+def fleet_defaults(n_robots: int, trails: bool | None = None, edges: bool | None = None,
+                   labels: bool | None = None, large_fleet: int = LARGE_FLEET) -> Layers:
+    """The overlays of a video of `n_robots`: each of trails, edges, labels as given, or (None) on
+    up to `large_fleet` robots and off beyond; heading markers exactly beyond `large_fleet`."""
+    small = n_robots <= large_fleet
+    pick = lambda v: small if v is None else bool(v)  # noqa: E731
+    return Layers(pick(trails), pick(edges), pick(labels), not small)
 
 
 def link_alpha(age, fresh: float, fade: float = LINK_FADE, floor: float = LINK_ALPHA_MIN) -> np.ndarray:
@@ -233,6 +257,65 @@ def draw_ghosts(init, slot: int, ghost_pose, colours, box_size, box_local, z0) -
     return slot
 
 
+@dataclass(frozen=True)
+class Markers:
+    """Heading markers coloured by speed: a colour level (F, N) uint8 per frame and robot into the
+    colour table `lut` (256, 4), level 255 at `vmax` m/s and beyond. `markers[i]` is frame i's
+    colours (N, 4)."""
+
+    level: np.ndarray
+    lut: np.ndarray
+    vmax: float
+
+    def __getitem__(self, i: int) -> np.ndarray:
+        return self.lut[self.level[i]]
+
+
+MARKER_COLOURMAP = "viridis"  # dark (standing) → yellow (fastest)
+MARKER_MIN_PX = 9.0  # a marker is at least this many pixels long, however far the camera
+
+
+def speed_markers(speed: np.ndarray) -> Markers:
+    """`Markers` for speeds (F, N) m/s, scaled to the 99th percentile of the run's speeds."""
+    from matplotlib import colormaps
+
+    speed = np.asarray(speed, dtype=float)
+    vmax = float(np.percentile(speed, 99)) if speed.size else 0.0
+    vmax = vmax if vmax > 1e-9 else 1.0
+    level = np.clip(np.rint(speed / vmax * 255.0), 0, 255).astype(np.uint8)
+    lut = colormaps[MARKER_COLOURMAP](np.linspace(0.0, 1.0, 256)).astype(np.float32)
+    return Markers(level, lut, vmax)
+
+
+def marker_length(pose, radius, px: float) -> np.ndarray:
+    """Length (N,) of each robot's heading marker in a frame of poses (N, 3) at `px` metres per
+    pixel: MARKER_MIN_PX pixels, but no longer than 0.8 of the robots' typical spacing (the side of
+    the bounding box's area per robot), and never shorter than the robot's own footprint."""
+    xy = np.asarray(pose, dtype=float)[:, :2]
+    side = np.maximum(np.ptp(xy, axis=0), 1e-6) if len(xy) else np.ones(2)
+    spacing = math.sqrt(float(side[0] * side[1]) / max(len(xy), 1))
+    return np.maximum(2.0 * np.asarray(radius, dtype=float), min(MARKER_MIN_PX * px, 0.8 * spacing))
+
+
+def draw_markers(init, slot: int, pose, colours, length, top) -> int:
+    """A flat arrow per robot along its heading, above it, in its speed colour (N, 4), `length`
+    (N,) metres long (`marker_length`), so heading and position read at the fleet's zoom."""
+    import mujoco as mj
+
+    ARROW = mj.mjtGeom.mjGEOM_ARROW
+    z = np.asarray(top, dtype=float) + 0.02
+    c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+    tail = np.column_stack([pose[:, 0] - 0.5 * length * c, pose[:, 1] - 0.5 * length * s, z])
+    head = np.column_stack([pose[:, 0] + 0.5 * length * c, pose[:, 1] + 0.5 * length * s, z])
+    width = 0.25 * length
+    for k in range(len(pose)):
+        g = init(slot, ARROW, colours[k])
+        mj.mjv_connector(g, ARROW, float(width[k]), tail[k], head[k])
+        g.size[2] *= ARROW_LENGTH_SCALE
+        slot += 1
+    return slot
+
+
 def draw_labels(init, slot: int, pose, top, names) -> int:
     """Each robot's name above it."""
     import mujoco as mj
@@ -279,8 +362,9 @@ class Stamp:
         return g
 
     def chars_fitting(self, width: int) -> int:
-        """How many monospace characters fit on one line of a frame `width` pixels wide."""
-        return max(1, int((width - 2 * self.pad) // max(1.0, self._font.getlength("M"))))
+        """How many monospace characters fit on one line of a frame `width` pixels wide: each is
+        drawn as a glyph of its advance rounded up to whole pixels (`_glyph`)."""
+        return max(1, int((width - 2 * self.pad) // self._glyph("M").shape[1]))
 
     def apply(self, frame: np.ndarray, text: str) -> None:
         """Draw `text` (white on a darkened band) at the frame's top-left corner, in place."""

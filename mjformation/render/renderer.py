@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import sys
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -110,177 +111,259 @@ def _video_model(scenario, width: int, height: int, antialias: bool):
     return model
 
 
+@dataclass(frozen=True)
+class RobotShape:
+    """What the overlays need of each robot's body (N,): the radius of its geoms' bounding disc in
+    the xy plane about the chassis, the height of its highest point, its resting height, and its
+    chassis box (half sizes (N, 3), centre in the chassis frame (N, 3))."""
+
+    radius: np.ndarray
+    top: np.ndarray
+    z0: np.ndarray
+    box_size: np.ndarray
+    box_local: np.ndarray
+
+
+def robot_shape(model, data, index) -> RobotShape:
+    """The robots' `RobotShape`, from the model at its initial pose (runs mj_kinematics on data)."""
+    import mujoco
+
+    mujoco.mj_kinematics(model, data)
+    geoms = np.flatnonzero(index.geom_robot >= 0)
+    owner = index.geom_robot[geoms]
+    rb = model.geom_rbound[geoms]
+    reach = np.linalg.norm(data.geom_xpos[geoms, :2] - data.xpos[index.chassis, :2][owner], axis=1) + rb
+    radius, top = np.zeros(index.n), np.zeros(index.n)
+    np.maximum.at(radius, owner, reach)
+    np.maximum.at(top, owner, data.geom_xpos[geoms, 2] + rb)
+    cg = index.chassis_geom
+    return RobotShape(radius, top, model.qpos0[index.free_q[:, 2]].copy(), model.geom_size[cg].copy(),
+                      model.geom_pos[cg].copy())
+
+
+@dataclass(frozen=True)
+class Timeline:
+    """The logged states at the video's frames: the finite ticks' times t (T,), the tick of every
+    frame (F,) and its time, and per frame the poses (F, N, 3) and either the physics qpos
+    (F, nq) or the kinematic wheel angles (F, N, 2)."""
+
+    t: np.ndarray
+    ticks: np.ndarray
+    frame_time: np.ndarray
+    pose: np.ndarray
+    qpos: np.ndarray | None
+    wheel_angle: np.ndarray | None
+
+    @property
+    def n_ticks(self) -> int:
+        return len(self.t)
+
+
+def timeline(run: results.Run, scenario, nq: int, fps: float) -> Timeline:
+    """The run's `Timeline` at `fps` frames per simulated second, up to its last finite tick; a
+    RunDirError if no tick is finite. Physics runs with a qpos of the model's size are shown from
+    it, others from the poses and the wheel angles of the applied command."""
+    arr = run.arrays
+    pose = np.asarray(arr["pose"], dtype=float)
+    T = _finite_prefix(pose)
+    qpos = arr.get("qpos")
+    use_qpos = qpos is not None and qpos.ndim == 2 and qpos.shape[1] == nq
+    if use_qpos:
+        T = min(T, _finite_prefix(np.asarray(qpos, dtype=float)))
+    if T == 0:
+        raise results.RunDirError(f"{run.path}: the run logged no finite pose to render")
+    t = np.asarray(arr["t"], dtype=float)[:T]
+    ticks = frame_ticks(t, fps)
+    if use_qpos:
+        return Timeline(t, ticks, t[ticks], pose[:T][ticks], np.asarray(qpos, dtype=float)[:T][ticks], None)
+    return Timeline(t, ticks, t[ticks], pose[:T][ticks], None, wheel_angles(scenario, arr, T)[ticks])
+
+
+def wheel_angles(scenario, arr, T: int) -> np.ndarray:
+    """Wheel hinge angles (T, N, 2) of a kinematic run: ∫ ω dt of the applied command."""
+    from ..robot import wheel_speeds
+
+    r = np.array([rb.preset.wheel_radius for rb in scenario.robots])
+    b = np.array([rb.preset.track for rb in scenario.robots])
+    applied = np.asarray(arr["applied"], dtype=float)[:T]
+    omega = wheel_speeds(applied[..., 0], applied[..., 1], r, b)  # (T, N, 2)
+    dt = np.diff(np.asarray(arr["t"], dtype=float)[:T])
+    ang = np.zeros_like(omega)
+    if T > 1:
+        ang[1:] = np.cumsum(omega[:-1] * dt[:, None, None], axis=0)
+    return ang
+
+
+def ghost_frames(ghost_pose, ghost_t, tl: Timeline, n: int) -> np.ndarray | None:
+    """Poses (F, n, 3) of another (kinematic) run at the frame times, or None without ghosts."""
+    if ghost_pose is None:
+        return None
+    gp = np.asarray(ghost_pose, dtype=float)
+    gt = np.asarray(ghost_t, dtype=float) if ghost_t is not None else tl.t[: len(gp)]
+    Tg = min(_finite_prefix(gp), len(gt))
+    if gp.ndim != 3 or gp.shape[1:] != (n, 3) or Tg == 0:
+        raise ValueError(f"ghost poses must have shape (T, {n}, 3), got {gp.shape}")
+    return nearest_samples(tl.frame_time, gt[:Tg], gp[:Tg])
+
+
+def edge_alphas(scenario, arr, tl: Timeline, n_edges: int) -> np.ndarray | None:
+    """Opacity (F, E) of each link's arrow from the recorded link ages (`link_alpha`), or None
+    (all opaque) for a run that recorded none."""
+    age = arr.get("link_age")
+    if age is None or age.ndim != 2 or age.shape[1] != n_edges or len(age) < tl.n_ticks:
+        return None
+    comm = scenario.communication
+    fresh = (float(comm.delay) + float(comm.jitter) if comm is not None else 0.0) + float(scenario.control_dt)
+    return link_alpha(np.asarray(age, dtype=float)[: tl.n_ticks][tl.ticks], fresh)
+
+
+def frame_speeds(arr, tl: Timeline) -> np.ndarray:
+    """|forward speed| (F, N) of every robot at every frame (the recorded `vel`, else the speed
+    along the logged poses)."""
+    vel = arr.get("vel")
+    if vel is not None and vel.ndim == 3 and len(vel) >= tl.n_ticks:
+        v = np.abs(np.asarray(vel, dtype=float)[: tl.n_ticks, :, 0])
+    else:
+        xy = np.asarray(arr["pose"], dtype=float)[: tl.n_ticks, :, :2]
+        dt = np.maximum(np.diff(tl.t), 1e-12)[:, None]
+        step = np.hypot(*np.moveaxis(np.diff(xy, axis=0), -1, 0)) / dt if tl.n_ticks > 1 else np.zeros((0, xy.shape[1]))
+        v = np.concatenate([step[:1] if len(step) else np.zeros((1, xy.shape[1])), step], axis=0)
+    return np.nan_to_num(v[tl.ticks], nan=0.0, posinf=0.0)
+
+
+def camera_path(camera: str, model, pose, ghost, shape: RobotShape, *, aspect: float, margin: float,
+                fps: float):
+    """(CameraPath, None) for a camera path of `CAMERAS`, or (None, camera id) for a camera of the
+    model; a ValueError naming the choices for anything else."""
+    import mujoco
+
+    fovy = float(model.vis.global_.fovy)
+    if camera in CAMERAS:
+        return fleet_camera(camera, pose, ghost, shape.radius, shape.top, fovy=fovy, aspect=aspect,
+                            margin=margin, fps=fps), None
+    cid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, str(camera))
+    if cid < 0:
+        cams = [model.camera(i).name for i in range(model.ncam)]
+        raise ValueError(f"unknown camera {camera!r}: use follow, chase or a fixed model camera "
+                         f"({', '.join(cams)})")
+    return None, cid
+
+
+def count_dynamic(layers: overlays.Layers, n: int, n_edges: int, n_slots: int, ghosts: bool) -> int:
+    """Scene slots a frame's moving overlays take (the trail segments come after them)."""
+    count = 0
+    if layers.trails:
+        count += n * (2 if ghosts else 1)  # live head segments
+    if layers.edges:
+        count += n_edges + 2 * n_slots  # arrows; slot disc + line to it
+    if ghosts:
+        count += n
+    if layers.labels:
+        count += n
+    if layers.markers:
+        count += n
+    return count
+
+
+def check_video(width: int, height: int, fps: float) -> None:
+    """ValueError unless the frame size is even and within 16..MAX_SIZE and the fps is valid."""
+    if not (16 <= width <= MAX_SIZE and 16 <= height <= MAX_SIZE):
+        raise ValueError(f"video size {width}x{height} must lie within 16..{MAX_SIZE} pixels")
+    if width % 2 or height % 2:
+        raise ValueError(f"video size {width}x{height}: H.264 yuv420p needs even width and height")
+    check_fps(fps)
+
+
+def _far_plane(model, path) -> None:
+    """Move the model's far clipping plane beyond the farthest camera distance of `path`."""
+    far = float(path.distance.max()) * 2.0 + 10.0
+    vis = model.vis
+    vis.map.zfar = max(float(vis.map.zfar), far / max(float(model.stat.extent), 1e-6))
+
+
 class FrameRenderer:
     """Renders the frames of one run; `render(i)` gives frame i as an (H, W, 3) uint8 array.
 
-    Use as a context manager (or call `close()`): it holds an OpenGL context.
+    Use as a context manager (or call `close()`): it holds an OpenGL context. What it draws is
+    computed once by the functions above (robot shapes, the timeline, ghosts, the camera path,
+    link opacities, which overlays); the object holds them, the model copy and the renderer.
+    trails, edges, labels: None draws them for fleets of at most `large_fleet` robots and not
+    beyond, where each robot instead gets a heading marker coloured by its speed
+    (`overlays.fleet_defaults`); True or False forces them.
     """
 
     def __init__(self, run: results.Run, *, width: int = 640, height: int = 480, fps: float = 30,
-                 camera: str = "follow", trails: bool = True, edges: bool = True,
-                 labels: bool = True, ghost_pose=None, ghost_t=None, text: bool = True,
+                 camera: str = "follow", trails: bool | None = None, edges: bool | None = None,
+                 labels: bool | None = None, ghost_pose=None, ghost_t=None, text: bool = True,
                  antialias: bool = False, shadows: bool = False, margin: float = 0.5,
                  trail_tolerance_px: float = 0.5, max_trail_segments: int = 600,
-                 line_width: float | None = None):
+                 line_width: float | None = None, large_fleet: int = overlays.LARGE_FLEET):
         import mujoco
 
         from .. import world
 
         width, height = int(width), int(height)
-        if not (16 <= width <= MAX_SIZE and 16 <= height <= MAX_SIZE):
-            raise ValueError(f"video size {width}x{height} must lie within 16..{MAX_SIZE} pixels")
-        if width % 2 or height % 2:
-            raise ValueError(f"video size {width}x{height}: H.264 yuv420p needs even width and height")
-        check_fps(fps)
-        self.mj = mujoco
-        self.run = run
+        check_video(width, height, fps)
+        self.mj, self.run = mujoco, run
         self.width, self.height, self.fps = width, height, float(fps)
-        self.scenario = results.load_scenario(run)
-        sc = self.scenario
+        sc = self.scenario = results.load_scenario(run)
         self.names = [r.name for r in sc.robots]
         if list(run.names) != self.names:
             raise results.RunDirError(f"{run.path}: results.npz names {run.names} do not match "
                                       f"scenario.yaml robots {self.names}")
         self.backend = run.backend
-        self.trails, self.edges, self.labels, self.text = bool(trails), bool(edges), bool(labels), bool(text)
+        N = len(self.names)
+        self.layers = overlays.fleet_defaults(N, trails, edges, labels, large_fleet)
+        self.trails, self.edges, self.labels = self.layers.trails, self.layers.edges, self.layers.labels
+        self.text, self.shadows = bool(text), bool(shadows)
 
-        model = _video_model(sc, width, height, antialias)
-        vis = model.vis
-        self.model = model
+        self.model = model = _video_model(sc, width, height, antialias)
         self.data = mujoco.MjData(model)
         self.index = world.WorldIndex(model, self.names)
-        idx = self.index
-        N = idx.n
         self.colours = [PALETTE[i % len(PALETTE)] for i in range(N)]
-        for i in range(N):
-            model.geom_rgba[idx.chassis_geom[i]] = rgba(self.colours[i])
+        model.geom_rgba[self.index.chassis_geom] = np.array([rgba(c) for c in self.colours])
+        self.shape = robot_shape(model, self.data, self.index)
+        self.radius, self.top = self.shape.radius, self.shape.top
 
-        # --- robot geometry from the model at its initial pose ---
-        d = self.data
-        mujoco.mj_kinematics(model, d)
-        geom_robot = idx.geom_robot
-        chassis_xy = d.xpos[idx.chassis, :2]
-        self.radius = np.zeros(N)
-        self.top = np.zeros(N)
-        for g in np.flatnonzero(geom_robot >= 0):
-            i = geom_robot[g]
-            rb = model.geom_rbound[g]
-            self.radius[i] = max(self.radius[i], np.linalg.norm(d.geom_xpos[g, :2] - chassis_xy[i]) + rb)
-            self.top[i] = max(self.top[i], d.geom_xpos[g, 2] + rb)
-        self.z0 = model.qpos0[idx.free_q[:, 2]].copy()
-        cg = idx.chassis_geom
-        self.box_size = model.geom_size[cg].copy()
-        self.box_local = model.geom_pos[cg].copy()  # in the chassis body frame
+        self.timeline = tl = timeline(run, sc, model.nq, self.fps)
+        self.frame_time, self.pose, self.n_frames = tl.frame_time, tl.pose, len(tl.ticks)
+        self.ghost = ghost_frames(ghost_pose, ghost_t, tl, N)
+        self.ghosts = self.ghost is not None
 
-        # --- the logged states at the frame ticks ---
-        arr = run.arrays
-        pose = np.asarray(arr["pose"], dtype=float)
-        T = _finite_prefix(pose)
-        qpos = arr.get("qpos")
-        self.use_qpos = qpos is not None and qpos.ndim == 2 and qpos.shape[1] == model.nq
-        if self.use_qpos:
-            T = min(T, _finite_prefix(np.asarray(qpos, dtype=float)))
-        if T == 0:
-            raise results.RunDirError(f"{run.path}: the run logged no finite pose to render")
-        t = np.asarray(arr["t"], dtype=float)[:T]
-        self.ticks = frame_ticks(t, self.fps)
-        self.t = t
-        self.frame_time = t[self.ticks]
-        self.pose = pose[:T][self.ticks]  # (F, N, 3)
-        if self.use_qpos:
-            self.qpos = np.asarray(qpos, dtype=float)[:T][self.ticks]
-        else:
-            self.qpos = None
-            self.wheel_angle = self._wheel_angles(arr, T)[self.ticks]
-        F = len(self.ticks)
-
-        # --- ghosts: poses of another (kinematic) run at the frame times ---
-        self.ghost = None
-        if ghost_pose is not None:
-            gp = np.asarray(ghost_pose, dtype=float)
-            gt = np.asarray(ghost_t, dtype=float) if ghost_t is not None else t[: len(gp)]
-            Tg = min(_finite_prefix(gp), len(gt))
-            if gp.ndim != 3 or gp.shape[1:] != (N, 3) or Tg == 0:
-                raise ValueError(f"ghost poses must have shape (T, {N}, 3), got {gp.shape}")
-            self.ghost = nearest_samples(self.frame_time, gt[:Tg], gp[:Tg])
-
-        # --- camera ---
-        fovy = float(vis.global_.fovy)
-        self.fovy = fovy
-        aspect = width / height
+        self.fovy = float(model.vis.global_.fovy)
         self.cam = mujoco.MjvCamera()
-        self.fixed_cam = None
-        if camera in CAMERAS:
-            self.camera_path = fleet_camera(camera, self.pose, self.ghost, self.radius, self.top, fovy=fovy,
-                                            aspect=aspect, margin=margin, fps=self.fps)
+        self.camera_path, self.fixed_cam = camera_path(camera, model, tl.pose, self.ghost, self.shape,
+                                                       aspect=width / height, margin=margin, fps=self.fps)
+        if self.fixed_cam is not None:
+            self.cam.type, self.cam.fixedcamid = mujoco.mjtCamera.mjCAMERA_FIXED, self.fixed_cam
         else:
-            cid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, str(camera))
-            if cid < 0:
-                cams = [model.camera(i).name for i in range(model.ncam)]
-                raise ValueError(f"unknown camera {camera!r}: use follow, chase or a model camera "
-                                 f"({', '.join(cams)})")
-            self.camera_path = None
-            self.fixed_cam = cid
-            self.cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
-            self.cam.fixedcamid = cid
-        if self.camera_path is not None:
             self.cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-            # far clipping plane beyond the farthest camera distance
-            far = float(self.camera_path.distance.max()) * 2.0 + 10.0
-            extent = max(float(model.stat.extent), 1e-6)
-            vis.map.zfar = max(float(vis.map.zfar), far / extent)
+            _far_plane(model, self.camera_path)
 
-        # --- overlays: which, and how many scene slots ---
         self.line_width = float(line_width) if line_width else max(1.0, height / 240.0)
         links = sc.links
         self.edge_src = np.asarray(links.src, dtype=np.intp)
         self.edge_dst = np.asarray(links.dst, dtype=np.intp)
-        self.edge_alpha = None  # (F, E) arrow opacity from the link ages, or None: all opaque
-        age = arr.get("link_age")
-        if age is not None and age.ndim == 2 and age.shape[1] == len(self.edge_src) and len(age) >= T:
-            comm = sc.communication
-            fresh = (float(comm.delay) + float(comm.jitter) if comm is not None else 0.0) + float(sc.control_dt)
-            self.edge_alpha = link_alpha(np.asarray(age, dtype=float)[:T][self.ticks], fresh)
+        self.edge_alpha = edge_alphas(sc, run.arrays, tl, len(self.edge_src))
         kind = sc.controller_type
         if not kind.registered:
             print(f"note: controller {kind.name!r} is not registered here (its plugin is not loaded): "
                   "the video shows its links, no desired slots", file=sys.stderr)
         self.slots = kind.overlay(sc)  # desired positions of some robots (l–φ: each follower's slot)
-        self._trails = self._trail_segments(trail_tolerance_px, max_trail_segments) if trails else None
-        n_dyn = self._count_dynamic()
+        self.markers = overlays.speed_markers(frame_speeds(run.arrays, tl)) if self.layers.markers else None
+        self._trails = self._trail_segments(trail_tolerance_px, max_trail_segments) if self.trails else None
+        self._n_dyn = self._count_dynamic()
         n_trail = 0 if self._trails is None else len(self._trails.segments[0])
-        max_geom = model.ngeom + 16 + n_dyn + n_trail
         font = mujoco.mjtFontScale.mjFONTSCALE_100 if height < 600 else mujoco.mjtFontScale.mjFONTSCALE_150
-        self.renderer = make_renderer(model, height, width, max_geom, font)
-        self.scene = self.renderer.scene
-        self.scene_option = mujoco.MjvOption()
-        self.shadows = bool(shadows)
-        self._geoms = self.scene.geoms
+        self.renderer = make_renderer(model, height, width, model.ngeom + 16 + self._n_dyn + n_trail, font)
+        self.scene, self.scene_option = self.renderer.scene, mujoco.MjvOption()
         self._base = None  # scene.ngeom after update_scene when the persistent slots were written
         self._trail_capacity = 0  # trail segments that fit in the scene (all, unless maxgeom is short)
-        self._n_dyn = n_dyn
         self._stamp = Stamp(height) if text else None
         self._buf = np.empty((height, width, 3), dtype=np.uint8)
-        self.n_frames = F
-        self.ghosts = self.ghost is not None
         self.last_ngeom = 0
 
     # -- data preparation --
-    def _wheel_angles(self, arr, T: int) -> np.ndarray:
-        """Wheel hinge angles (T, N, 2) of a kinematic run: ∫ ω dt of the applied command."""
-        from ..robot import wheel_speeds
-
-        sc = self.scenario
-        r = np.array([rb.preset.wheel_radius for rb in sc.robots])
-        b = np.array([rb.preset.track for rb in sc.robots])
-        applied = np.asarray(arr["applied"], dtype=float)[:T]
-        omega = wheel_speeds(applied[..., 0], applied[..., 1], r, b)  # (T, N, 2)
-        dt = np.diff(np.asarray(arr["t"], dtype=float)[:T])
-        ang = np.zeros_like(omega)
-        if T > 1:
-            ang[1:] = np.cumsum(omega[:-1] * dt[:, None, None], axis=0)
-        return ang
-
     def _trail_segments(self, tol_px: float, max_segments: int) -> overlays.Trails:
         """The simplified trails of all robots (and ghosts): tol_px pixels at the closest camera
         zoom, doubled until the total fits max_segments (`overlays.simplify_trails`)."""
@@ -295,28 +378,25 @@ class FrameRenderer:
         return overlays.simplify_trails(paths, px, tol_px, max_segments)
 
     def _count_dynamic(self) -> int:
-        N = len(self.names)
-        n = 0
-        if self.trails:
-            n += N * (2 if self.ghost is not None else 1)  # live head segments
-        if self.edges:
-            n += len(self.edge_src)
-            if self.slots is not None:
-                n += 2 * len(self.slots.robots)  # slot disc + line to it
-        if self.ghost is not None:
-            n += N
-        if self.labels:
-            n += N
-        return n
+        """Scene slots of the moving overlays (`count_dynamic`); subclasses drawing more add theirs."""
+        n_slots = 0 if self.slots is None else len(self.slots.robots)
+        return count_dynamic(self.layers, len(self.names), len(self.edge_src), n_slots, self.ghost is not None)
+
+    def pixel_size(self, i: int) -> float:
+        """Metres of floor per pixel at frame i's camera distance (0.01 for a fixed camera)."""
+        if self.camera_path is None:
+            return 0.01
+        return 2.0 * float(self.camera_path.distance[i]) * math.tan(math.radians(self.fovy) / 2) / self.height
 
     # -- per frame --
     def set_state(self, i: int) -> None:
         """Put the robots of frame i into self.data (positions for rendering only)."""
         m, d, idx = self.model, self.data, self.index
-        if self.qpos is not None:
-            d.qpos[:] = self.qpos[i]
+        tl = self.timeline
+        if tl.qpos is not None:
+            d.qpos[:] = tl.qpos[i]
         else:
-            place_robots(m, d, idx, self.pose[i], self.z0, self.wheel_angle[i])
+            place_robots(m, d, idx, tl.pose[i], self.shape.z0, tl.wheel_angle[i])
         self.mj.mj_kinematics(m, d)
         self.mj.mj_camlight(m, d)
 
@@ -333,7 +413,7 @@ class FrameRenderer:
 
     def _init(self, slot: int, gtype, colour) -> object:
         """Scene geom `slot`, reset as a decoration of type `gtype` and colour `colour` (RGBA)."""
-        g = self._geoms[slot]
+        g = self.scene.geoms[slot]
         self.mj.mjv_initGeom(g, gtype, _Z3, _Z3, _I9, colour)
         g.category = self.mj.mjtCatBit.mjCAT_DECOR
         g.objtype = self.mj.mjtObj.mjOBJ_UNKNOWN
@@ -371,10 +451,14 @@ class FrameRenderer:
                 slot = overlays.draw_slots(init, slot, pose, self.slots, self.colours, self.radius,
                                            self.line_width)
         if self.ghost is not None:
-            slot = overlays.draw_ghosts(init, slot, self.ghost[i], self.colours, self.box_size,
-                                        self.box_local, self.z0)
+            shape = self.shape
+            slot = overlays.draw_ghosts(init, slot, self.ghost[i], self.colours, shape.box_size,
+                                        shape.box_local, shape.z0)
         if self.labels:
             slot = overlays.draw_labels(init, slot, pose, self.top, self.names)
+        if self.markers is not None:
+            length = overlays.marker_length(pose, self.radius, self.pixel_size(i))
+            slot = overlays.draw_markers(init, slot, pose, self.markers[i], length, self.top)
         n_trail = 0
         if self._trails is not None:
             appear = self._trails.segments[2]
@@ -455,7 +539,26 @@ def ghost_source(run: results.Run, ghosts):
         raise results.RunDirError(f"{other.path}: a {other.backend} run; ghosts are a kinematic run of the same robots")
     if [str(n) for n in other.arrays["names"]] != run.names:
         raise results.RunDirError(f"{other.path}: its robots {other.names} are not this run's {run.names}")
+    for line in ghost_mismatch(run, other):
+        print(f"note: ghosts {other.path}: {line}", file=sys.stderr)
     return other.arrays["pose"], other.arrays["t"]
+
+
+def ghost_mismatch(run: results.Run, other: results.Run) -> list[str]:
+    """How the ghost run `other` differs from `run` in what makes it its kinematic ideal: the
+    controller, the control period, the simulated time; [] when it is the same scenario's."""
+    a, b = results.load_scenario(run), results.load_scenario(other)
+    out = []
+    if a.controller.type != b.controller.type:
+        out.append(f"its controller is {b.controller.type!r}, this run's {a.controller.type!r}")
+    if a.control_dt != b.control_dt:
+        out.append(f"its control_dt is {b.control_dt:g} s, this run's {a.control_dt:g} s")
+    ta, tb = float(run.arrays["t"][-1]), float(other.arrays["t"][-1])
+    if abs(ta - tb) > 0.5 * float(a.control_dt):
+        out.append(f"it covers {tb:g} s, this run {ta:g} s (the ghosts stop where it ends)")
+    if a.name != b.name:
+        out.append(f"it is a run of scenario {b.name!r}, this one of {a.name!r}")
+    return out
 
 
 def frames(run_dir, *, width: int = 640, height: int = 480, fps: float = 30, ghosts=None, **options) -> np.ndarray:
