@@ -36,6 +36,7 @@ from matplotlib.lines import Line2D
 
 from . import obstacles
 from .channel import delivered_fraction
+from .render.overlays import LARGE_FLEET
 from .results import check_output, controller_of, write_files
 
 FORMATS = ("png", "svg", "pdf")
@@ -252,6 +253,10 @@ def plot_trajectories(runs) -> Figure:
     arrow = 0.06 * max(extent, 1e-6)
     leader_idx, _ = _leader(traces)
     obstacles.draw(ax, _scenario(traces).get("obstacles"))
+    if len(traces[0].names) > LARGE_FLEET:
+        _draw_fleet(fig, ax, traces)
+        _title(fig, traces, "trajectories in the X–Y plane", "cf. paper Figs. 9, 15, 20")
+        return fig
     for tr in traces:
         pose = np.asarray(tr.run.arrays["pose"], dtype=float)
         starts, ends, cs, ce = [], [], [], []
@@ -283,6 +288,48 @@ def plot_trajectories(runs) -> Figure:
     _legend(ax, traces, "○ start, ■ end; " + (_leader_title(traces) or "robot [backend]"))
     _title(fig, traces, "trajectories in the X–Y plane", "cf. paper Figs. 9, 15, 20")
     return fig
+
+
+def _draw_fleet(fig: Figure, ax, traces: list[_Trace]) -> None:
+    """The X–Y figure of a fleet of more than LARGE_FLEET robots, where a colour and a legend entry
+    per robot cannot be told apart: the paths thin and grey (one collection per run, in the run's
+    line style), each start a dot, each end an arrow along the final heading coloured by the final
+    speed (a colour bar), the arrows as long as the robots' typical spacing at the end."""
+    from matplotlib.collections import LineCollection
+    from matplotlib.colors import Normalize
+
+    ends = []
+    for tr in traces:
+        pose = np.asarray(tr.run.arrays["pose"], dtype=float)
+        vel = tr.run.arrays.get("vel")
+        last = [_last_finite(pose[:, i, :]) for i in range(len(tr.names))]
+        keep = [i for i, k in enumerate(last) if k is not None]
+        ax.add_collection(LineCollection([pose[: last[i] + 1, i, :2] for i in keep], colors="0.45",
+                                         linewidths=0.5, alpha=0.45, linestyles=tr.style))
+        ax.scatter(pose[0, keep, 0], pose[0, keep, 1], s=3, color="0.35", zorder=3, linewidths=0)
+        P = np.array([pose[last[i], i] for i in keep]).reshape(-1, 3)
+        v = np.array([abs(float(vel[last[i], i, 0])) if vel is not None else 0.0 for i in keep])
+        ends.append((tr, P, np.nan_to_num(v)))
+    finite = np.concatenate([P[:, :2] for _, P, _ in ends]) if ends else np.zeros((0, 2))
+    area = float(np.prod(np.maximum(np.ptp(finite, axis=0), 1e-6))) if len(finite) else 1.0
+    arrow = 0.8 * math.sqrt(area / max(len(traces[0].names), 1))
+    vmax = max((float(v.max()) for _, _, v in ends if len(v)), default=0.0) or 1.0
+    norm, q = Normalize(0.0, vmax), None
+    for tr, P, v in ends:
+        q = ax.quiver(P[:, 0], P[:, 1], arrow * np.cos(P[:, 2]), arrow * np.sin(P[:, 2]), v, cmap="viridis",
+                      norm=norm, angles="xy", scale_units="xy", scale=1.0, width=0.003, zorder=4,
+                      label=f"end heading [{tr.label}]")
+    if q is not None:
+        fig.colorbar(q, ax=ax, shrink=0.7, label="speed at the end (m/s)")
+    ax.autoscale_view()
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.margins(0.05)
+    ax.set_xlabel("X (m)")
+    ax.set_ylabel("Y (m)")
+    ax.grid(True, alpha=0.3)
+    proxies = [Line2D([], [], color="0.45", linestyle=tr.style, label=f"paths [{tr.label}]") for tr in traces]
+    ax.legend(handles=proxies, fontsize="x-small", title=f"{len(traces[0].names)} robots; • start, → end",
+              title_fontsize="x-small")
 
 
 # ------------------------------------------------------------------- the controller type's plots

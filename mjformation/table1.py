@@ -37,6 +37,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 from . import resources
@@ -64,41 +65,81 @@ def _f(x: str):
     return v if math.isfinite(v) else None
 
 
-def _criteria(case: str, row: dict, backend: str) -> list[tuple[str, object]]:
-    """(criterion, value) rows of one run, in Table 1 order."""
+@dataclass(frozen=True)
+class Criterion:
+    """One measured criterion of one run: `key` identifies it ("status", "convergence.slowest",
+    "convergence.heading", "convergence.distance.F1", "final.heading_disagreement",
+    "final.distance_error.F1", "control_effort", ...; its first part is its section), `label` is
+    how table1.md and table1.csv show it."""
+
+    key: str
+    label: str
+    value: object
+
+    @property
+    def section(self) -> str:
+        return self.key.split(".")[0]
+
+    @property
+    def error(self) -> str:
+        """The error a convergence criterion is about ("heading", "distance F1")."""
+        return " ".join(self.key.split(".")[1:])
+
+
+GENERIC = (  # (key, label, sweep.csv column) of the criteria every case has, in Table 1 order
+    ("control_effort", "control effort Σ∫(v²+w²)dt", "control_effort"),
+    ("wheel_energy", "wheel energy Σ∫|τω|dt (J)", "wheel_energy"),
+    ("min_separation", "minimum inter-robot distance (m)", "min_separation.distance"),
+    ("contact_ticks", "robot–robot contact ticks", "robot_contacts.ticks"),
+    ("saturation", "saturation fraction", "saturation_fraction.total"),
+    ("deviation", "deviation from kinematic, worst robot RMS (m)", "deviation.position_deviation_rms_max"),
+    ("slip_lateral", "lateral slip RMS (m/s)", "slip_lateral_rms"),
+    ("slip_longitudinal", "longitudinal slip RMS (m/s)", "slip_longitudinal_rms"),
+)
+AGREEMENT = (("heading", "heading_disagreement", "rad"), ("speed", "speed_disagreement", "m/s"))
+
+
+def _followers(row: dict) -> list[str]:
+    """The followers whose metrics a sweep row holds (the l–φ pairs' followers), sorted."""
+    return sorted({k.split(".")[1] for k in row if k.startswith("followers.")})
+
+
+def _criteria(case: str, row: dict, backend: str) -> list[Criterion]:
+    """The criteria of one run (a sweep.csv row), in Table 1 order."""
     g = lambda k: _f(row.get(k, ""))  # noqa: E731
-    out: list[tuple[str, object]] = [("status", row.get("status"))]
+    out = [Criterion("status", "status", row.get("status"))]
     conv = []
     if case == "consensus":
-        for what, key, unit in (("heading", "heading_disagreement", "rad"), ("speed", "speed_disagreement", "m/s")):
-            t = g(f"convergence_time_{what}")
-            conv.append(t)
-            out.append((f"convergence time, {what} (s)", t))
-        out.append(("final heading disagreement (rad)", g("heading_disagreement")))
-        out.append(("final speed disagreement (m/s)", g("speed_disagreement")))
+        for what, key, _ in AGREEMENT:
+            conv.append(Criterion(f"convergence.{what}", f"convergence time, {what} (s)", g(f"convergence_time_{what}")))
+        finals = [Criterion(f"final.{key}", f"final {what} disagreement ({unit})", g(key)) for what, key, unit in AGREEMENT]
     else:
-        followers = sorted({k.split(".")[1] for k in row if k.startswith("followers.")})
-        for f in followers:
-            for what in ("distance", "angle"):
-                t = g(f"followers.{f}.convergence_time_{what}")
-                conv.append(t)
-                out.append((f"convergence time, {what} {f} (s)", t))
-        for f in followers:
-            out.append((f"final distance error {f} (m)", g(f"followers.{f}.distance_error")))
-            out.append((f"final angle error {f} (rad)", g(f"followers.{f}.angle_error")))
-    slowest = None if (not conv or any(c is None for c in conv)) else max(conv)
-    out.insert(1, ("convergence time, slowest error (s)", slowest))
-    out += [
-        ("control effort Σ∫(v²+w²)dt", g("control_effort")),
-        ("wheel energy Σ∫|τω|dt (J)", g("wheel_energy")),
-        ("minimum inter-robot distance (m)", g("min_separation.distance")),
-        ("robot–robot contact ticks", g("robot_contacts.ticks")),
-        ("saturation fraction", g("saturation_fraction.total")),
-        ("deviation from kinematic, worst robot RMS (m)", g("deviation.position_deviation_rms_max")),
-        ("lateral slip RMS (m/s)", g("slip_lateral_rms")),
-        ("longitudinal slip RMS (m/s)", g("slip_longitudinal_rms")),
-    ]
+        followers = _followers(row)
+        conv = [Criterion(f"convergence.{what}.{f}", f"convergence time, {what} {f} (s)",
+                          g(f"followers.{f}.convergence_time_{what}")) for f in followers for what in ("distance", "angle")]
+        finals = [c for f in followers for c in (
+            Criterion(f"final.distance_error.{f}", f"final distance error {f} (m)", g(f"followers.{f}.distance_error")),
+            Criterion(f"final.angle_error.{f}", f"final angle error {f} (rad)", g(f"followers.{f}.angle_error")))]
+    times = [c.value for c in conv]
+    slowest = None if (not times or any(t is None for t in times)) else max(times)
+    out += [Criterion("convergence.slowest", "convergence time, slowest error (s)", slowest), *conv, *finals]
+    out += [Criterion(key, label, g(column)) for key, label, column in GENERIC]
     return out
+
+
+def _by_key(criteria: list[Criterion]) -> dict[str, object]:
+    return {c.key: c.value for c in criteria}
+
+
+def _convergence(criteria: list[Criterion]) -> list[Criterion]:
+    """The convergence criteria of each error (not the slowest)."""
+    return [c for c in criteria if c.section == "convergence" and c.key != "convergence.slowest"]
+
+
+def _worst_final(criteria: list[Criterion], kind: str):
+    """The largest final error of `kind` ("distance_error", "angle_error") over the followers."""
+    vals = [c.value for c in criteria if c.key.startswith(f"final.{kind}.") and c.value is not None]
+    return max(vals) if vals else None
 
 
 def _show(v) -> str:
@@ -157,16 +198,18 @@ def table1(out_dir, frictions=(1.0, 0.3, 0.1, 0.05), backends=("kinematic", "phy
         cols = [(c, b) for c in cases_here for b in backends if (c, b) in data]
         if not cols:
             return
-        crit: dict[str, dict] = {}
+        crit: dict[str, dict] = {}  # label -> {(case, backend): value}
+        sections: dict[str, str] = {}
         for c, b in cols:
             row = data[(c, b)].get(nominal)
             if row is None:
                 continue
-            for name, v in _criteria(c, row, b):
-                crit.setdefault(name, {})[(c, b)] = v
-                long_rows.append(["table1", c, b, nominal, None, None, name, v])
-        rank = lambda k: 0 if k == "status" else 1 if k.startswith("convergence") else 2 if k.startswith("final") else 3  # noqa: E731
-        crit = dict(sorted(crit.items(), key=lambda kv: rank(kv[0])))  # stable: keeps order within a section
+            for cr in _criteria(c, row, b):
+                crit.setdefault(cr.label, {})[(c, b)] = cr.value
+                sections[cr.label] = cr.section
+                long_rows.append(["table1", c, b, nominal, None, None, cr.label, cr.value])
+        order = {"status": 0, "convergence": 1, "final": 2}
+        crit = dict(sorted(crit.items(), key=lambda kv: order.get(sections[kv[0]], 3)))  # stable within a section
         md.extend([f"## {title} (μ = {nominal:g})", ""])
         md.extend(_md_table(["criterion", *[f"{CASES[c][1]} · {b}" for c, b in cols]],
                             [[name, *[vals.get(cb) for cb in cols]] for name, vals in crit.items()]))
@@ -191,16 +234,11 @@ def table1(out_dir, frictions=(1.0, 0.3, 0.1, 0.05), backends=("kinematic", "phy
                 r = data.get((c, "physics"), {}).get(mu)
                 if r is None:
                     continue
-                crit = dict(_criteria(c, r, "physics"))
-                if c == "consensus":
-                    err = crit.get("final heading disagreement (rad)")
-                else:
-                    errs = [v for k, v in crit.items() if k.startswith("final distance error") and v is not None]
-                    err = max(errs) if errs else None
-                vals = [r.get("status"), crit["convergence time, slowest error (s)"], err,
-                        crit["deviation from kinematic, worst robot RMS (m)"], crit["lateral slip RMS (m/s)"],
-                        crit["longitudinal slip RMS (m/s)"], crit["wheel energy Σ∫|τω|dt (J)"],
-                        crit["robot–robot contact ticks"], crit["saturation fraction"]]
+                criteria = _criteria(c, r, "physics")
+                crit = _by_key(criteria)
+                err = crit["final.heading_disagreement"] if c == "consensus" else _worst_final(criteria, "distance_error")
+                vals = [r.get("status"), crit["convergence.slowest"], err, crit["deviation"], crit["slip_lateral"],
+                        crit["slip_longitudinal"], crit["wheel_energy"], crit["contact_ticks"], crit["saturation"]]
                 rows.append([CASES[c][1], mu, *vals])
                 for name, v in zip(header[2:], vals):
                     long_rows.append(["friction", c, "physics", mu, None, None, name, v])
@@ -245,10 +283,8 @@ def converged(case: str, row: dict) -> tuple[bool, list[str]]:
     """(converges, the errors that did not settle) of one sweep row: the run is complete and every
     SPEC §7 convergence time of the controller is not null (consensus: heading, speed; l–φ: distance
     and angle of every follower)."""
-    crit = _criteria(case, row, "")
-    never = [k[len("convergence time, "):-len(" (s)")] for k, v in crit
-             if k.startswith("convergence time, ") and "slowest" not in k and v is None]
-    conv = [k for k, _ in crit if k.startswith("convergence time, ") and "slowest" not in k]
+    conv = _convergence(_criteria(case, row, ""))
+    never = [c.error for c in conv if c.value is None]
     ok = row.get("status") == "complete" and bool(conv) and not never
     if row.get("status") != "complete":
         never = [f"run {row.get('status')}"] + never
@@ -264,6 +300,17 @@ def smallest_failing(points: list[tuple[float, bool]]):
     return fail, (max(below) if below else None)
 
 
+def _robust_metrics(path: Path) -> list[str]:
+    """The columns a robustness sweep plots: every l–φ follower's final distance error (the
+    scenario's own pairs), or for consensus the agreement metrics and their convergence times."""
+    from . import api
+
+    followers = [p.follower for p in getattr(api.load(path).controller, "pairs", ())]
+    if followers:
+        return [f"followers.{f}.distance_error" for f in followers]
+    return [key for _, key, _ in AGREEMENT] + [f"convergence_time_{what}" for what, _, _ in AGREEMENT]
+
+
 def _robustness(out: Path, scen: Path, cases, backends, nominal, delays, losses, duration, workers, dask,
                 progress) -> tuple[list[str], list[list]]:
     import json
@@ -276,8 +323,7 @@ def _robustness(out: Path, scen: Path, cases, backends, nominal, delays, losses,
         for backend in backends:
             d = sweep(scen / CASES[case][0], [param], out / "sweeps" / f"robust-{case}-{backend}", backend=backend,
                       workers=workers, dask=dask, progress=progress, overrides=overrides, deviation=False,
-                      metrics=["heading_disagreement", "speed_disagreement", "convergence_time_heading",
-                               "convergence_time_speed", "followers.F1.distance_error", "followers.F2.distance_error"])
+                      metrics=_robust_metrics(scen / CASES[case][0]))
             rows = {json.dumps(json.loads(r["communication"]), sort_keys=True): r for r in read_csv(d / "sweep.csv")}
             data[(case, backend)] = [(v, rows[json.dumps(v, sort_keys=True)]) for v in values]
 
@@ -314,23 +360,22 @@ def _robustness(out: Path, scen: Path, cases, backends, nominal, delays, losses,
         for k, v in enumerate(values):
             for b in cols:
                 v_, r = data[(case, b)][k]
-                crit = dict(_criteria(case, r, b))
+                criteria = _criteria(case, r, b)
                 ok, _ = converged(case, r)
                 delay, loss = float(v.get("delay", 0.0)), float(v.get("loss", 0.0))
                 name = "perfect" if delay == 0 and loss == 0 else f"delay {delay:g} s" if delay else f"loss {loss:.0%}"
-                conv = [crit[c] for c in crit if c.startswith("convergence time, ") and "slowest" not in c]
+                conv = [c.value for c in _convergence(criteria)]
                 if case == "consensus":
-                    finals = [crit["final heading disagreement (rad)"], crit["final speed disagreement (m/s)"]]
+                    crit = _by_key(criteria)
+                    finals = [crit["final.heading_disagreement"], crit["final.speed_disagreement"]]
                 else:
-                    fd = [x for c, x in crit.items() if c.startswith("final distance error") and x is not None]
-                    fa = [x for c, x in crit.items() if c.startswith("final angle error") and x is not None]
-                    finals = [max(fd) if fd else None, max(fa) if fa else None]
+                    finals = [_worst_final(criteria, "distance_error"), _worst_final(criteria, "angle_error")]
                 table_rows.append([name, b, "yes" if ok else "**no**", *conv, *finals])
                 long_rows.append(["robustness", case, b, nominal, delay, loss, "status", r.get("status")])
                 long_rows.append(["robustness", case, b, nominal, delay, loss, "converged", ok])
-                for c, x in crit.items():
-                    if c.startswith(("convergence time", "final")):
-                        long_rows.append(["robustness", case, b, nominal, delay, loss, c, x])
+                for c in criteria:
+                    if c.section in ("convergence", "final"):
+                        long_rows.append(["robustness", case, b, nominal, delay, loss, c.label, c.value])
         md += [f"### {lab}", ""] + _md_table(header, table_rows) + [""]
         for b in cols:
             pts = data[(case, b)]
@@ -368,18 +413,18 @@ def _verdict(data, mu, backends) -> list[str]:
         c, l = data.get(("consensus", b), {}).get(mu), data.get(("lphi-apart", b), {}).get(mu)
         if c is None or l is None:
             continue
-        cc, cl = dict(_criteria("consensus", c, b)), dict(_criteria("lphi-apart", l, b))
-        tc, tl = cc["convergence time, slowest error (s)"], cl["convergence time, slowest error (s)"]
+        crit_c = _criteria("consensus", c, b)
+        cc, cl = _by_key(crit_c), _by_key(_criteria("lphi-apart", l, b))
+        tc, tl = cc["convergence.slowest"], cl["convergence.slowest"]
         if tc is not None and tl is not None:
             out.append(f"{b}: 'consensus converges faster' — consensus settles at {tc:.2f} s, l–φ at {tl:.2f} s: "
                        + ("holds." if tc < tl else "does not hold here."))
         elif tc is None:
-            never = [k.split(", ")[1].split(" (")[0] for k, v in cc.items()
-                     if k.startswith("convergence time, ") and "slowest" not in k and v is None]
+            never = [x.error for x in _convergence(crit_c) if x.value is None]
             out.append(f"{b}: 'consensus converges faster' — consensus's {', '.join(never)} error does not settle "
                        f"(SPEC §7: within 5 % of its peak from at least 1 s before the end)"
                        + (f", while l–φ's errors settle by {tl:.2f} s" if tl is not None else "") + ": does not hold here.")
-        key = "wheel energy Σ∫|τω|dt (J)" if b == "physics" else "control effort Σ∫(v²+w²)dt"
+        key = "wheel_energy" if b == "physics" else "control_effort"
         ec, el = cc.get(key), cl.get(key)
         if ec is not None and el is not None:
             what = "wheel energy" if b == "physics" else "control effort (the kinematic stand-in for power)"
