@@ -314,8 +314,7 @@ class FrameRenderer:
         self.backend = run.backend
         N = len(self.names)
         self.layers = overlays.fleet_defaults(N, trails, edges, labels, large_fleet)
-        self.trails, self.edges, self.labels = self.layers.trails, self.layers.edges, self.layers.labels
-        self.text, self.shadows = bool(text), bool(shadows)
+        self.shadows = bool(shadows)
 
         self.model = model = _video_model(sc, width, height, antialias)
         self.data = mujoco.MjData(model)
@@ -323,14 +322,9 @@ class FrameRenderer:
         self.colours = [PALETTE[i % len(PALETTE)] for i in range(N)]
         model.geom_rgba[self.index.chassis_geom] = np.array([rgba(c) for c in self.colours])
         self.shape = robot_shape(model, self.data, self.index)
-        self.radius, self.top = self.shape.radius, self.shape.top
-
         self.timeline = tl = timeline(run, sc, model.nq, self.fps)
-        self.frame_time, self.pose, self.n_frames = tl.frame_time, tl.pose, len(tl.ticks)
         self.ghost = ghost_frames(ghost_pose, ghost_t, tl, N)
-        self.ghosts = self.ghost is not None
 
-        self.fovy = float(model.vis.global_.fovy)
         self.cam = mujoco.MjvCamera()
         self.camera_path, self.fixed_cam = camera_path(camera, model, tl.pose, self.ghost, self.shape,
                                                        aspect=width / height, margin=margin, fps=self.fps)
@@ -362,6 +356,18 @@ class FrameRenderer:
         self._stamp = Stamp(height) if text else None
         self._buf = np.empty((height, width, 3), dtype=np.uint8)
         self.last_ngeom = 0
+
+    # -- what was computed, by name --
+    radius = property(lambda self: self.shape.radius, doc="bounding-disc radius of each robot (N,)")
+    top = property(lambda self: self.shape.top, doc="height of each robot's highest point (N,)")
+    pose = property(lambda self: self.timeline.pose, doc="poses at the frames (F, N, 3)")
+    frame_time = property(lambda self: self.timeline.frame_time, doc="time of every frame (F,)")
+    n_frames = property(lambda self: len(self.timeline.ticks), doc="number of frames")
+    trails = property(lambda self: self.layers.trails)
+    edges = property(lambda self: self.layers.edges)
+    labels = property(lambda self: self.layers.labels)
+    ghosts = property(lambda self: self.ghost is not None, doc="ghosts are drawn")
+    fovy = property(lambda self: float(self.model.vis.global_.fovy), doc="vertical field of view (deg)")
 
     # -- data preparation --
     def _trail_segments(self, tol_px: float, max_segments: int) -> overlays.Trails:
