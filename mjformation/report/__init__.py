@@ -23,10 +23,12 @@ runs and holds the `compare` verb's arguments.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 from .. import results
-from .comparison import Comparison, Table, Video, build, write
+from ..metrics import json_safe
+from .comparison import Comparison, Table, Video, build
 from .deviation import (contact_record, deviation_figure, deviation_series, deviation_summary,
                         obstacle_contact_record)
 from .findings import Evidence, summarize
@@ -39,6 +41,17 @@ __all__ = ["DEV_COLS", "NA", "VIDEO_EMBED_MAX", "Comparison", "CompareInterrupte
            "render_comparison", "run_cli", "summarize", "write"]
 
 REPORT_FILES = ("report.md", "report.html", "comparison.json")
+
+
+def write(c: Comparison, views: tuple[str, ...] = ("json", "md", "html")) -> list[Path]:
+    """Write the comparison's figures and views into its directory, all or none: figures/<key>.png,
+    comparison.json ("json"), report.md ("md"), report.html ("html"). Returns the paths."""
+    text = {"json": ("comparison.json", lambda: json.dumps(json_safe(c.to_json()), indent=2, allow_nan=False) + "\n"),
+            "md": ("report.md", lambda: markdown(c)), "html": ("report.html", lambda: html(c))}
+    files = [(c.out / "figures" / f"{k}.png", lambda tmp, data=data: tmp.write_bytes(data))
+             for k, data in c.figures.items()]
+    files += [(c.out / text[v][0], lambda tmp, make=text[v][1]: tmp.write_text(make())) for v in views]
+    return results.write_files(files)
 
 
 def render_comparison(phys_dir: Path, kin_dir: Path, out: Path, overwrite: bool = False) -> Video:

@@ -2,7 +2,7 @@
 
 `build(kin, phys, out)` computes everything a report shows (per-robot deviations, contacts by
 pair, the metrics side by side, the summary sentences, the figures); `pages.markdown`,
-`pages.html` and `Comparison.to_json` are views of it, and `write` puts them on disk all or none.
+`pages.html` and `Comparison.to_json` are views of it, and `report.write` puts them on disk all or none.
 The `compare` verb and the Robotarium front end (`--backend both`) build theirs the same way and
 differ only in their title, the runs' identity in comparison.json and extra tables.
 """
@@ -10,13 +10,11 @@ differ only in their title, the runs' identity in comparison.json and extra tabl
 from __future__ import annotations
 
 import io
-import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from .. import results
-from ..metrics import json_safe
 from ..obstacles import check_names
 from .deviation import contact_record, deviation_figure, deviation_summary, obstacle_contact_record
 from .findings import Evidence, summarize
@@ -136,16 +134,3 @@ def build(kin: results.Run, phys: results.Run, out, *, title: str, identity: Map
         names=tuple(kin.names), deviation=dev, robot_contacts=contacts, obstacle_contacts=obstacle_contacts,
         rows=metric_rows(km, pm), summary=summarize(evidence), figures={k: png(f) for k, f in figs.items()},
         video=video, extra=dict(extra or {}), tables=tuple(tables))
-
-
-def write(c: Comparison, views: tuple[str, ...] = ("json", "md", "html")) -> list[Path]:
-    """Write the comparison's figures and views into its directory, all or none: figures/<key>.png,
-    comparison.json ("json"), report.md ("md"), report.html ("html"). Returns the paths."""
-    from .pages import html, markdown
-
-    text = {"json": ("comparison.json", lambda: json.dumps(json_safe(c.to_json()), indent=2, allow_nan=False) + "\n"),
-            "md": ("report.md", lambda: markdown(c)), "html": ("report.html", lambda: html(c))}
-    files = [(c.out / "figures" / f"{k}.png", lambda tmp, data=data: tmp.write_bytes(data))
-             for k, data in c.figures.items()]
-    files += [(c.out / text[v][0], lambda tmp, make=text[v][1]: tmp.write_text(make())) for v in views]
-    return results.write_files(files)
