@@ -481,3 +481,16 @@ def test_a_swarm_of_a_few_hundred_robots_is_seen_with_its_headings(tmp_path):
     palette = (np.unique(colours, axis=0) * 255).astype(int)  # (C, 3)
     near = np.abs(frame.astype(int)[:, :, None, :] - palette[None, None]).max(axis=3).min(axis=2) < 50
     assert near.sum() > 5 * 200
+
+
+def test_the_follow_camera_keeps_ten_thousand_robots_in_the_frame():
+    g = np.arange(100) * 1.2
+    xy = np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 2)  # 10,000 robots on a 1.2 m grid
+    frames = np.stack([xy, xy + [5.0, 2.0], xy * 1.1])  # (3, N, 2): moving and spreading
+    radius, top = np.full(len(xy), 0.3), np.full(len(xy), 0.25)
+    cp = render.follow_camera(frames, radius, top, fovy=45.0, aspect=4 / 3, margin=0.5)
+    for i in range(3):
+        pts = np.column_stack([frames[i], top])
+        uv = render.project(pts, cp.lookat[i], cp.distance[i], cp.azimuth[i], cp.elevation[i], fovy=45.0,
+                            width=640, height=480)
+        assert np.all((uv[:, 0] > 0) & (uv[:, 0] < 640) & (uv[:, 1] > 0) & (uv[:, 1] < 480))
