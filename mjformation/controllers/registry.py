@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import wording
 from ..geometry import wrap
 from ..metrics import agreement
 
@@ -94,6 +95,23 @@ def agreement_summary(metrics: Mapping) -> list[tuple[str, str]]:
             if isinstance(metrics.get(key), (int, float))]
 
 
+def agreement_findings(km: Mapping, pm: Mapping) -> list[str]:
+    """The comparison report's sentence on the agreement metrics (kinematic → physics), or none
+    when neither run has them (a leader alone)."""
+    if km.get("heading_disagreement") is None and pm.get("heading_disagreement") is None:
+        return []
+    s = (f"Final heading disagreement {wording.angle_or(km.get('heading_disagreement'))} → "
+         f"{wording.angle_or(pm.get('heading_disagreement'))}, speed disagreement "
+         f"{wording.speed_or(km.get('speed_disagreement'))} → {wording.speed_or(pm.get('speed_disagreement'))}")
+    s += wording.convergence(km, pm, ("convergence_time_heading", "heading"), ("convergence_time_speed", "speed"))
+    return [s + " (kinematic → physics)."]
+
+
+def no_findings(km: Mapping, pm: Mapping) -> list[str]:
+    """No sentences of the controller's own in the comparison report."""
+    return []
+
+
 def no_overlay(scenario) -> None:
     """Nothing drawn besides the links."""
 
@@ -133,6 +151,8 @@ class ControllerType:
       overlay(scenario) -> Overlay | None: desired slots drawn in videos;
       tables(scenario, arrays) -> [(file name, header, columns)]: CSV tables of `export`;
       sweep_metrics(columns) -> [column]: the metric columns a sweep plots by default;
+      findings(kinematic metrics, physics metrics) -> [sentence]: what the comparison report says
+        about its metrics (default: the agreement sentence);
       tracking(scenario, followers) -> Tracking: the followers' task for `mjformation.env`;
       summary(metrics) -> [(label, value)]: its key metrics (metrics.json's entries, formatted) in
       the summary `mjformation run` prints.
@@ -151,6 +171,7 @@ class ControllerType:
     overlay: Callable[[Any], Overlay | None] = no_overlay
     tables: Callable[[Any, Mapping[str, np.ndarray]], list] = no_tables
     sweep_metrics: Callable[[Iterable[str]], list[str]] = agreement_columns
+    findings: Callable[[Mapping, Mapping], list[str]] = agreement_findings
     tracking: Callable[[Any, np.ndarray], Tracking] = leader_tracking
     summary: Callable[[Mapping], list[tuple[str, str]]] = agreement_summary
     registered: bool = True
@@ -201,4 +222,4 @@ def _origin(kind: ControllerType) -> str:
 
 
 __all__ = ["ControllerType", "TimeSeries", "Overlay", "Tracking", "REGISTRY", "register", "type_of",
-           "leader_tracking", "agreement_summary", "types_with_key"]
+           "leader_tracking", "agreement_summary", "agreement_findings", "no_findings", "types_with_key"]
