@@ -151,7 +151,8 @@ def _dispatch(args) -> tuple[int, list[str]]:
 
     verb = args.verb
     if getattr(args, "handler", None) is not None:  # verbs whose package parses and runs them
-        return args.handler(args), []
+        out = args.handler(args)  # an exit code, or the exit code and the lines for stderr
+        return out if isinstance(out, tuple) else (out, [])
     if verb == "schema":
         from .scenario import format_reference
 

@@ -52,10 +52,10 @@ def execute(work: Callable[[], tuple[int, list[str]]], program: bool) -> int:
             command.settle()
         except signals.Interrupted as exc:
             command.settle()
-            code, lines = 128 + exc.signum, [exc.message]
+            code, lines = signals.exit_status(exc.signum), [exc.message]
         except KeyboardInterrupt:  # raised by user code itself: a signal is an Interrupted here
             command.settle()
-            code, lines = 128 + 2, ["interrupted by SIGINT"]
+            code, lines = signals.exit_status(2), ["interrupted by SIGINT"]
         except ParserExit as exc:
             command.settle()
             code, lines, usage = exc.status, [exc.message.rstrip("\n")] if exc.message else [], True

@@ -496,7 +496,7 @@ PHYSICS_SHAPES = {
     "slip_lat": ("N",), "slip_long": ("N", 2), "contacts": (), "contact_with": ("N",), "qpos": ("*",),
     "measured_pose": ("N", 3), "true_vel": ("N", 2),
 }
-STATUSES = ("complete", "diverged", "interrupted")
+STATUSES = ("complete", "diverged", "interrupted", "failed")  # failed: a Robotarium script raised
 MAX_TEXT_BYTES = 256 * 2**20  # metrics.json, scenario.yaml: a 10,000-robot run's are a few MB
 
 

@@ -10,6 +10,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from . import _kernels
+from .robotarium import constants as _grits
 
 
 @dataclass(frozen=True)
@@ -42,14 +43,15 @@ class Preset:
 PRESETS: dict[str, Preset] = {
     "p3dx": Preset("p3dx", 0.0975, 0.33, 9.0, 0.455, 0.381, 1.2, 1.0),
     "burger": Preset("burger", 0.033, 0.16, 1.0, 0.138, 0.178, 0.22, 0.5),
-    # The Robotarium's GRITSbot X as its simulator `rps` describes it: wheel radius 0.016 m, axle
-    # 0.105 m (the PyPI release; the current one says 0.11), a 0.11 m square body, 0.2 m/s, so
-    # ω_max = 12.5 rad/s as rps's MAX_WHEEL_VELOCITY. Not published, estimated: mass 0.25 kg (two
-    # micro gearmotors, a 1S battery, boards, printed chassis: 0.15–0.3 kg) and max_accel 2 m/s²
-    # (rps steps velocities instantly; 2 m/s² reaches full speed in 0.1 s, three 33 ms ticks, far
-    # below the traction limit 0.8 μ g at μ ≥ 0.3). The motor torque is the project's scaling rule
-    # (world.py: 4 N·m · m r / (m r)_p3dx = 0.018 N·m).
-    "gritsbot": Preset("gritsbot", 0.016, 0.105, 0.25, 0.11, 0.11, 0.2, 2.0),
+    # The Robotarium's GRITSbot X with the figures its simulator rps 2.1 publishes
+    # (mjformation/robotarium/constants.py, the one declaration): wheel radius 0.016 m, axle 0.11 m,
+    # a 0.11 m square body, 0.2 m/s, so ω_max = 12.5 rad/s as rps's MAX_WHEEL_VELOCITY. Not
+    # published, estimated: mass 0.25 kg (two micro gearmotors, a 1S battery, boards, printed
+    # chassis: 0.15–0.3 kg) and max_accel 2 m/s² (rps steps velocities instantly; 2 m/s² reaches
+    # full speed in 0.1 s, three 33 ms ticks, far below the traction limit 0.8 μ g at μ ≥ 0.3). The
+    # motor torque is the project's scaling rule (world.py: 4 N·m · m r / (m r)_p3dx = 0.018 N·m).
+    "gritsbot": Preset("gritsbot", _grits.WHEEL_RADIUS, _grits.BASE_LENGTH, 0.25, _grits.ROBOT_DIAMETER,
+                       _grits.ROBOT_DIAMETER, _grits.MAX_LINEAR_VELOCITY, 2.0),
 }
 DEFAULT_PRESET = "p3dx"
 

@@ -88,6 +88,18 @@ def _uninstall(ignore: bool) -> None:
     _state.previous = {}
 
 
+def exit_status(signum: int) -> int:
+    """The exit status of a command stopped by `signum` (SPEC §8.2): 128 + signum."""
+    return 128 + int(signum)
+
+
+def program() -> bool:
+    """True inside the region of the process's own command (`command(program=True)`): code that
+    must end the process itself (a script that will not stop) may do so there, never in a caller's
+    process (a notebook, a test)."""
+    return bool(_state.regions) and bool(getattr(_state.regions[0], "program", False))
+
+
 def pending() -> int | None:
     """The first stop signal recorded by the open regions (None if none, or no region is open)."""
     return _state.signum

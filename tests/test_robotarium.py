@@ -21,7 +21,7 @@ GRITSBOT_SCENARIO = {
 
 def test_gritsbot_preset_has_the_published_figures():
     p = PRESETS["gritsbot"]
-    assert (p.wheel_radius, p.track, p.length, p.width, p.max_speed) == (0.016, 0.105, 0.11, 0.11, 0.2)
+    assert (p.wheel_radius, p.track, p.length, p.width, p.max_speed) == (0.016, 0.11, 0.11, 0.11, 0.2)
     assert p.omega_max == pytest.approx(12.5)  # rps's MAX_WHEEL_VELOCITY = 0.2 / 0.016
 
 
@@ -33,7 +33,7 @@ def test_gritsbot_world_has_its_dimensions():
     ix = WorldIndex(model, sc.names)
     assert model.geom_size[ix.chassis_geom[0], :2] == pytest.approx([0.055, 0.055])  # 0.11 m square
     assert ix.wheel_radius[0] == pytest.approx([0.016, 0.016])
-    assert ix.wheel_y[0] == pytest.approx([-0.0525, 0.0525])
+    assert ix.wheel_y[0] == pytest.approx([-0.055, 0.055])
     assert model.body_subtreemass[ix.chassis[0]] == pytest.approx(0.25)
     assert model.actuator_ctrlrange[ix.actuator[0, 0], 1] == pytest.approx(12.5)
 
@@ -147,7 +147,7 @@ def test_scripts_run_unmodified_on_both_backends(script_runs, name, backend):
     iterations = block["iterations"]
     assert iterations > 0 and m["ticks_completed"] == iterations + 1  # the state after the last step too
     assert block["testbed_time_s"] == pytest.approx(iterations * DT)
-    assert block["report"] == ("debug" if name == "leader_follower" else "call_at_scripts_end")
+    assert block["report"] == "debug"  # the examples print rps 2.1's report
     a = run.arrays
     for key in ("t", "names", "pose", "cmd", "applied", "vel", "saturated"):
         assert key in a
@@ -295,8 +295,8 @@ def test_report_counts_the_errors_rps_counts_on_the_same_trajectory(capsys, tmp_
     got = run.metrics["robotarium"]["errors_by_release"]["pypi"]
     assert got == expected
     assert got["boundary"] > 0 and got["collision"] > 0 and got["actuator"] == K  # r0 always over-commands
-    assert run.metrics["robotarium"]["errors"] == got  # the script printed the PyPI report
-    assert f"{got['boundary']} robot-iterations outside" in out
+    assert run.metrics["robotarium"]["errors"] == run.metrics["robotarium"]["errors_by_release"]["2.x"]  # debug()
+    assert "iterations with robots outside the arena boundaries" in out
 
 
 def test_current_release_rules():
@@ -361,7 +361,7 @@ def test_constructor_refuses_what_rps_refuses(kwargs, match):
 
 def test_set_velocities_checks_shape_ids_and_finiteness():
     r = Robotarium(number_of_robots=2, show_figure=False, backend="kinematic")
-    with pytest.raises(RobotariumError, match="2 × 2"):
+    with pytest.raises(RobotariumError, match="do not fit"):
         r.set_velocities(np.arange(2), np.zeros((3, 2)))
     with pytest.raises(RobotariumError, match="ids"):
         r.set_velocities([5], np.zeros((2, 1)))
@@ -427,7 +427,7 @@ def test_distance_sensors_read_a_wall_and_a_robot_at_known_distances(backend):
     reads = np.array([(_still(r, 3), r.get_distances())[1] for _ in range(100)])  # (100, 7, N)
     wall = 1.6 - (1.0 + 0.06)  # 0.54 m
     robot = (-0.4 - 0.055) - (-1.0 + 0.06)  # r2 faces r1: its chassis front, 0.485 m
-    truth = r._session.true_distances
+    truth = r.session.true_distances
     assert truth[3, 0] == pytest.approx(wall, abs=1e-3) and truth[3, 1] == pytest.approx(robot, abs=1e-3)
     front = reads[:, 3, :2]
     valid = front >= 0
@@ -525,12 +525,12 @@ def test_failure_after_steps_is_exit_3_with_partial_results(capsys, tmp_path):
     code, out, err = robotarium_cli(capsys, _script(tmp_path, body), "--backend", "kinematic", "--out", str(tmp_path / "o"))
     assert code == 3 and "s.py:11: ValueError: bad idea; partial results in" in err
     run = results.load(tmp_path / "o")
-    assert run.metrics["status"] == "diverged" and run.metrics["ticks_completed"] == 10
+    assert run.metrics["status"] == "failed" and run.metrics["ticks_completed"] == 11  # and the state after
     assert run.metrics["robotarium"]["iterations"] == 10 and "s.py:11" in run.metrics["error"]
 
 
 @pytest.mark.parametrize("body, message", [
-    ("", "never called step()"),
+    ("", "never completed a step()"),
     ("x = r.get_poses()\nx = r.get_poses()\n", "s.py:7: RobotariumError: get_poses() can be called only once"),
     ("r.step()\n", "call get_poses() before each step()"),
 ])
@@ -651,7 +651,7 @@ def test_a_signal_mid_script_keeps_the_partial_run(tmp_path, sig, code):
     out, err = proc.communicate(timeout=600)
     assert proc.returncode == code, err
     run = results.load(tmp_path / "o")
-    assert run.metrics["status"] == "interrupted" and run.metrics["ticks_completed"] == 20
+    assert run.metrics["status"] == "interrupted" and run.metrics["ticks_completed"] == 21  # and the state after
     assert run.metrics["robotarium"]["iterations"] == 20 and "partial results" in err
 
 

@@ -1,5 +1,5 @@
 """Three robots that break the Robotarium's rules: r0 drives out of the arena, commanding more
-than its wheels can do; r2 drives into r1. PyPI release style."""
+than its wheels can do; r2 drives into r1. Runs with rps 2.1 or the PyPI release installed."""
 import numpy as np
 
 import rps.robotarium as robotarium
@@ -12,4 +12,4 @@ for k in range(150):
     x = r.get_poses()
     r.set_velocities(np.arange(N), np.array([[0.2, 0.0, 0.05], [0.3, 0.0, 0.0]]))
     r.step()
-r.call_at_scripts_end()
+r.debug()

@@ -1,9 +1,16 @@
-"""Three robots drive to goal poses with the hybrid pose controller (PyPI release, `from ... import`)."""
+"""Three robots drive to goal poses with the hybrid pose controller (`from ... import`; rps 2.1 or the PyPI release)."""
 import numpy as np
 
 from rps.robotarium import Robotarium
-from rps.utilities.controllers import create_hybrid_unicycle_pose_controller
-from rps.utilities.misc import at_pose
+try:  # rps 2.1
+    from rps.utilities.controllers import create_pose_controller_hybrid as create_hybrid_unicycle_pose_controller
+    from rps.utilities.misc import create_at_pose
+
+    def at_pose(states, poses, position_error, rotation_error):
+        return np.flatnonzero(create_at_pose(position_error=position_error, rotation_error=rotation_error)(states, poses)[1])
+except ImportError:  # the PyPI release
+    from rps.utilities.controllers import create_hybrid_unicycle_pose_controller
+    from rps.utilities.misc import at_pose
 
 N = 3
 initial_conditions = np.array([[-1.0, 0.0, 1.0], [-0.5, 0.5, -0.5], [0.0, -np.pi / 2, np.pi]])
@@ -20,4 +27,4 @@ while np.size(at_pose(x, goals, position_error=0.05, rotation_error=0.2)) != N a
     r.step()
     steps += 1
 
-r.call_at_scripts_end()
+r.debug()

@@ -5,7 +5,10 @@ import sys
 import numpy as np
 
 import rps.robotarium as robotarium
-from rps.utilities.barrier_certificates import create_unicycle_barrier_certificate
+try:  # rps 2.1
+    from rps.utilities.barrier_certificates import create_uni_barrier_certificate as create_unicycle_barrier_certificate
+except ImportError:  # the PyPI release
+    from rps.utilities.barrier_certificates import create_unicycle_barrier_certificate
 from rps.utilities.controllers import create_si_position_controller
 from rps.utilities.graph import completeGL, topological_neighbors
 from rps.utilities.transformations import create_si_to_uni_dynamics

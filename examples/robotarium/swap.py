@@ -1,12 +1,15 @@
 """Eight robots on a circle swap to the opposite side through the centre; rps's unicycle barrier
-certificates keep them apart. A Robotarium (rps) script, PyPI release style:
+certificates keep them apart. A Robotarium (rps) script, runs with rps 2.1 or the PyPI release installed:
 
     mjformation robotarium examples/robotarium/swap.py --backend both --out reports/swap
 """
 import numpy as np
 
 import rps.robotarium as robotarium
-from rps.utilities.barrier_certificates import create_unicycle_barrier_certificate
+try:  # rps 2.1
+    from rps.utilities.barrier_certificates import create_uni_barrier_certificate as create_unicycle_barrier_certificate
+except ImportError:  # the PyPI release
+    from rps.utilities.barrier_certificates import create_unicycle_barrier_certificate
 from rps.utilities.controllers import create_si_position_controller
 from rps.utilities.transformations import create_si_to_uni_dynamics
 
@@ -27,4 +30,4 @@ for k in range(iterations):
     r.set_velocities(np.arange(N), dxu)
     r.step()
 
-r.call_at_scripts_end()
+r.debug()

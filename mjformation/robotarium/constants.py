@@ -1,14 +1,11 @@
-"""The Robotarium's figures as its simulator `rps` publishes them, per release.
+"""The Robotarium's figures as its simulator `rps` publishes them: one declaration, used by the
+gritsbot preset (mjformation.robot), the wheel limits, the sensors and the `Robotarium` class.
 
-Two releases of rps are in use and differ in a few constants and in how they count errors:
-  PYPI     the `robotarium-python-simulator` wheel on PyPI (scripts end with
-           `r.call_at_scripts_end()`; axle 0.105 m; collisions between centres ≤ 0.11 m;
-           boundary errors counted per robot and iteration)
-  CURRENT  the current upstream release, 2.0.0 on GitHub (scripts end with `r.debug()`;
-           axle 0.11 m; collisions between centres 0.025 m ahead of the axle ≤ 0.135 m; boundary
-           errors counted per iteration; the sensors below)
-Both: 0.033 s per iteration, a 3.2 × 2 m arena centred on the origin, 0.2 m/s, wheel radius
-0.016 m, at most 50 robots.
+The GRITSbot constants are those of the current upstream release, rps 2.1
+(robotarium/robotarium_python_simulator, `ARobotarium`'s class attributes), under its names.
+The PyPI wheel `robotarium-python-simulator` (the 2.0-era API: `r.call_at_scripts_end()`,
+`r.time_step`) publishes a 0.105 m axle and other error rules; `Release` keeps what differs
+between the two for counting errors as each release would.
 """
 
 from __future__ import annotations
@@ -18,16 +15,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
+# --- the GRITSbot and the arena (rps 2.1) ---------------------------------------------------------
 TIME_STEP = 0.033  # s per iteration (one control tick)
-ARENA = (-1.6, 1.6, -1.0, 1.0)  # x_min, x_max, y_min, y_max (m)
-ROBOT_DIAMETER = 0.11  # m
-WHEEL_RADIUS = 0.016  # m
 MAX_LINEAR_VELOCITY = 0.2  # m/s
+ROBOT_DIAMETER = 0.11  # m, the square body's side
+WHEEL_RADIUS = 0.016  # m
+BASE_LENGTH = 0.11  # m, the axle: wheel speeds, wheel clipping, encoders
+COLLISION_DIAMETER = 0.135  # m between collision centres
+COLLISION_OFFSET = 0.025  # m, collision centre ahead of the axle midpoint
+ARENA = (-1.6, 1.6, -1.0, 1.0)  # BOUNDARIES: x_min, x_max, y_min, y_max (m)
 MAX_WHEEL_VELOCITY = MAX_LINEAR_VELOCITY / WHEEL_RADIUS  # 12.5 rad/s
-MAX_ANGULAR_VELOCITY = 2.0 * MAX_LINEAR_VELOCITY / ROBOT_DIAMETER  # 3.64 rad/s
+MAX_ANGULAR_VELOCITY = 2.0 * (WHEEL_RADIUS / ROBOT_DIAMETER) * MAX_WHEEL_VELOCITY  # 3.64 rad/s, rps's formula
 MAX_ROBOTS = 50
 REPLAY_TYPE = "robotarium_replay"  # the controller of a Robotarium run's scenario.yaml (replay.py)
-
+PYPI_BASE_LENGTH = 0.105  # m, the axle the PyPI wheel publishes (its actuator-error rule only)
 
 @dataclass(frozen=True)
 class Release:
@@ -43,8 +44,8 @@ class Release:
     report: str  # the method that prints its report
 
 
-PYPI = Release("pypi", 0.105, 0.11, 0.0, True, True, False, "call_at_scripts_end")
-CURRENT = Release("2.x", 0.11, 0.135, 0.025, False, False, True, "debug")
+PYPI = Release("pypi", PYPI_BASE_LENGTH, ROBOT_DIAMETER, 0.0, True, True, False, "call_at_scripts_end")
+CURRENT = Release("2.x", BASE_LENGTH, COLLISION_DIAMETER, COLLISION_OFFSET, False, False, True, "debug")
 RELEASES = {r.name: r for r in (PYPI, CURRENT)}
 
 # --- sensors of the current release ----------------------------------------------------------
@@ -64,12 +65,15 @@ NO_READING = -1.0
 
 ENCODER_COUNTS_PER_REVOLUTION = 28  # of the motor shaft
 MOTOR_GEAR_RATIO = 100.37
-COUNTS_PER_RADIAN = ENCODER_COUNTS_PER_REVOLUTION * MOTOR_GEAR_RATIO / (2.0 * math.pi)  # wheel
-ENCODER_NOISE = 0.25  # counts, std per √count of each step's increment (at least one count)
-IMU_POSITION = (0.0594 - 0.00319, 0.0344628 - 0.0475)  # (x, y) from the axle midpoint (m)
-ACCELEROMETER_NOISE = np.array([0.012929, 0.012127, 0.052979])  # m/s², body x, y, z
-GYRO_NOISE = np.array([0.001663, 0.001216, 0.002372])  # rad/s
-MAGNETOMETER_NOISE = np.array([3.275843, 2.365798, 5.232685])  # µT
-MAGNETIC_FIELD = (6.0712, 0.0, -39.8594)  # µT in the arena frame: the field rps's robots read
-ORIENTATION_NOISE = 0.310830  # degrees
+COUNTS_PER_RADIAN = ENCODER_COUNTS_PER_REVOLUTION * MOTOR_GEAR_RATIO / (2.0 * math.pi)  # of the wheel
+ENCODER_NOISE_STD = 0.25  # counts, std per √count of each step's increment (at least one count)
+IMU_ORIENTATION = np.array([0.0594 - 0.00319, 0.0344628 - 0.0475, 0.0])  # x, y from the axle midpoint (m), heading (rad)
+ACCELEROMETER_NOISE_STDS = np.array([0.012929, 0.012127, 0.052979])  # m/s², body x, y, z
+GYRO_NOISE_STDS = np.array([0.001663, 0.001216, 0.002372])  # rad/s
+MAGNETOMETER_NOISE_STDS = np.array([3.275843, 2.365798, 5.232685])  # µT
+MAGNETOMETER_XY_AVG = 6.0712  # µT, the horizontal field rps's robots read (along the arena's x)
+MAGNETOMETER_Z_AVG = -39.8594  # µT
+ORIENTATION_NOISE_STD = 0.310830  # degrees
+IMU_POSITION = (float(IMU_ORIENTATION[0]), float(IMU_ORIENTATION[1]))  # (x, y) from the axle midpoint (m)
+MAGNETIC_FIELD = (MAGNETOMETER_XY_AVG, 0.0, MAGNETOMETER_Z_AVG)  # µT in the arena frame
 GRAVITY = 9.81  # m/s²; rps's accelerometer reads −g on z at rest

@@ -7,7 +7,7 @@ velocities it set:
   collision  one error per pair of robots whose collision centres are within the collision
              diameter (PYPI: axle midpoints, 0.11 m; CURRENT: 0.025 m ahead, 0.135 m);
   actuator   one error per iteration where some wheel speed (v ∓ w·l/2)/r of the commands
-             exceeds 12.5 rad/s (PYPI: l = 0.105 m, after its set_velocities clipped |v| ≤ 0.2 m/s
+             exceeds 12.5 rad/s (PYPI: l = 0.105 m, the axle it publishes, after its set_velocities clipped |v| ≤ 0.2 m/s
              and |w| ≤ 3.64 rad/s; CURRENT: l = 0.11 m, the commands as set).
 `count(release, pose, cmd)` gives one iteration's increments; `Tally` adds them up for both
 releases at once, so a script gets the counts of whichever report it prints.
@@ -105,6 +105,9 @@ def report_text(tally: Tally, release: str, backend: str) -> str:
     K = tally.iterations
     e = tally.errors(release)
     lines = [f"##### Robotarium report (mjformation, {backend} backend) #####"]
+    if K == 0:
+        return "\n".join(lines + ["Your script ran no iteration (it never called step()): there is nothing to "
+                                   "run on the Robotarium."])
     if release == "pypi":
         lines.append(f"Your script ran {K} iterations: about {math.ceil(K * TIME_STEP)} s on the Robotarium.")
         found = [(e["boundary"], "robot-iterations outside the arena boundaries"),

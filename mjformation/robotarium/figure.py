@@ -1,8 +1,9 @@
-"""The Robotarium's figure, drawn off screen: a matplotlib Figure on an Agg canvas, never a window.
+"""The Robotarium's figure: a pyplot figure, as rps 2.1 makes it, so that it is pyplot's current one.
 
-Scripts written with `show_figure=True` draw on `r.figure` / `r.axes` (goal markers, text, ...);
-here that figure exists and is updated every iteration (robot squares with a heading mark), and
-nothing is shown: save it with `r.figure.savefig(...)`.
+Scripts written with `show_figure=True` draw on it through pyplot (`plt.plot`, `plt.text`,
+`plt.savefig`) or through `r._fig` / `r._axes_handle` (PyPI: `r.figure` / `r.axes`); it is updated
+every iteration (robot squares with a heading mark). Under `mjformation robotarium` pyplot runs
+on the Agg backend: nothing is shown, `plt.savefig(...)` writes the arena.
 """
 
 from __future__ import annotations
@@ -21,14 +22,12 @@ class ArenaFigure:
     """The arena, its boundary, obstacle segments and one square per robot."""
 
     def __init__(self, pose: np.ndarray, *, boundary: bool = True, obstacles=None, robots: bool = True):
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
+        import matplotlib.pyplot as plt
         from matplotlib.patches import Rectangle, RegularPolygon
 
         x0, x1, y0, y1 = ARENA
-        self.figure = Figure(figsize=((x1 - x0 + 2 * PADDING) * 2.5, (y1 - y0 + 2 * PADDING) * 2.5))
-        FigureCanvasAgg(self.figure)
-        ax = self.axes = self.figure.add_subplot()
+        self.figure, ax = plt.subplots(figsize=((x1 - x0 + 2 * PADDING) * 2.5, (y1 - y0 + 2 * PADDING) * 2.5))
+        self.axes = ax
         ax.set_aspect("equal")
         ax.set_xlim(x0 - PADDING, x1 + PADDING)
         ax.set_ylim(y0 - PADDING, y1 + PADDING)

@@ -9,11 +9,13 @@ those rps defines (constants.py), drawn from one seeded generator:
              Nothing in range reads -1. Never NaN.
   encoders   counts of each wheel, [left; right]: every iteration the wheel turned Δφ rad gives
              Δφ · 28 · 100.37 / 2π counts plus N(0, (0.25 √max(|Δ|, 1))²), rounded, accumulated.
-  gyros      body angular velocity (3, N) + N(0, GYRO_NOISE²)
+  gyros      body angular velocity (3, N) + N(0, GYRO_NOISE_STDS²)
   accelerations  body acceleration (3, N) at the IMU, rps's sign: z reads −9.81 at rest
   magnetic fields, orientations (heading in degrees, wrapped to [0, 360)).
 What the kinematic backend sees: other robots as their chassis footprints (L × W rectangles at
-the axle midpoint, as the physics world has them), walls and obstacle segments; the IMU of an
+the axle midpoint, as the physics world has them), walls, rps's obstacle segments and the
+scenario's obstacles (`--set obstacles=...`: boxes as their four sides, cylinders as circles),
+as the physics world's rangefinders see them; the IMU of an
 ideal unicycle moving with the applied command (rps's formulas with the applied, not the
 commanded, velocities).
 """
@@ -22,10 +24,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .constants import (ACCELEROMETER_NOISE, CENTER_OFFSET, COUNTS_PER_RADIAN, DISTANCE_DROPOUT,
-                        DISTANCE_ERROR, DISTANCE_OUTLIER, DISTANCE_RANGE, DISTANCE_SENSORS, ENCODER_NOISE,
-                        GRAVITY, GYRO_NOISE, IMU_POSITION, MAGNETIC_FIELD, MAGNETOMETER_NOISE, NO_READING,
-                        ORIENTATION_NOISE)
+from .constants import (ACCELEROMETER_NOISE_STDS, CENTER_OFFSET, COUNTS_PER_RADIAN, DISTANCE_DROPOUT,
+                        DISTANCE_ERROR, DISTANCE_OUTLIER, DISTANCE_RANGE, DISTANCE_SENSORS, ENCODER_NOISE_STD,
+                        GRAVITY, GYRO_NOISE_STDS, IMU_POSITION, MAGNETIC_FIELD, MAGNETOMETER_NOISE_STDS, NO_READING,
+                        ORIENTATION_NOISE_STD)
 
 
 def sensor_rays(pose: np.ndarray):
@@ -76,9 +78,41 @@ def ray_distances(origin: np.ndarray, direction: np.ndarray, segments: np.ndarra
     return np.where(hit, t, np.inf).min(axis=1)
 
 
-def true_distances(pose: np.ndarray, length: np.ndarray, width: np.ndarray, walls: np.ndarray) -> np.ndarray:
+def scenario_obstacles(obstacles) -> tuple[np.ndarray, np.ndarray]:
+    """The scenario's obstacles as the rays see them: box sides (4 B, 2, 2) and cylinders (C, 3)
+    as (x, y, radius)."""
+    from ..obstacles import BOX, ObstacleSet
+
+    obs = ObstacleSet.of(obstacles or ())
+    box = obs.kind == BOX
+    c, s = obs.cos_yaw[box], obs.sin_yaw[box]
+    hx, hy = obs.half[box, 0:1], obs.half[box, 1:2]
+    local = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], dtype=float)  # corners in units of the half sizes
+    lx, ly = local[:, 0] * hx, local[:, 1] * hy  # (B, 4)
+    corners = np.stack([obs.center[box, 0:1] + c[:, None] * lx - s[:, None] * ly,
+                        obs.center[box, 1:2] + s[:, None] * lx + c[:, None] * ly], axis=-1)  # (B, 4, 2)
+    sides = np.stack([corners, np.roll(corners, -1, axis=1)], axis=2).reshape(-1, 2, 2)
+    circles = np.concatenate([obs.center[~box], obs.half[~box, :1]], axis=1).reshape(-1, 3)
+    return sides, circles
+
+
+def ray_circle_distances(origin: np.ndarray, direction: np.ndarray, circles: np.ndarray) -> np.ndarray:
+    """Distance along each ray (R, 2), unit directions, to the nearest circle (C, 3) it enters, +inf
+    where none: the smallest t ≥ 0 with |o + t d − c| = r."""
+    if len(circles) == 0 or len(origin) == 0:
+        return np.full(len(origin), np.inf)
+    q = origin[:, None, :] - circles[None, :, :2]  # (R, C, 2)
+    b = -(q * direction[:, None, :]).sum(-1)
+    disc = b * b - ((q * q).sum(-1) - circles[None, :, 2] ** 2)
+    with np.errstate(invalid="ignore"):
+        t = b - np.sqrt(disc)
+    return np.where((disc >= 0.0) & (t >= 0.0), t, np.inf).min(axis=1)
+
+
+def true_distances(pose: np.ndarray, length: np.ndarray, width: np.ndarray, walls: np.ndarray,
+                   circles: np.ndarray | None = None) -> np.ndarray:
     """What the 7 sensors of every robot see (7, N): metres to the nearest footprint of another
-    robot or wall/obstacle segment (M, 2, 2), +inf where nothing."""
+    robot, wall/obstacle segment (M, 2, 2) or circle (C, 3), +inf where nothing."""
     n = len(pose)
     origin, direction = sensor_rays(pose)
     edges = footprint_edges(pose, length, width).reshape(4 * n, 2, 2)
@@ -87,6 +121,8 @@ def true_distances(pose: np.ndarray, length: np.ndarray, width: np.ndarray, wall
     ray_robot = np.repeat(np.arange(n), 7)
     blocked = ray_robot[:, None] == owner[None, :]
     d = ray_distances(origin.reshape(-1, 2), direction.reshape(-1, 2), segments, blocked)
+    if circles is not None and len(circles):
+        d = np.minimum(d, ray_circle_distances(origin.reshape(-1, 2), direction.reshape(-1, 2), circles))
     return d.reshape(n, 7).T
 
 
@@ -106,7 +142,7 @@ def noisy_distances(true: np.ndarray, rng: np.random.Generator) -> np.ndarray:
 def encoder_increment(turned: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """Counts (2, N) read for wheel rotations `turned` (2, N) rad over one iteration, [left; right]."""
     counts = np.asarray(turned, dtype=float) * COUNTS_PER_RADIAN
-    std = ENCODER_NOISE * np.sqrt(np.maximum(np.abs(counts), 1.0))
+    std = ENCODER_NOISE_STD * np.sqrt(np.maximum(np.abs(counts), 1.0))
     return np.round(counts + std * rng.standard_normal(counts.shape))
 
 
@@ -131,8 +167,8 @@ def magnetic_field(theta: np.ndarray) -> np.ndarray:
 def with_noise(gyro, acc, magnetic, theta, rng: np.random.Generator):
     """rps's noise on the IMU readings; returns (gyros, accelerations, magnetic fields, orientations)."""
     n = len(theta)
-    gyro = gyro + GYRO_NOISE[:, None] * rng.standard_normal((3, n))
-    acc = acc + ACCELEROMETER_NOISE[:, None] * rng.standard_normal((3, n))
-    magnetic = magnetic + MAGNETOMETER_NOISE[:, None] * rng.standard_normal((3, n))
-    orientation = np.mod(np.degrees(theta) + ORIENTATION_NOISE * rng.standard_normal(n), 360.0)
+    gyro = gyro + GYRO_NOISE_STDS[:, None] * rng.standard_normal((3, n))
+    acc = acc + ACCELEROMETER_NOISE_STDS[:, None] * rng.standard_normal((3, n))
+    magnetic = magnetic + MAGNETOMETER_NOISE_STDS[:, None] * rng.standard_normal((3, n))
+    orientation = np.mod(np.degrees(theta) + ORIENTATION_NOISE_STD * rng.standard_normal(n), 360.0)
     return gyro, acc, magnetic, orientation

@@ -32,7 +32,12 @@ PHYSICS_TIMESTEP = 0.00165  # s: 20 MuJoCo steps per 0.033 s tick (0.002 s does 
 DEFAULT_MAX_TIME = 600.0  # s of testbed time
 PLUGIN = "mjformation.robotarium.replay"
 ARENAS = ("open", "walls")
-OWN_KEYS = ("arena", "max_time", "name")
+OWN_KEYS = ("arena", "max_time", "name", "release")
+FIXED_KEYS = {  # scenario keys a Robotarium run sets itself: refused in --set
+    "duration": "a Robotarium run lasts as long as the script steps (its limit: --set max_time=SECONDS)",
+    "control_dt": f"a Robotarium run keeps its {TIME_STEP} s tick",
+}
+RELEASES = ("2.1", "pypi")
 
 
 class RobotariumError(ValueError):
@@ -47,12 +52,14 @@ class Settings:
     four walls in the physics world; sensors see them on both backends).
     max_time: testbed time (s) the run may last. overrides: `--set path=value` items for the
     scenario (physics.friction=0.5, limits=none, physics.sensing=odometry, robot=burger, ...).
-    name: the scenario name (result paths)."""
+    name: the scenario name (result paths). release: the rps API the script is held to
+    ("2.1" or "pypi"; None: the installed rps, release.py)."""
 
     arena: str = "open"
     max_time: float = DEFAULT_MAX_TIME
     overrides: tuple[str, ...] = ()
     name: str = "robotarium"
+    release: str | None = None
 
     def __post_init__(self):
         if self.arena not in ARENAS:
@@ -62,6 +69,13 @@ class Settings:
             raise ScenarioError("max_time", f"must be a testbed time of at least {TIME_STEP} s, got {self.max_time!r}")
         if not _scenario.NAME_RE.fullmatch(str(self.name)):
             raise ScenarioError("name", f"{self.name!r} must match [A-Za-z0-9_-]+")
+        if self.release is not None and self.release not in RELEASES:
+            raise ScenarioError("release", f"must be one of {', '.join(RELEASES)}, got {self.release!r}")
+        for item in self.overrides:
+            key = item.partition("=")[0].strip()
+            root = key.split(".")[0]
+            if root in FIXED_KEYS:
+                raise ScenarioError(key, FIXED_KEYS[root])
 
     @classmethod
     def from_sets(cls, items, name: str = "robotarium") -> "Settings":
@@ -80,13 +94,16 @@ class Settings:
         return cls(overrides=tuple(rest), **own)
 
 
+def capacity(settings: Settings) -> int:
+    """Iterations a run may take: max_time of testbed time."""
+    return int(math.floor(settings.max_time / TIME_STEP + 1e-9))
+
+
 def check_settings(settings: Settings) -> None:
     """Refuse bad `--set` items before a script runs: they must make a valid scenario (of one
-    robot) and may not change the Robotarium's tick."""
-    data = scenario_data(robot_names(1), np.zeros((1, 3)), 1, 0, settings)
-    sc = build_scenario(data, settings.overrides)
-    if sc.control_dt != TIME_STEP:
-        raise ScenarioError("control_dt", f"a Robotarium run keeps its {TIME_STEP} s tick")
+    robot, as long as max_time allows: what a run's arrays are allocated for)."""
+    data = scenario_data(robot_names(1), np.zeros((1, 3)), capacity(settings), 0, settings)
+    build_scenario(data, settings.overrides)
 
 
 def _is_number(text: str) -> bool:
@@ -134,7 +151,8 @@ class Session:
     """A Robotarium run on a backend (module doc). Poses are (N, 3) rows, commands (N, 2)."""
 
     def __init__(self, pose: np.ndarray, backend: str = "physics", seed: int = 0,
-                 settings: Settings = Settings(), obstacles=None, distance_sensors: bool = False):
+                 settings: Settings = Settings(), obstacles=None, distance_sensors: bool = False,
+                 check_physics: bool = False):
         from .arena import boundary_segments
 
         pose = np.asarray(pose, dtype=float).reshape(-1, 3)
@@ -144,16 +162,19 @@ class Session:
         self.obstacles = (np.zeros((0, 2, 2)) if obstacles is None
                           else np.asarray(obstacles, dtype=float).reshape(-1, 2, 2))
         self.distance_sensors = bool(distance_sensors)
-        self.capacity = int(math.floor(settings.max_time / TIME_STEP + 1e-9))
+        self.capacity = capacity(settings)
         data = scenario_data(self.names, pose, self.capacity, seed, settings, obstacles=self.obstacles)
         self.scenario = sc = build_scenario(data, settings.overrides)
         if sc.control_dt != TIME_STEP or len(sc.robots) != n:
             raise ScenarioError("--set", f"a Robotarium run keeps its {TIME_STEP} s tick and the script's robots")
         self.length = np.array([r.preset.length for r in sc.robots])
         self.width = np.array([r.preset.width for r in sc.robots])
+        sides, self.circles = sensors.scenario_obstacles(sc.obstacles)
         self.walls = np.concatenate([boundary_segments() if settings.arena == "walls" else np.zeros((0, 2, 2)),
-                                     self.obstacles])
+                                     self.obstacles, sides])
         self.readout = None
+        if check_physics and backend != "physics":  # the physics run of the same script would refuse it
+            self._physics_world(sc)
         sim = self._backend(sc, backend)
         try:
             self.loop = Loop(sc, sim)
@@ -165,6 +186,7 @@ class Session:
         self._cmd = np.zeros((n, 2))
         self.rng = np.random.default_rng(self.seed)
         self.status, self.error = "complete", None
+        self._torn = False  # a step() raised inside the tick: the loop's last state is not a tick's
         self.started = time.perf_counter()
         self.encoders = np.zeros((2, n))
         self._wheel_angle = np.zeros((2, n))  # [left; right], for the encoders
@@ -181,16 +203,23 @@ class Session:
         if backend != "physics":
             raise ScenarioError("--backend", f"unknown backend {backend!r} (kinematic or physics)")
         from ..backends.physics import PhysicsBackend
+        from .arena import Readout
+
+        sim = PhysicsBackend(sc, self._physics_world(sc))
+        self.readout = Readout(sim.model, self.names, self.distance_sensors)
+        return sim
+
+    def _physics_world(self, sc):
+        """The decorated MuJoCo world of the run, after the physics backend's checks (which refuse
+        overlapping starts and obstacles on a start footprint)."""
         from ..world import build_world
-        from .arena import Readout, decorate
+        from .arena import decorate
 
         sc.check_for_physics()
         spec = build_world(sc)
         decorate(spec, self.names, [r.preset.wheel_radius for r in sc.robots], walls=self.settings.arena == "walls",
                  obstacles=self.obstacles, distance_sensors=self.distance_sensors)
-        sim = PhysicsBackend(sc, spec)
-        self.readout = Readout(sim.model, self.names, self.distance_sensors)
-        return sim
+        return spec
 
     def _command(self, state, k: int) -> np.ndarray:
         return self._cmd
@@ -218,12 +247,14 @@ class Session:
         self.ensure_room()
         self._cmd[:] = cmd
         self._vel_prev[:] = self.loop.state.vel
+        self._torn = True  # until the tick and its sensor readings are done
         try:
             self.loop.run(1)
         except Diverged as exc:
             self.status, self.error = "diverged", str(exc)
             raise
         self._read_sensors()
+        self._torn = False
 
     # --- sensors ----------------------------------------------------------------------------------
     def _wheel_angles(self) -> np.ndarray:
@@ -254,7 +285,7 @@ class Session:
             gyro, acc, magnetic, theta, rng)
         if self.distance_sensors:
             if self.readout is None:
-                true = sensors.true_distances(loop.state.pose, self.length, self.width, self.walls)
+                true = sensors.true_distances(loop.state.pose, self.length, self.width, self.walls, self.circles)
             else:
                 true = self.readout.distances(loop.sim.data)
             self.true_distances = true
@@ -264,15 +295,16 @@ class Session:
 
     # --- the end ----------------------------------------------------------------------------------
     def finish(self, status: str | None = None, error: str | None = None):
-        """The Result of the run so far (status complete, diverged or interrupted), its scenario the
-        replay of the commands. A complete run also logs the state after the last step."""
+        """The Result of the run so far (status complete, failed, diverged or interrupted), its
+        scenario the replay of the commands. The state after the last completed step is logged
+        (ticks 0..K), except after a divergence, whose last state is not a state."""
         loop = self.loop
         status = status or self.status
         error = error if error is not None else self.error
         K = loop.k
         if K == 0:
             raise RobotariumError("the script never called step(): there is no run to keep")
-        if status == "complete":  # ticks 0..K logged; a partial run has ticks 0..K-1 of 0..K
+        if not self._torn:  # ticks 0..K logged; a step cut short (diverged, raised) leaves 0..K-1 of 0..K
             loop.scenario = self._final_scenario(K)  # T = K: logs tick K, integrates no further
             loop.run(1)
         loop.close()
