@@ -722,3 +722,13 @@ def test_distance_sensors_see_the_scenarios_obstacles_on_both_backends(backend):
     truth = r.session.true_distances[:, 0]
     assert truth[3] == pytest.approx(0.5 - 0.06, abs=3e-3)  # the front sensor, 0.06 m ahead, to the box
     assert truth[1] == pytest.approx(0.6 - math.sqrt(0.1**2 - 0.01**2) - 0.06, abs=3e-3)  # the left one, the cylinder
+
+
+def test_the_video_stamp_fits_a_640_pixel_frame():
+    from mjformation.render.overlays import Stamp
+    from mjformation.robotarium.video import fit_caption
+
+    fits = Stamp(480).chars_fitting(640)
+    text = fit_caption(12.34, "leader_follower_with_plotting", "physics", True, fits)
+    assert len(text) <= fits and text.startswith("t=12.34 s") and text.endswith("physics +ghosts")
+    assert fit_caption(1.0, "swap", "kinematic", False, 200) == "t=1.00 s  swap  kinematic"

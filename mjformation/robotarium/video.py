@@ -20,6 +20,19 @@ OBSTACLE_RGBA = np.array([0.45, 0.45, 0.45, 1.0], dtype=np.float32)
 CAMERA_MARGIN = 0.15  # m of floor beyond the arena
 
 
+def fit_caption(time: float, name: str, backend: str, ghosts: bool, fits: int | None) -> str:
+    """The stamp of a frame within `fits` characters (None: no limit): time, run name, backend and
+    ghosts; when the renderer's long form does not fit, a compact one with the name shortened."""
+    text = f"t={time:.2f} s  {name}  {backend}" + (" (ghosts: kinematic)" if ghosts else "")
+    if fits is None or len(text) <= fits:
+        return text
+    head, tail = f"t={time:.2f} s ", f" {backend}" + (" +ghosts" if ghosts else "")
+    room = fits - len(head) - len(tail)
+    if room < 2:
+        return (head + backend)[:fits]
+    return head + (name if len(name) <= room else name[:room - 1] + "…") + tail
+
+
 class ArenaRenderer(FrameRenderer):
     """FrameRenderer with the Robotarium's arena boundary and obstacles (module doc)."""
 
@@ -42,6 +55,10 @@ class ArenaRenderer(FrameRenderer):
             far = float(self.camera_path.distance.max()) * 2.0 + 10.0  # the far plane beyond it
             vis = self.model.vis
             vis.map.zfar = max(float(vis.map.zfar), far / max(float(self.model.stat.extent), 1e-6))
+
+    def caption(self, i: int) -> str:
+        fits = self._stamp.chars_fitting(self.width) if self._stamp is not None else None
+        return fit_caption(float(self.frame_time[i]), self.scenario.name, self.backend, self.ghost is not None, fits)
 
     def _count_dynamic(self) -> int:
         return super()._count_dynamic() + len(self.arena_lines)
