@@ -480,7 +480,7 @@ class Run(RunArrays):
 
     @property
     def status(self) -> str:
-        """complete, diverged or interrupted, as metrics.json says (as `Result.status`)."""
+        """complete, diverged, interrupted or failed (a Robotarium script raised), as metrics.json says."""
         return self.metrics["status"]
 
 
