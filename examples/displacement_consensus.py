@@ -15,7 +15,7 @@ aligns headings and speeds and leaves the relative positions wherever the transi
 Use it from a scenario:
     plugins: [../examples/displacement_consensus.py]
     controller: {type: displacement, k: 1.0, lookahead: 0.3, offsets: {L0: [0, 0], F1: [-1, 1], ...}}
-The leader follows its reference or schedule (SPEC §5.0); messages go through the channel, so
+The leader follows its reference or schedule (`leader:` in the scenario); messages go through the channel, so
 `communication:` delays and losses apply to the neighbours' positions too.
 
 Besides the law, the registration gives what is specific to it (hooks of `register_controller`):

@@ -53,7 +53,7 @@ class Outcome:
 
 def run(sc, backend: str = "kinematic", out=None, overwrite: bool = False, progress: bool = False,
         write: bool = True) -> Outcome:
-    """Run a scenario; write its directory (SPEC §8.3) unless write=False. Never loses results:
+    """Run a scenario; write its run directory unless write=False. Never loses results:
     diverged and interrupted runs are written with their status, and a signal while they are
     written waits until the directory is in place (`late_signal`). A signal before the simulation
     starts raises Interrupted: nothing simulated, nothing written. Called from interruptible code

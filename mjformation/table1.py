@@ -148,7 +148,7 @@ def table1(out_dir, frictions=(1.0, 0.3, 0.1, 0.05), backends=("kinematic", "phy
           "The paper's Table 1 compares the two approaches in words: consensus — *fast convergence, low power "
           "consumption*; l–φ — *effective convergence to the desired performances*, *high power consumption "
           "with large number of robots*. Below, the same criteria measured on Example 2 (3 robots, the "
-          "stand-in leader schedule), on both backends. Convergence time: SPEC §7 (— = never settles); "
+          "stand-in leader schedule), on both backends. Convergence time: as in metrics.json (— = never settles); "
           "the slowest error is the formation's convergence time. The two laws regulate different "
           "errors (consensus: heading and speed; l–φ: distance and angle), so their convergence "
           "rows are not the same quantity.", ""]
@@ -291,7 +291,7 @@ def _robustness(out: Path, scen: Path, cases, backends, nominal, delays, losses,
              "30 s consensus's heading error does not settle even on a perfect network (Table 1 above), "
              "which would make every delay a failure for a reason that is not the network. "
              if duration is not None and duration > 30 else "")
-          + "**Converges**: the run is complete and every SPEC §7 convergence time of the controller is "
+          + "**Converges**: the run is complete and every convergence time (as in metrics.json) of the controller is "
           "not null — consensus: heading and speed; l–φ: distance and angle of each follower (the first "
           "tick after which |e| stays within max(5 % of its peak, floor) to the end, at least 1 s before "
           "the end). Note that the criterion is relative to the error's peak: a steady offset below 5 % "
@@ -377,7 +377,7 @@ def _verdict(data, mu, backends) -> list[str]:
             never = [k.split(", ")[1].split(" (")[0] for k, v in cc.items()
                      if k.startswith("convergence time, ") and "slowest" not in k and v is None]
             out.append(f"{b}: 'consensus converges faster' — consensus's {', '.join(never)} error does not settle "
-                       f"(SPEC §7: within 5 % of its peak from at least 1 s before the end)"
+                       f"(it must stay within 5 % of its peak from at least 1 s before the end)"
                        + (f", while l–φ's errors settle by {tl:.2f} s" if tl is not None else "") + ": does not hold here.")
         key = "wheel energy Σ∫|τω|dt (J)" if b == "physics" else "control effort Σ∫(v²+w²)dt"
         ec, el = cc.get(key), cl.get(key)

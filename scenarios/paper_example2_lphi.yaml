@@ -6,7 +6,7 @@ notes: >-
   (cos alpha = 0), which exercises the cos_eps guard. The leader's inputs of Fig. 10 are not given as
   numbers: the schedule below is a STAND-IN. This layout leaves F2 0.5 m behind F1 on one line, a
   4.5 cm gap for a 0.455 m long p3dx: too tight for a robot of this size (the footprints overlap in
-  the kinematic run and the robots collide in physics, SPEC section 9); see
+  the kinematic run and the robots collide in physics); see
   paper_example2_lphi_apart.yaml. Gains are 1.
 seed: 0
 duration: 30.0

@@ -3,7 +3,7 @@ name: paper-example-2-lphi-apart
 notes: >-
   Variant of paper Example 2, l-phi part (Figs. 16-20), with the followers on opposite sides of the
   leader: alpha_d = +0.5 for F1 (D_d = 1) and -0.5 for F2 (D_d = 1.5), so that the p3dx footprints
-  never touch (the paper's alpha_d = 0.15 for both leaves a 4.5 cm gap, SPEC section 9). Same
+  never touch (the paper's alpha_d = 0.15 for both leaves a 4.5 cm gap). Same
   singular start and STAND-IN leader schedule as paper_example2_lphi.yaml. Gains are 1.
 seed: 0
 duration: 30.0

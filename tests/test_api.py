@@ -1,4 +1,4 @@
-"""The README's Python API example runs as written and agrees with the command line (issue 7)."""
+"""The Python API example of docs/api.md runs as written and agrees with the command line (issue 7)."""
 
 from __future__ import annotations
 
@@ -15,8 +15,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def readme_api_example() -> str:
-    text = (ROOT / "README.md").read_text()
-    section = text.split("## Python API", 1)[1]
+    text = (ROOT / "docs/api.md").read_text()
+    section = text.split("# Python API", 1)[1]
     return re.search(r"```python\n(.*?)```", section, re.S).group(1)
 
 

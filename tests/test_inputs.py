@@ -279,8 +279,8 @@ def _python(code: str, tmp_path, env) -> subprocess.CompletedProcess:
 
 
 def _readme_python_api_block() -> str:
-    readme = (ROOT / "README.md").read_text(encoding="utf-8")
-    section = readme.split("## Python API", 1)[1]
+    readme = (ROOT / "docs/api.md").read_text(encoding="utf-8")
+    section = readme.split("# Python API", 1)[1]
     return re.search(r"```python\n(.*?)```", section, re.S).group(1)
 
 

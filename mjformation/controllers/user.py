@@ -8,7 +8,7 @@
         '''Every follower turns in place at `rate` (a key under `controller:`).'''
         cmd = np.zeros((len(state.pose), 2))
         cmd[:, 1] = ctx.config.rate
-        return cmd              # the leader's row is replaced by its reference/schedule (SPEC §5.0)
+        return cmd              # the leader's row is replaced by its reference/schedule
 
 A scenario names it with `controller: {type: spin, rate: 0.5}` and finds the module with
 `plugins: [my_controllers.py]` (a file, relative to the scenario file, or a dotted module name) or

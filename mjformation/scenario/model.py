@@ -108,7 +108,7 @@ class Reference:
 @dataclass(frozen=True, kw_only=True)
 class LeaderSpec:
     robot: str = option(doc="name of the fleet leader")
-    reference: Reference | None = option(None, "follow a reference speed and heading (SPEC §5.0)")
+    reference: Reference | None = option(None, "follow a reference speed and heading (first-order laws with the gains below)")
     inputs: tuple[tuple[float, float, float], ...] | None = option(
         None, "or a schedule of rows [t_start, v, w], piecewise constant, first row at 0"
     )
