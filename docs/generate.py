@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import csv
 import io
 import json
 import os
@@ -227,7 +226,7 @@ def _machine() -> str:
 
 
 def measure(results: Path = RESULTS) -> None:
-    """Run every case and Table 1; write docs/results/{studies.json, table1.md, table1.csv}."""
+    """Run every case and Table 1; write docs/results/studies.json and docs/results/table1.md."""
     import mujoco
 
     from mjformation.table1 import table1
@@ -240,8 +239,7 @@ def measure(results: Path = RESULTS) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         print("measuring table1", file=sys.stderr)
         out = table1(Path(tmp) / "table1", progress=False)
-        for name in ("table1.md", "table1.csv"):
-            shutil.copyfile(out / name, results / name)
+        shutil.copyfile(out / "table1.md", results / "table1.md")
     meta = {"date": datetime.now(timezone.utc).strftime("%Y-%m-%d"), "machine": _machine(),
             "mujoco": mujoco.__version__, "command": "python docs/generate.py --measure"}
     (results / "studies.json").write_text(json.dumps({"meta": meta, "cases": cases}, indent=1) + "\n")
