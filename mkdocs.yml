@@ -1,7 +1,5 @@
 site_name: mjformation
 site_description: Formation controllers for differential-drive robots, on the exact unicycle and in MuJoCo physics
-repo_url: https://github.com/mjformation/mjformation
-edit_uri: ""
 docs_dir: docs
 site_dir: site
 strict: true

@@ -4,7 +4,9 @@ of README.md and docs/ runs (shortened as docs/contributing-docs.md documents)."
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
+import io
 import os
 import re
 import shlex
@@ -57,20 +59,32 @@ def commands(body: str) -> list[list[str]]:
 
 
 def shortened(args: list[str]) -> list[str]:
-    """A documented command as the suite runs it: the environment's Python, shorter runs."""
-    if args[0] in ("mjformation", ".venv/bin/mjformation"):
-        args = [sys.executable, "-m", "mjformation", *args[1:]]
-    elif args[0] in ("python", ".venv/bin/python"):
-        args = [sys.executable, *args[1:]]
-    else:
+    """A documented `mjformation` command as the suite runs it: the verb's arguments, shorter runs."""
+    if args[0] not in ("mjformation", ".venv/bin/mjformation"):
         raise AssertionError(f"a command the suite does not know how to run: {shlex.join(args)}")
-    verb = args[3] if args[1:3] == ["-m", "mjformation"] and len(args) > 3 else None
-    if verb in ("run", "compare", "sweep"):
+    args = args[1:]
+    if args[0] in ("run", "compare", "sweep"):
         args = [*args, "--set", SHORT]
-    elif verb == "robotarium":
+    elif args[0] == "robotarium":
         script_args = args.index("--") if "--" in args else len(args)
         args = [*args[:script_args], "--", ROBOTARIUM_ITERATIONS]
     return args
+
+
+def _mjformation(argv: list[str], cwd: Path, what: str) -> None:
+    """One command in this process (as `python -m mjformation` would run it, without starting an
+    interpreter and importing MuJoCo again for each of the docs' commands)."""
+    from mjformation import cli
+
+    out, err = io.StringIO(), io.StringIO()
+    old = Path.cwd()
+    os.chdir(cwd)
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            code = cli.main(argv, program=False)
+    finally:
+        os.chdir(old)
+    assert code == 0, f"{what}: mjformation {shlex.join(argv)} exited {code}\n{err.getvalue()[-3000:]}"
 
 
 def _env() -> dict:
@@ -189,7 +203,7 @@ def test_readme_main_job_writes_plots_video_and_the_renders_copy(tmp_path):
     main_job = next(b["body"] for b in blocks(ROOT / "README.md") if b["body"].startswith("python3 -m venv"))
     run = shlex.split(main_job.split("&&")[-1])
     cwd = _workdir(tmp_path)
-    _run(shortened(run), cwd, "README main job")
+    _mjformation(shortened(run), cwd, "README main job")
     run_dir = cwd / "runs/paper-example-1/physics/latest"
     assert (run_dir / "results.npz").is_file() and (run_dir / "video.mp4").is_file()
     assert any((run_dir / "plots").glob("*.png"))
@@ -224,7 +238,7 @@ def test_every_command_and_code_block_of_the_page_runs(page, tmp_path):
             key = shlex.join(args)
             if key in _DONE:
                 continue
-            _run(shortened(args), cwd, where)
+            _mjformation(shortened(args), cwd, where)
             _DONE.add(key)
 
 
