@@ -54,7 +54,7 @@ class Outcome:
 
 def run(sc, backend: str = "kinematic", out=None, overwrite: bool = False, progress: bool = False,
         write: bool = True) -> Outcome:
-    """Run a scenario; write its directory (SPEC §8.3) unless write=False; `out` is a directory or a
+    """Run a scenario; write its run directory unless write=False; `out` is a directory or a
     `results.Target` that `results.plan` chose and checked before. Never loses results:
     diverged and interrupted runs are written with their status, and a signal while they are
     written waits until the directory is in place (`late_signal`). A signal before the simulation
