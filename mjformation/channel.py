@@ -223,8 +223,9 @@ class Channel:
     def series(self) -> dict:
         if self.ideal:
             return {}
-        return {"link_arrived": ((self.E,), np.bool_), "link_age": ((self.E,), np.float64),
-                "link_delivered": ((self.E,), np.int8)}
+        from .arrays import series
+
+        return series("channel", {"E": self.E})
 
     def record(self, k: int, out: dict) -> None:
         if self.ideal:

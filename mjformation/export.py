@@ -41,7 +41,6 @@ from pathlib import Path
 
 import numpy as np
 import scipy.io
-import yaml
 
 from .metrics import flatten
 from .results import check_output, check_place, controller_of, load, write_file, write_files
@@ -161,7 +160,7 @@ def write_csv(run, out_dir) -> list[Path]:
     t = arrays["t"].astype(float)
     names = [str(n) for n in arrays["names"]]
     T1, N = t.shape[0], len(names)
-    ticks = np.arange(T1)
+    ticks = np.rint(t / run.scenario.control_dt).astype(np.int64)  # the tick k of each row (record_dt: not the row)
     robot_keys, tick_keys, wide_keys, other_keys = _classify(arrays)
     tables: list[tuple[str, list[str], list[list]]] = []  # (file name, header, columns)
 
@@ -284,11 +283,7 @@ def write_mat(run, path) -> Path:
     metrics = run.metrics or {}
     mdict["metrics"] = _mat_value(metrics)
     mdict["metrics_json"] = json.dumps(metrics, indent=1)
-    yaml_file = Path(run.path) / "scenario.yaml" if run.path is not None else None
-    if yaml_file is not None and yaml_file.is_file():
-        mdict["scenario_yaml"] = yaml_file.read_text()
-    else:
-        mdict["scenario_yaml"] = yaml.safe_dump(run.scenario or {}, sort_keys=False)
+    mdict["scenario_yaml"] = run.scenario_text  # scenario.yaml as written
     return write_file(path, lambda tmp: scipy.io.savemat(tmp, mdict, do_compression=True, oned_as="column",
                                                          long_field_names=True))
 

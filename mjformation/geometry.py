@@ -8,7 +8,6 @@ last axis.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -75,28 +74,6 @@ def pair_slots(pose, follower, leader, distance, angle) -> np.ndarray:
     phi = pose[f, 2] - np.asarray(angle, dtype=float)
     d = np.asarray(distance, dtype=float)
     return pose[l, :2] - d[:, None] * np.column_stack([np.cos(phi), np.sin(phi)])
-
-
-def pair_indices(names: Sequence[str], pairs: Sequence[Mapping]):
-    """Index arrays of the `controller.pairs` of an lphi scenario (SPEC §5.2, §8.1).
-
-    Args:
-      names: robot names in result order (results.npz `names`).
-      pairs: the resolved scenario's pairs, each a mapping with `follower`, `leader`, `distance`
-        (D_d) and `angle` (α_d).
-
-    Returns:
-      (f_idx, l_idx, D_d, alpha_d): two (P,) int arrays and two (P,) float arrays.
-    """
-    index = {str(n): i for i, n in enumerate(names)}
-    try:
-        f_idx = np.array([index[str(p["follower"])] for p in pairs], dtype=int)
-        l_idx = np.array([index[str(p["leader"])] for p in pairs], dtype=int)
-    except KeyError as exc:
-        raise ValueError(f"pair names a robot that is not in the run: {exc.args[0]}") from None
-    D_d = np.array([float(p["distance"]) for p in pairs], dtype=float)
-    alpha_d = np.array([float(p["angle"]) for p in pairs], dtype=float)
-    return f_idx, l_idx, D_d, alpha_d
 
 
 def wrap_scalar(a: float) -> float:

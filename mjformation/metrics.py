@@ -145,9 +145,8 @@ def physics_metrics(result) -> dict:
     a, sc = result.arrays, result.scenario
     if "wheel_torque" not in a or len(a["t"]) == 0:
         return {}
-    dt = sc.control_dt
     out = {
-        "wheel_energy": wheel_energy(a, dt),
+        "wheel_energy": wheel_energy(a),
         "slip_lateral_rms": float(np.sqrt(np.mean(a["slip_lat"] ** 2))),
         "slip_lateral_max": float(np.max(np.abs(a["slip_lat"]))),
         "slip_longitudinal_rms": float(np.sqrt(np.mean(a["slip_long"] ** 2))),
@@ -163,16 +162,9 @@ def physics_metrics(result) -> dict:
     return out
 
 
-def wheel_energy(a: dict, dt: float) -> float:
-    """Σ over wheels of ∫ |τ ω| dt (J): the recorded per-tick energies (summed at the physics rate).
-
-    Run directories written before `wheel_energy` was recorded hold only the torque and speed at
-    the end of each tick; for them the tick-rate sum is returned, which misses the torque
-    transient at the start of every tick (about 30 % of the energy of an acceleration).
-    """
-    if "wheel_energy" in a:
-        return float(np.sum(a["wheel_energy"]))
-    return float(np.sum(np.abs(a["wheel_torque"][1:] * a["wheel_speed"][1:])) * dt)
+def wheel_energy(a: dict) -> float:
+    """Σ over wheels of ∫ |τ ω| dt (J): the recorded per-tick energies (summed at the physics rate)."""
+    return float(np.sum(a["wheel_energy"]))
 
 
 def contact_pairs(a: dict, names: list[str]) -> list[list[str]]:

@@ -398,20 +398,19 @@ def robot_obstacle_contacts(geoms: np.ndarray, geom_robot: np.ndarray, geom_obst
 
 
 def draw(ax, obstacles, **style) -> None:
-    """Draw scenario obstacles (resolved-scenario mappings or Obstacle objects) on matplotlib axes."""
+    """Draw a scenario's obstacles (its Obstacle objects) on matplotlib axes."""
     from matplotlib.patches import Circle, Rectangle
     from matplotlib.transforms import Affine2D
 
     kw = {"facecolor": "0.6", "edgecolor": "0.3", "alpha": 0.6, "zorder": 1} | style
     for i, ob in enumerate(obstacles or ()):
-        get = ob.get if isinstance(ob, dict) else (lambda k, d=None, o=ob: getattr(o, k, d))
-        (cx, cy) = (float(c) for c in get("center"))
-        if get("shape") == "box":
-            L, W = (float(c) for c in get("size"))
+        (cx, cy) = (float(c) for c in ob.center)
+        if ob.shape == "box":
+            L, W = (float(c) for c in ob.size)
             patch = Rectangle((cx - L / 2, cy - W / 2), L, W, **kw)
-            patch.set_transform(Affine2D().rotate_around(cx, cy, float(get("yaw", 0.0) or 0.0)) + ax.transData)
+            patch.set_transform(Affine2D().rotate_around(cx, cy, float(ob.yaw or 0.0)) + ax.transData)
         else:
-            patch = Circle((cx, cy), float(get("radius")), **kw)
+            patch = Circle((cx, cy), float(ob.radius), **kw)
         patch.set_label("obstacles" if i == 0 else None)
         ax.add_patch(patch)
 

@@ -103,14 +103,15 @@ def _traces(runs) -> list[_Trace]:
     return traces
 
 
-def _scenario(traces: list[_Trace]) -> dict:
-    return traces[0].run.scenario or {}
+def _scenario(traces: list[_Trace]):
+    """The Scenario of the first run (typed, as `Result.scenario` and `Run.scenario` are)."""
+    return traces[0].run.scenario
 
 
-def _leader(traces: list[_Trace]) -> tuple[int | None, dict]:
-    leader = _scenario(traces).get("leader") or {}
-    name = leader.get("robot")
-    idx = traces[0].names.index(name) if name in traces[0].names else None
+def _leader(traces: list[_Trace]):
+    """The leader's index in the first run (None if it is not one of its robots) and its LeaderSpec."""
+    leader = _scenario(traces).leader
+    idx = traces[0].names.index(leader.robot) if leader.robot in traces[0].names else None
     return idx, leader
 
 
@@ -127,7 +128,7 @@ def _last_finite(a: np.ndarray) -> int | None:
 
 
 def _title(fig: Figure, traces: list[_Trace], what: str, paper: str) -> None:
-    name = _scenario(traces).get("name", "run")
+    name = _scenario(traces).name
     backends = ", ".join(tr.label for tr in traces)
     fig.suptitle(f"{name}: {what} ({paper})\n{backends}", fontsize="medium")
 
@@ -202,9 +203,8 @@ def plot_headings(runs) -> Figure:
     traces = _traces(runs)
     refs = []
     idx, leader = _leader(traces)
-    ref = leader.get("reference") or {}
-    if "heading" in ref:
-        th_ref = float(ref["heading"])
+    if leader.reference is not None:
+        th_ref = float(leader.reference.heading)
         if idx is not None:
             th = np.asarray(traces[0].run.arrays["pose"], dtype=float)[:, idx, 2]
             k = _last_finite(th[:, None])
@@ -220,8 +220,7 @@ def plot_speeds(runs) -> Figure:
     """Measured forward speeds v_i(t) and the reference V_ref (paper Figs. 8 and 12; eqs. 4, 8)."""
     traces = _traces(runs)
     _, leader = _leader(traces)
-    ref = leader.get("reference") or {}
-    refs = [(float(ref["speed"]), "V_ref", "k")] if "speed" in ref else []
+    refs = [(float(leader.reference.speed), "V_ref", "k")] if leader.reference is not None else []
     return _time_figure(traces, _robot_series(lambda a: a["vel"][:, :, 0]), refs,
                         "linear velocities v_i (measured)", "cf. paper Figs. 8, 12",
                         "v (m/s)", "speeds", _leader_title(traces))
@@ -251,7 +250,7 @@ def plot_trajectories(runs) -> Figure:
     extent = float(np.ptp(finite, axis=0).max()) if finite.size else 1.0
     arrow = 0.06 * max(extent, 1e-6)
     leader_idx, _ = _leader(traces)
-    obstacles.draw(ax, _scenario(traces).get("obstacles"))
+    obstacles.draw(ax, _scenario(traces).obstacles)
     for tr in traces:
         pose = np.asarray(tr.run.arrays["pose"], dtype=float)
         starts, ends, cs, ce = [], [], [], []
@@ -390,20 +389,10 @@ def plot_slip(runs) -> Figure:
 # ------------------------------------------------------------------------------ communication
 
 
-def _link_names(run, E: int) -> list[str]:
+def _link_names(run) -> list[str]:
     """'sender->receiver' of each of the run's E links, in link order (`Scenario.links`)."""
-    try:
-        from .results import load_scenario
-
-        links = load_scenario(run).links
-        names = [str(n) for n in run.arrays["names"]]
-        out = [f"{names[a]}->{names[b]}" for a, b in zip(links.src, links.dst)]
-        if len(out) == E:
-            return out
-    except Exception:  # noqa: BLE001 - a scenario that no longer loads: the metrics' link names
-        pass
-    keys = list((getattr(run, "metrics", None) or {}).get("communication") or {})
-    return keys if len(keys) == E else [f"link {e}" for e in range(E)]
+    links, names = run.scenario.links, run.names
+    return [f"{names[a]}->{names[b]}" for a, b in zip(links.src, links.dst)]
 
 
 
@@ -428,7 +417,7 @@ def plot_link_ages(runs) -> Figure:
         a = tr.run.arrays
         age = np.asarray(a["link_age"], dtype=float)
         E = age.shape[1] if age.ndim == 2 else 0
-        names = _link_names(tr.run, E)
+        names = _link_names(tr.run)
         receivers = [n.split("->")[-1] for n in names]
         by_receiver = len(set(receivers)) == len(receivers)
         delivered = a.get("link_delivered")
@@ -439,9 +428,9 @@ def plot_link_ages(runs) -> Figure:
             frac = delivered_fraction(delivered[:, e]) if delivered is not None else None
             handles.append(ln)
             texts.append(f"{ln.get_label()}: {'—' if frac is None else f'{100 * frac:.1f} %'} delivered")
-        comm = (tr.run.scenario or {}).get("communication") or {}
-        if comm.get("delay"):
-            delays.add(float(comm["delay"]))
+        comm = tr.run.scenario.communication
+        if comm is not None and comm.delay:
+            delays.add(float(comm.delay))
     for d in sorted(delays):
         ref = ax.axhline(d, color="k", linestyle=(0, (1, 2)), linewidth=1.0, label=f"delay {d:g} s")
         handles.append(ref)

@@ -579,9 +579,9 @@ class SafetyFilter:
         self.last: Filtered | None = None
 
     def series(self) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
-        n, f8 = self.n, np.dtype(np.float64)
-        return {"safe_cmd": ((n, 2), f8), "safety_active": ((n,), np.dtype(bool)),
-                "safety_correction": ((n,), f8), "safety_infeasible": ((), np.dtype(bool))}
+        from .arrays import series
+
+        return series("safety", {"N": self.n})
 
     def __call__(self, k: int, state, raw: np.ndarray) -> np.ndarray:
         self.last = safe_command(state.pose, raw, self.barrier, self.obstacles, self.tree)

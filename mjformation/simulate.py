@@ -4,14 +4,24 @@ Per tick t_k: read the fleet state, compute the raw command, apply the limits, l
 backend integrate [t_k, t_{k+1}). At t_T the command is computed and logged and the run ends.
 Result arrays are preallocated for T+1 ticks; a run that stops early (divergence, interrupt)
 returns the ticks it completed.
+
+Decimated recording (`record_dt` = R · control_dt, R > 1): every tick is still simulated,
+controlled and written, into files of a temporary directory mapped into memory (`_Scratch`, under
+TMPDIR) instead of RAM; at the end the metrics are computed from every tick by the same functions
+as for any run (so they are exactly those of the run recorded at every tick), the Result keeps
+the ticks 0, R, 2R, … and the last one (`arrays.recorded_ticks`), and the files are removed.
 """
 
 from __future__ import annotations
 
 import os
+import shutil
 import signal
+import tempfile
 import time
+import weakref
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -20,6 +30,7 @@ from .channel import make_channel
 from .controllers import make_controller
 from .controllers.user import ControllerError
 from .robot import Limiter, wheel_speeds
+from . import arrays as declared_arrays
 from .runview import RunArrays
 from .safety import make_safety
 from ._kernels import all_finite, log_tick
@@ -34,10 +45,10 @@ _F8 = np.dtype(np.float64)
 class Result(RunArrays):
     """The outcome of one run, in memory: per-tick arrays (SPEC §8.3) and how it ended, with the
     Scenario that ran (plugins imported: it can run again). Its metrics are computed once, when it
-    is written (`results.metrics_of`). A run directory read back is a `results.Run` instead: that
-    one holds what the files say (metrics as written, the scenario as plain data and read back
-    without importing plugins) and can exist where no Result could be rebuilt (a user
-    controller's plugin missing); both answer `names` and `t` alike (`runview.RunArrays`).
+    is written (`provenance.metrics_of`). A run directory read back is a `runs.Run` instead: that
+    one holds what the files say (metrics as written, the scenario read back without importing
+    plugins, and its text) and can exist where no Result could be rebuilt (a user controller's
+    plugin missing); both answer `names`, `t` and `scenario` alike.
     """
 
     scenario: object
@@ -48,6 +59,7 @@ class Result(RunArrays):
     wall_time: float = 0.0
     error: str | None = None
     signum: int | None = None
+    metrics: dict | None = None  # with record_dt: metrics.compute over every tick, which `arrays` no longer hold
 
 
 def simulate(scenario, backend: str = "kinematic", progress: bool = False) -> Result:
@@ -108,12 +120,12 @@ class Loop:
         """`backend`: a name (`make_backend` builds it) or a Backend already built for `scenario`."""
         self.scenario = scenario
         T, n = scenario.ticks, len(scenario.robots)
-        f8 = np.dtype(np.float64)
-        series = {  # per-tick arrays (shape of one tick, dtype): SPEC §8.3, then the backend's and channel's
-            "pose": ((n, 3), f8), "cmd": ((n, 2), f8), "applied": ((n, 2), f8), "vel": ((n, 2), f8),
-            "saturated": ((n,), np.dtype(bool)),
-        }
-        _check_memory(scenario, series)  # a lower bound, before a physics world takes a minute to build
+        # per-tick arrays (shape of one tick, dtype), as mjformation.arrays declares them: every
+        # run's, then the backend's, the channel's and the safety filter's
+        series = declared_arrays.series("always", declared_arrays.sizes_of(scenario))
+        self.every = scenario.record_every
+        rows = len(declared_arrays.recorded_ticks(T + 1, self.every))
+        _check_memory(scenario, series, rows)  # a lower bound, before a physics world takes a minute to build
         self.sim = backend if isinstance(backend, Backend) else make_backend(backend, scenario)
         self.channel = make_channel(scenario)
         self.controller = make_controller(scenario, self.channel)
@@ -124,10 +136,14 @@ class Loop:
         series.update(self.channel.series())
         if self.safety is not None:
             series.update(self.safety.series())
-        _check_memory(scenario, series)
+        _check_memory(scenario, series, rows)
+        self._scratch = _Scratch(series, T + 1) if self.every > 1 else None
         self.arrays = arrays = {"t": scenario.times.copy(), "names": np.array(scenario.names)}
         for name, (shape, dtype) in series.items():
-            arrays[name] = np.zeros((T + 1, *shape), dtype=dtype)
+            if self._scratch is None:
+                arrays[name] = np.zeros((T + 1, *shape), dtype=dtype)
+            else:
+                arrays[name] = self._scratch.array(name, shape, dtype)
         speed0 = np.array([r.speed for r in scenario.robots], dtype=float)
         self.omega_prev = wheel_speeds(speed0, np.zeros(n), limits.r, limits.b)
         self.result = Result(scenario, self.sim.name, arrays)
@@ -176,20 +192,52 @@ class Loop:
         if k < self.scenario.ticks + 1:
             arrays = {key: (v if key == "names" else v[:k]) for key, v in arrays.items()}
         result.arrays = arrays
+        if self._scratch is not None:  # the metrics of every tick, then only the recorded ticks kept
+            from .metrics import compute
+
+            result.metrics = compute(result)
+            rows = declared_arrays.recorded_ticks(k, self.every)
+            result.arrays = {key: (v if key == "names" else v[rows]) for key, v in arrays.items()}
+            self._scratch.remove()
         return result
 
 
-def _check_memory(scenario, series: dict) -> None:
-    """Refuse a run whose result arrays cannot fit in memory (invalid input, before allocating)."""
+class _Scratch:
+    """Every tick of a run that records fewer (record_dt): its per-tick arrays in .npy files of a
+    temporary directory, mapped into memory, for the metrics. Removed when the run is finished,
+    or when the loop is dropped without finishing (an error, a signal before the first tick)."""
+
+    def __init__(self, series: dict, ticks: int):
+        self.ticks = ticks
+        self.path = Path(tempfile.mkdtemp(prefix="mjformation-ticks-"))
+        self._finalizer = weakref.finalize(self, shutil.rmtree, str(self.path), True)
+        need, free = declared_arrays.nbytes(series, ticks), shutil.disk_usage(self.path).free
+        if need > free:
+            self.remove()
+            raise ScenarioError(
+                "record_dt", f"every tick of the run, kept for its metrics, needs {need / 2**30:.1f} GiB in "
+                f"{self.path.parent}, which has {free / 2**30:.1f} GiB free (point TMPDIR at a larger disk)")
+
+    def array(self, name: str, shape: tuple, dtype) -> np.ndarray:
+        mapped = np.lib.format.open_memmap(self.path / f"{name}.npy", mode="w+", dtype=dtype, shape=(self.ticks, *shape))
+        return mapped.view(np.ndarray)  # a plain array (the compiled kernels' type) on the mapped file
+
+    def remove(self) -> None:
+        self._finalizer()
+
+
+def _check_memory(scenario, series: dict, rows: int) -> None:
+    """Refuse a run whose result arrays (`rows` recorded ticks) cannot fit in memory (invalid
+    input, before allocating)."""
     T = scenario.ticks
-    need = sum((T + 1) * int(np.prod(shape, dtype=np.int64)) * np.dtype(dt).itemsize for shape, dt in series.values())
+    need = declared_arrays.nbytes(series, rows)
     try:
         have = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
     except (ValueError, OSError, AttributeError):
         return
     if need > 0.8 * have:
         raise ScenarioError(
-            "duration", f"the result arrays of {T + 1:,} ticks × {len(scenario.robots):,} robots would need "
+            "duration", f"the result arrays of {rows:,} ticks × {len(scenario.robots):,} robots would need "
             f"{need / 2**30:.1f} GiB, more than 80 % of this machine's {have / 2**30:.1f} GiB"
         )
 

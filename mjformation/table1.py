@@ -40,6 +40,7 @@ import math
 from pathlib import Path
 
 from . import resources
+from .atomic import write_files
 from .sweep import read_csv, sweep
 from .sweep.log import csv_cell
 
@@ -212,13 +213,13 @@ def table1(out_dir, frictions=(1.0, 0.3, 0.1, 0.05), backends=("kinematic", "phy
         md += r_md
         long_rows += r_rows
     md += [f"Runs: `{out / 'sweeps'}` (one sweep per case and backend; `sweep.csv` holds every metric).", ""]
-    (out / "table1.md").write_text("\n".join(md))
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(CSV_HEADER)
     for r in long_rows:
         w.writerow([csv_cell(x) for x in r])
-    (out / "table1.csv").write_text(buf.getvalue())
+    write_files([(out / "table1.md", lambda tmp: tmp.write_text("\n".join(md))),
+                 (out / "table1.csv", lambda tmp: tmp.write_text(buf.getvalue()))])
     return out
 
 

@@ -17,7 +17,7 @@ def replay(run: results.Run, speed: float = 1.0) -> None:
 
     from .world import WorldIndex, build_world
 
-    scenario = results.load_scenario(run)
+    scenario = run.scenario
     model = build_world(scenario).compile()
     data = mujoco.MjData(model)
     index = WorldIndex(model, scenario.names)

@@ -59,7 +59,8 @@ def _physics_extras(arrays: dict, rng) -> None:
     arrays["wheel_energy"][0] = 0.0
     arrays["slip_lat"] = rng.normal(0, 1e-3, (T1, N))
     arrays["slip_long"] = rng.normal(0, 2e-3, (T1, N, 2))
-    arrays["contacts"] = (rng.random(T1) < 0.05).astype(np.int64)
+    arrays["contacts"] = (rng.random(T1) < 0.05).astype(np.int32)
+    arrays["contact_with"] = np.full((T1, N), -1, dtype=np.int32)
     arrays["qpos"] = rng.normal(0, 1, (T1, 7 * N + 2 * N))
 
 

@@ -66,7 +66,7 @@ def test_robots_csv_reads_back_to_the_npz_arrays(runs, tmp_path, which):
     assert header[:len(BASE_COLUMNS)] == BASE_COLUMNS
     assert header[len(BASE_COLUMNS)] == "saturated"
     if which == "lp":
-        assert header[len(BASE_COLUMNS) + 1:] == PHYSICS_COLUMNS
+        assert header[len(BASE_COLUMNS) + 1:] == PHYSICS_COLUMNS + ["contact_with"]
     else:
         assert header == BASE_COLUMNS + ["saturated"]
     col = header.index("saturated")

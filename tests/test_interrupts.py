@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mjformation import results
+from mjformation import results, rundir
 from mjformation.cli import main
 from mjformation.sweep import read_csv
 
@@ -114,7 +114,7 @@ def test_default_directories_never_collide(tmp_path, capsys, monkeypatch):
         def now(cls, tz=None):
             return dt.datetime(2026, 12, 13, 18, 0, 0)
 
-    monkeypatch.setattr(results._dt, "datetime", Frozen)
+    monkeypatch.setattr(rundir._dt, "datetime", Frozen)
     monkeypatch.chdir(tmp_path)
     scen = write_yaml(tmp_path / "s.yaml", small_consensus())
     paths = []
@@ -137,13 +137,13 @@ def test_run_is_written_under_a_dot_name_then_renamed(tmp_path, capsys, monkeypa
     scen = write_yaml(tmp_path / "s.yaml", small_consensus())
     out = tmp_path / "parent" / "run"
     seen = []
-    real = results.save_npz
+    real = rundir.save_npz
 
     def spy(path, arrays):
         seen.append((Path(path).parent.name, out.exists(), sorted(p.name for p in out.parent.iterdir())))
         real(path, arrays)
 
-    monkeypatch.setattr(results, "save_npz", spy)
+    monkeypatch.setattr(rundir, "save_npz", spy)
     assert _main(["run", scen, "--out", out, "--quiet"], capsys)[0] == 0
     (tmp_name, final_existed, listing), = seen
     assert tmp_name.startswith(".") and not final_existed and listing == [tmp_name]
@@ -173,7 +173,7 @@ def test_the_writability_probe_is_named_after_the_run(tmp_path, capsys, monkeypa
 _HOLD_WHILE_WRITING = r"""
 import os, sys, time
 from pathlib import Path
-from mjformation import results
+from mjformation import rundir as results
 from mjformation.cli import main
 from mjformation.sweep import read_csv
 gate = Path(sys.argv[1])
@@ -251,7 +251,7 @@ def test_signal_during_run_writes_partial_results(tmp_path, backend, signum, cod
 
 _SIGNAL_WHILE_WRITING = r"""
 import os, signal, sys
-from mjformation import results
+from mjformation import rundir as results
 from mjformation.cli import main
 from mjformation.sweep import read_csv
 real = results.save_npz

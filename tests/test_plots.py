@@ -14,7 +14,7 @@ import pytest
 
 import _fakeruns
 from mjformation import plots
-from mjformation.geometry import pair_errors, pair_geometry, pair_indices, wrap
+from mjformation.geometry import pair_errors, pair_geometry, wrap
 
 
 @pytest.fixture(scope="module")
@@ -93,16 +93,6 @@ def test_pair_geometry_rates_match_spec_derivation():
     vl, vf, wf = vw[0, 0], vw[1, 0], vw[1, 1]
     assert (Dp - Dm)[0] / (2 * h) == pytest.approx(vl * np.cos(b[0]) - vf * np.cos(a[0]), rel=1e-6)
     assert (ap - am)[0] / (2 * h) == pytest.approx(wf - (vl * np.sin(b[0]) - vf * np.sin(a[0])) / D[0], rel=1e-6)
-
-
-def test_pair_indices():
-    pairs = [{"follower": "F1", "leader": "L0", "distance": 1, "angle": 0.15},
-             {"follower": "F2", "leader": "F1", "distance": 1.5, "angle": -0.5}]
-    f, l, D_d, a_d = pair_indices(["L0", "F1", "F2"], pairs)
-    assert f.tolist() == [1, 2] and l.tolist() == [0, 1]
-    assert D_d.tolist() == [1.0, 1.5] and a_d.tolist() == [0.15, -0.5]
-    with pytest.raises(ValueError, match="F9"):
-        pair_indices(["L0", "F1"], [{"follower": "F9", "leader": "L0", "distance": 1, "angle": 0}])
 
 
 # ------------------------------------------------------------------------------ consensus plots
@@ -368,8 +358,10 @@ def test_real_kinematic_run_end_to_end(tmp_path):
     out = mjf.run(sc, backend="kinematic", out=tmp_path / "run")
     run = mjf.load_run(out.path)
     assert plots.applicable(run)[-4:] == ["distances", "distance_errors", "angles", "angle_errors"]
-    pairs = run.scenario["controller"]["pairs"]
-    f_idx, l_idx, D_d, a_d = pair_indices(run.names, pairs)
+    pairs = run.scenario.controller.pairs
+    f_idx = np.array([run.names.index(p.follower) for p in pairs])
+    l_idx = np.array([run.names.index(p.leader) for p in pairs])
+    a_d = np.array([p.angle for p in pairs])
     D, _, alpha, _ = pair_geometry(run.arrays["pose"], f_idx, l_idx)
     lines = robot_lines(plots.plot_angle_errors(run).axes[0])
     for p, f in enumerate(f_idx):

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import yaml
 
-from mjformation import api, cli, results
+from mjformation import api, cli, results, rundir
 from mjformation.geometry import wrap
 from mjformation.metrics import convergence_time
 from mjformation.simulate import simulate
@@ -103,14 +103,14 @@ def test_runs_planned_in_the_same_second_both_land(tmp_path, monkeypatch):
         def now(cls, tz=None):
             return dt.datetime(2026, 12, 13, 18, 0, 0)
 
-    monkeypatch.setattr(results._dt, "datetime", Frozen)
+    monkeypatch.setattr(rundir._dt, "datetime", Frozen)
     sc = api.load(write_yaml(tmp_path / "s.yaml", small_consensus()))
     first, second = (results.plan(sc.name, "kinematic", root=tmp_path / "runs") for _ in range(2))
     assert first.path == second.path and first.path.name == "20261213-180000"
     a = results.write(simulate(sc), first)
     b = results.write(simulate(api.load(tmp_path / "s.yaml", ["seed=3"])), second)
     assert (a.name, b.name) == ("20261213-180000", "20261213-180000-1")
-    assert results.load(a).scenario["seed"] == 0 and results.load(b).scenario["seed"] == 3
+    assert results.load(a).scenario.seed == 0 and results.load(b).scenario.seed == 3
     base = a.parent
     assert sorted(p.name for p in base.iterdir()) == ["20261213-180000", "20261213-180000-1", "latest"]
     assert (base / "latest").resolve() == b.resolve()
@@ -278,7 +278,7 @@ def test_run_directory_scenario_reruns_identically(consensus_run):
 def test_results_load_reads_a_run_back(consensus_run, tmp_path):
     sc, outcome = consensus_run
     run = results.load(outcome.path)
-    assert run.names == sc.names and run.backend == "kinematic" and run.scenario["name"] == sc.name
+    assert run.names == sc.names and run.backend == "kinematic" and run.scenario.name == sc.name
     with pytest.raises(results.RunDirError):
         results.load(tmp_path / "nope")
 

@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 import yaml
 
-from mjformation import api, cli, results
+from mjformation import api, cli, results, rundir
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from conftest import ROOT, small_consensus, write_yaml  # noqa: E402
@@ -109,17 +109,17 @@ def test_a_full_disk_after_the_run_says_so_keeps_the_metrics_and_leaves_nothing(
 def test_a_full_disk_keeps_the_result_in_memory_for_the_api(tmp_path, monkeypatch):
     """api.run raises RunWriteError with the Result, which writes once there is room again."""
     sc = api.load(write_yaml(tmp_path / "s.yaml", small_consensus()))
-    real = results.save_npz
+    real = rundir.save_npz
 
     def disk_full(path, arrays):
         Path(path).write_bytes(b"\0" * 1000)
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(results, "save_npz", disk_full)
+    monkeypatch.setattr(rundir, "save_npz", disk_full)
     with pytest.raises(results.RunWriteError, match="No space left on device") as exc:
         api.run(sc, out=tmp_path / "run")
     assert _listing(tmp_path) == ["s.yaml"]
-    monkeypatch.setattr(results, "save_npz", real)
+    monkeypatch.setattr(rundir, "save_npz", real)
     final = results.write(exc.value.result, results.plan(sc.name, "kinematic", tmp_path / "run"))
     assert results.load(final).metrics["status"] == "complete"
 
@@ -232,7 +232,7 @@ def test_out_a_link_to_a_directory_writes_there(tmp_path, capsys):
     assert sorted(p.name for p in (tmp_path / "real").iterdir()) == sorted(results.RESULT_FILES)
     assert (tmp_path / "link").is_symlink() and _hidden(tmp_path) == []
     rc, out, err = _main(["run", scen, "--quiet", "--out", tmp_path / "link", "--overwrite", "--set", "seed=4"], capsys)
-    assert rc == 0 and results.load(tmp_path / "link").scenario["seed"] == 4 and _hidden(tmp_path) == []
+    assert rc == 0 and results.load(tmp_path / "link").scenario.seed == 4 and _hidden(tmp_path) == []
 
 
 # --- `latest` that is not a link ------------------------------------------------------------------

@@ -65,7 +65,7 @@ import math
 import mujoco
 import numpy as np
 
-from mjformation import obstacles
+from mjformation import arrays, obstacles
 from mjformation.world import WorldIndex, build_world, robot_physics_of
 
 from .. import _kernels
@@ -195,24 +195,14 @@ class PhysicsBackend(Backend):
         return self._measure()
 
     def series(self) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
-        n, f8, i4 = self.n, np.dtype(np.float64), np.dtype(np.int32)
-        out = {
-            "wheel_target": ((n, 2), f8),
-            "wheel_speed": ((n, 2), f8),
-            "wheel_torque": ((n, 2), f8),
-            "wheel_energy": ((n, 2), f8),
-            "slip_lat": ((n,), f8),
-            "slip_long": ((n, 2), f8),
-            "contacts": ((), i4),
-            "contact_with": ((n,), i4),
-            "qpos": ((self.model.nq,), f8),
-        }
-        if self.measured:
-            out["true_pose"] = ((n, 3), f8)
-            out["true_vel"] = ((n, 2), f8)
+        sizes = {"N": self.n, "Q": self.model.nq}  # the arrays as declared in mjformation.arrays
+        out = arrays.series("physics", sizes)
+        if self.measured:  # recorded as `true_pose` during the run; results.npz: `pose`, and `measured_pose`
+            sensing = arrays.series("sensing", sizes)
+            out["true_pose"] = sensing.pop("measured_pose")
+            out.update(sensing)
         if self._geom_obstacle is not None:  # robot–obstacle contacts, recorded like robot–robot ones
-            out["obstacle_contacts"] = ((), i4)
-            out["obstacle_contact_with"] = ((n,), i4)
+            out.update(arrays.series("obstacles", sizes))
         return out
 
     def record(self, k: int, out: dict[str, np.ndarray]) -> None:

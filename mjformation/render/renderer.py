@@ -135,7 +135,7 @@ class FrameRenderer:
         self.mj = mujoco
         self.run = run
         self.width, self.height, self.fps = width, height, float(fps)
-        self.scenario = results.load_scenario(run)
+        self.scenario = run.scenario
         sc = self.scenario
         self.names = [r.name for r in sc.robots]
         if list(run.names) != self.names:

@@ -159,9 +159,10 @@ def compare(scenario, out_dir, overrides=(), video: bool = True, overwrite: bool
     }
     from ..metrics import json_safe
 
-    (out / "comparison.json").write_text(json.dumps(json_safe(comparison), indent=2, allow_nan=False) + "\n")
-    (out / "report.md").write_text(_markdown(sc, comparison, rows, dev, kin.names, list(pngs), video_path, video_note, out))
-    (out / "report.html").write_text(_html(sc, comparison, rows, dev, kin.names, pngs, video_path, video_note, out))
+    texts = {"comparison.json": json.dumps(json_safe(comparison), indent=2, allow_nan=False) + "\n",
+             "report.md": _markdown(sc, comparison, rows, dev, kin.names, list(pngs), video_path, video_note, out),
+             "report.html": _html(sc, comparison, rows, dev, kin.names, pngs, video_path, video_note, out)}
+    results.write_files([(out / name, lambda tmp, text=text: tmp.write_text(text)) for name, text in texts.items()])
     return out
 
 

@@ -10,13 +10,12 @@ from .deviation import deviation_series
 from .numbers import _len, _len_or, _pct, _rad_or, _speed, _speed_or, fmt_num
 
 
-def summarize(sc_dict: dict, km: dict, pm: dict, dev: dict, contacts: list[dict], phys: dict,
+def summarize(scenario, km: dict, pm: dict, dev: dict, contacts: list[dict], phys: dict,
               kin: dict | None = None) -> list[str]:
-    """Plain-language sentences from the numbers (metrics of both runs, `deviation_summary`,
+    """Plain-language sentences from the numbers (the Scenario, metrics of both runs, `deviation_summary`,
     `contact_record`, the physics arrays and, for the deviation-onset rule, the kinematic arrays)."""
     out: list[str] = []
-    names = [r["name"] for r in sc_dict["robots"]]
-    dt = float(sc_dict.get("control_dt", 0.01))
+    names, dt = list(scenario.names), float(scenario.control_dt)
     # 1. how the physics run ended
     if pm.get("status") != "complete":
         t_end = pm.get("ticks_completed", 0) * dt

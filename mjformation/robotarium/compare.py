@@ -25,10 +25,7 @@ def write_comparison(kin_dir, phys_dir, out, script: str) -> Path:
     contacts = report.contact_record(phys.arrays)
     summary = report.summarize(kin.scenario, km, pm, dev, contacts, phys.arrays, kin.arrays)
     rows = report.metric_rows(km, pm)
-    figures = out / "figures"
-    figures.mkdir(parents=True, exist_ok=True)
     fig = report.deviation_figure(kin.arrays, phys.arrays, contacts)
-    fig.savefig(figures / "deviation.png", dpi=100)
     blocks = {"kinematic": km.get(BLOCK, {}), "physics": pm.get(BLOCK, {})}
     comparison = {
         "script": script,
@@ -37,9 +34,12 @@ def write_comparison(kin_dir, phys_dir, out, script: str) -> Path:
         "robotarium": blocks,
         **report.comparison_fields(km, pm, kin.names, dev, contacts, rows, summary),
     }
-    results.write_file(out / "comparison.json",
-                       lambda tmp: tmp.write_text(json.dumps(json_safe(comparison), indent=2, allow_nan=False) + "\n"))
-    results.write_file(out / "report.md", lambda tmp: tmp.write_text(_markdown(comparison, kin.names, dev, rows)))
+    results.write_files([  # the figure and the two reports, all or none
+        (out / "figures" / "deviation.png", lambda tmp: fig.savefig(tmp, dpi=100)),
+        (out / "comparison.json",
+         lambda tmp: tmp.write_text(json.dumps(json_safe(comparison), indent=2, allow_nan=False) + "\n")),
+        (out / "report.md", lambda tmp: tmp.write_text(_markdown(comparison, kin.names, dev, rows))),
+    ])
     return out / "report.md"
 
 

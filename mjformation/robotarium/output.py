@@ -1,14 +1,13 @@
 """Run directories of Robotarium runs: `results.write`'s directory plus the `robotarium` block.
 
 The directory is the ordinary one (results.npz, metrics.json, scenario.yaml, SPEC §8.3), written
-by mjformation.results; metrics.json then gains a `robotarium` block (iterations, testbed time,
-the error counts of the release whose report the script printed, and of both releases), replaced
-atomically in place, so a reader sees either the plain metrics or the complete ones.
+by mjformation.results, its metrics.json with a `robotarium` block (iterations, testbed time,
+the error counts of the release whose report the script printed, and of both releases), written
+once with the rest of the directory.
 """
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from .. import results

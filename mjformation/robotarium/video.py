@@ -24,8 +24,8 @@ class ArenaRenderer(FrameRenderer):
     """FrameRenderer with the Robotarium's arena boundary and obstacles (module doc)."""
 
     def __init__(self, run, **options):
-        ctrl = (run.scenario.get("controller") or {})
-        obstacles = np.asarray(ctrl.get("obstacles") or np.zeros((0, 2, 2)), dtype=float).reshape(-1, 2, 2)
+        segments = getattr(run.scenario.controller, "obstacles", None)  # the Robotarium script's walls
+        obstacles = np.asarray(segments if segments is not None else np.zeros((0, 2, 2)), dtype=float).reshape(-1, 2, 2)
         self.arena_lines = [(seg, BOUNDARY_RGBA, 2.5) for seg in boundary_segments()]
         self.arena_lines += [(seg, OBSTACLE_RGBA, 4.0) for seg in obstacles]
         super().__init__(run, **options)

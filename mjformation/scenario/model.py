@@ -268,6 +268,10 @@ class Scenario:
     seed: int = option(0, "seed of every random source (noise, communication)")
     duration: float = option(doc="simulated time (s); duration / control_dt must be a whole number")
     control_dt: float = option(0.01, "control interval (s): the zero-order hold")
+    record_dt: float | None = option(
+        None, "recording interval (s), a whole multiple of control_dt: results.npz holds every record_dt and "
+        "the last tick; every tick is still simulated and measured (default: every tick)"
+    )
     robot: str = option(DEFAULT_PRESET, f"default robot preset: {', '.join(PRESETS)}")
     plugins: tuple[str, ...] = option(
         (), "modules that register user controllers: .py files (relative to this file) or dotted names",
@@ -316,6 +320,7 @@ class Scenario:
             raise ScenarioError(
                 "duration", f"{self.duration:g} s is not a whole number of control ticks of {self.control_dt:g} s"
             )
+        self._check_record_dt()
         if not self.robots:
             raise ScenarioError("robots", "needs at least one robot")
         seen: dict[str, int] = {}
@@ -346,6 +351,16 @@ class Scenario:
         self._check_physics()
         self._check_communication()
         self._check_safety()
+
+    def _check_record_dt(self) -> None:
+        if self.record_dt is None:
+            return
+        _positive(self, "", "record_dt")
+        if self.record_dt > self.duration * (1 + 1e-9):
+            raise ScenarioError("record_dt", f"{self.record_dt:g} s is longer than the run ({self.duration:g} s)")
+        if whole_ratio(self.record_dt, self.control_dt) is None:
+            raise ScenarioError("record_dt", f"{self.record_dt:g} s is not a whole number of control ticks of "
+                                f"{self.control_dt:g} s")
 
     def _check_safety(self) -> None:
         """Obstacle names, and the robots the safety filter applies to."""
@@ -437,6 +452,11 @@ class Scenario:
         return whole_ratio(self.duration, self.control_dt)
 
     @cached_property
+    def record_every(self) -> int:
+        """Ticks per recorded row: record_dt / control_dt (1: every tick is recorded)."""
+        return 1 if self.record_dt is None else whole_ratio(self.record_dt, self.control_dt)
+
+    @cached_property
     def times(self) -> np.ndarray:
         return np.arange(self.ticks + 1) * self.control_dt
 
@@ -500,7 +520,7 @@ class Scenario:
     def to_dict(self) -> dict:
         """The fully resolved scenario as plain data; loading it gives an equal Scenario."""
         data = to_plain(self)
-        order = ["schema", "name", "notes", "seed", "duration", "control_dt", "robot", "plugins", "limits", "robots",
+        order = ["schema", "name", "notes", "seed", "duration", "control_dt", "record_dt", "robot", "plugins", "limits", "robots",
                  "leader", "graph", "controller", "physics", "communication", "obstacles", "safety"]
         return {k: data[k] for k in order if k in data}
 

@@ -73,7 +73,7 @@ def _check_out(out: Path, base: dict, backend: str, deviation: bool) -> None:
             raise SweepError(f"{out}: holds a sweep of another base scenario or backend; choose another --out")
     elif out.is_dir() and any(out.iterdir()):
         raise SweepError(f"{out}: is not empty and holds no sweep; choose another --out")
-    results._check_writable(out.parent if not out.exists() else out, out.name)
+    results.check_writable(out.parent if not out.exists() else out, out.name)
 
 
 def _todo(points: list[Point], log: "_Log", out: Path, task: dict) -> tuple[list[dict], list[dict]]:

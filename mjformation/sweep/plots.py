@@ -8,6 +8,7 @@ import re
 import sys
 from pathlib import Path
 
+from ..atomic import write_files
 from .grid import _canon
 from .task import FINISHED
 
@@ -51,13 +52,12 @@ def plot_sweep(out: Path, rows: list[dict], params: list[str], metrics: list[str
     numeric_x = all(_num(x) is not None for x in xs_all)
     categories = list(dict.fromkeys(_canon(x) for x in xs_all))
     plots = out / "plots"
-    plots.mkdir(exist_ok=True)
     columns = {k for r in rows for k in r.get("metrics", {})}
     for metric in (m for m in metrics if m not in columns):  # known only once the runs have given their metrics
         like = difflib.get_close_matches(metric, sorted(columns), n=1)
         hint = f" (did you mean {like[0]!r}?)" if like else ""
         print(f"note: --metric {metric!r}: no such column in {out / 'sweep.csv'}, not plotted{hint}", file=sys.stderr)
-    paths = []
+    figures = []
     for metric in (m for m in metrics if m in columns):
         fig, ax = plt.subplots(figsize=(6, 4), layout="constrained")
         groups: dict[str, list] = {}
@@ -89,8 +89,9 @@ def plot_sweep(out: Path, rows: list[dict], params: list[str], metrics: list[str
         if others:
             ax.legend(fontsize=7)
         ax.set_title(f"{metric} vs {x_key}", fontsize=9)
-        path = plots / (re.sub(r"[^A-Za-z0-9_.-]+", "_", metric) + ".png")
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        paths.append(path)
-    return paths
+        figures.append((plots / (re.sub(r"[^A-Za-z0-9_.-]+", "_", metric) + ".png"), fig))
+    try:  # every figure or none
+        return write_files([(path, lambda tmp, fig=fig: fig.savefig(tmp, dpi=110)) for path, fig in figures])
+    finally:
+        for _, fig in figures:
+            plt.close(fig)
