@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 from .channel import link_metrics
@@ -42,26 +43,22 @@ def finite(x) -> float | None:
 
 
 def min_separation(t, pose, names) -> dict | None:
-    """Smallest centre distance between any two robots over the run, with the pair and the time.
+    """Smallest centre distance between any two robots over the run, with the pair and the time
+    (the first tick at which it occurs; of equal pairs at that tick, the one of the lowest indices).
 
-    All pairs at once for small fleets; for large ones a k-d tree per tick (nearest neighbour of
-    every robot), O(T · N log N) instead of O(T · N²).
+    All pairs at once for small fleets; for large ones a grid search (`_closest_pairs`, compiled):
+    O(N) a tick where robots move less than a cell a tick, O(N log N) at worst, whatever the
+    fleet's extent, instead of O(N²).
     """
     n = pose.shape[1]
     if n < 2 or len(t) == 0:
         return None
     best = (math.inf, 0, 0, 0)
     if n > 64:
-        from scipy.spatial import cKDTree
-
-        for k in range(len(t)):
-            p = pose[k, :, :2]
-            if not np.isfinite(p).all():
-                break
-            d, j = cKDTree(p).query(p, k=2)
-            i = int(np.argmin(d[:, 1]))
-            if d[i, 1] < best[0]:
-                best = (float(d[i, 1]), *sorted((i, int(j[i, 1]))), k)
+        finite = np.isfinite(pose[:, :, :2]).all(axis=(1, 2))
+        last = len(t) if finite.all() else int(np.argmin(finite))  # stop at the first non-finite tick
+        if last:
+            best = _closest_pairs(pose[:last])
     else:
         iu, ju = np.triu_indices(n, 1)
         chunk = max(1, 2_000_000 // max(1, len(iu)))
@@ -75,6 +72,77 @@ def min_separation(t, pose, names) -> dict | None:
     if not math.isfinite(dist):
         return None
     return {"distance": dist, "pair": [str(names[i]), str(names[j])], "t": float(t[k])}
+
+
+@numba.njit(cache=True, nogil=True)
+def _closest_pairs(pose):
+    """(distance, i, j, tick) of the closest pair over all ticks of `pose` (T, N, ≥2), N ≥ 2.
+
+    Tick 0 starts from an upper bound, the closest of the pairs adjacent in x order or in y order;
+    every later tick from the closest distance so far. A pair at most that far apart lies in the
+    same or adjacent cells of a grid of cells of that size, so only those pairs are compared, each
+    once: with the robots sorted by cell (column-major keys), a robot's own cell and the one above
+    it follow it in that order, and the three cells of the next column are found by a pointer that
+    only moves forward. The order of the previous tick is re-sorted by insertion (robots change
+    cells rarely: O(N) a tick), by a full sort where that would cost more. Cells are at least 2⁻²⁰
+    of the fleet's extent, so that cell keys fit in 64 bits."""
+    T, N = pose.shape[0], pose.shape[1]
+    x, y = pose[0, :, 0], pose[0, :, 1]
+    bound = np.inf
+    for c in (x, y):
+        o = np.argsort(c)
+        for m in range(N - 1):
+            bound = min(bound, math.hypot(x[o[m]] - x[o[m + 1]], y[o[m]] - y[o[m + 1]]))
+    best, a, b, tick = np.inf, 0, 0, 0
+    key = np.empty(N, np.int64)
+    order = np.arange(N)
+    sk = np.empty(N, np.int64)
+    for k in range(T):
+        limit = bound if k == 0 else best
+        if limit <= 0.0 and k > 0:
+            break  # two robots on one point: nothing can be closer
+        x, y = pose[k, :, 0], pose[k, :, 1]
+        x0, y0, x1, y1 = x.min(), y.min(), x.max(), y.max()
+        cell = max(limit, max(x1 - x0, y1 - y0) * 2.0**-20)
+        if cell <= 0.0:
+            cell = 1.0  # every robot on one point
+        ny = np.int64((y1 - y0) / cell) + 3
+        for i in range(N):
+            key[i] = (np.int64((x[i] - x0) / cell) + 1) * ny + np.int64((y[i] - y0) / cell) + 1
+        moves, budget = 0, 16 * N
+        for q in range(1, N):  # insertion sort of last tick's order
+            r, kr, p = order[q], key[order[q]], q - 1
+            while p >= 0 and key[order[p]] > kr:
+                order[p + 1] = order[p]
+                p -= 1
+                moves += 1
+            order[p + 1] = r
+            if moves > budget:
+                break
+        if moves > budget:
+            order = np.argsort(key, kind="mergesort")
+        for q in range(N):
+            sk[q] = key[order[q]]
+        fd, fi, fj = np.inf, 0, 0
+        nxt = 0
+        for q in range(N):
+            i, kq = order[q], sk[q]
+            for stop, start in ((kq + 1, q + 1), (kq + ny + 1, -1)):
+                if start < 0:  # the next column: cells kq + ny − 1 … kq + ny + 1
+                    while nxt < N and sk[nxt] < kq + ny - 1:
+                        nxt += 1
+                    start = nxt
+                r = start
+                while r < N and sk[r] <= stop:
+                    j = order[r]
+                    r += 1
+                    d = math.hypot(x[i] - x[j], y[i] - y[j])
+                    lo, hi = min(i, j), max(i, j)
+                    if d < fd or (d == fd and (lo < fi or (lo == fi and hi < fj))):
+                        fd, fi, fj = d, lo, hi
+        if fd < best:
+            best, a, b, tick = fd, fi, fj, k
+    return best, a, b, tick
 
 
 def compute(result) -> dict:
@@ -96,9 +164,10 @@ def _compute(result) -> dict:
         return out
     dt = sc.control_dt
     sat = a["saturated"]
+    per_robot = sat.mean(axis=0)  # counts of 0/1 over the same ticks: exact, as each column's mean
     out["saturation_fraction"] = {
         "total": float(sat.mean()),
-        "per_robot": {n: float(sat[:, i].mean()) for i, n in enumerate(names)},
+        "per_robot": {n: float(per_robot[i]) for i, n in enumerate(names)},
     }
     # ∫ (v² + w²) dt with the zero-order hold: the command at t_k is held over [t_k, t_{k+1}).
     held = applied[:-1] if len(t) > 1 else applied[:0]

@@ -55,7 +55,7 @@ class Run(RunArrays):
 
     def scenario_data(self) -> dict:
         """scenario.yaml as plain data (the resolved scenario, keys as written)."""
-        return yaml.safe_load(self.scenario_text)
+        return _safe_load(self.scenario_text)
 
 
 def load(path: str | Path) -> Run:
@@ -75,7 +75,7 @@ def load(path: str | Path) -> Run:
             raise RunDirError(f"{path}: missing {f} (not a complete mjformation run)")
     m = _read_mapping(path / "metrics.json", json.loads)
     text = _read_text(path / "scenario.yaml")
-    scenario = _read_back(path / "scenario.yaml", _parse_mapping(path / "scenario.yaml", text, yaml.safe_load))
+    scenario = _read_back(path / "scenario.yaml", _parse_mapping(path / "scenario.yaml", text, _safe_load))
     backend, ticks = _check_metrics(path / "metrics.json", m, scenario)
     npz = path / "results.npz"
     headers = _npz_headers(npz)
@@ -83,6 +83,11 @@ def load(path: str | Path) -> Run:
     _check_headers(npz, headers, scenario, backend, len(recorded))
     arrays = _read_arrays(npz, headers, scenario, recorded)
     return Run(path, arrays, m, scenario, text)
+
+
+def _safe_load(text: str):
+    """yaml.safe_load, by LibYAML's parser where PyYAML has it (a 10,000-robot scenario.yaml)."""
+    return yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
 
 
 def _read_text(file: Path) -> str:

@@ -153,7 +153,7 @@ def test_scripts_run_unmodified_on_both_backends(script_runs, name, backend):
         assert key in a
     assert ("qpos" in a) == ("wheel_torque" in a) == (backend == "physics")
     assert np.allclose(np.diff(a["t"]), DT)
-    assert run.scenario["robot"] == "gritsbot" and run.scenario["control_dt"] == DT
+    assert run.scenario.robot == "gritsbot" and run.scenario.control_dt == DT
 
 
 def test_consensus_gathers_the_robots(script_runs):

@@ -203,3 +203,23 @@ def test_metrics_json_unchanged_by_reading_back(runs):
         assert run.metrics == json.loads((path / "metrics.json").read_text())
         assert run.scenario_text == (path / "scenario.yaml").read_text()
         assert run.scenario.name == "small-consensus" and run.scenario_data()["name"] == "small-consensus"
+
+
+def test_scenario_yaml_reads_back_and_is_pyyamls_text_for_the_bundled_scenarios():
+    """scenario.yaml is written by LibYAML's emitter where PyYAML has it: the same text as PyYAML's
+    Python emitter for every bundled scenario, and text that reads back to the same data wherever
+    the two wrap a quoted string differently (long notes with a line break, unicode)."""
+    from mjformation.resources import bundled_scenarios
+    from mjformation.scenario import from_dict, model
+
+    class Python(yaml.SafeDumper):
+        pass
+
+    Python.add_representer(list, model._represent_list)
+    for path in bundled_scenarios().values():
+        sc = api.load(path)
+        assert sc.to_yaml() == yaml.dump(sc.to_dict(), Dumper=Python, sort_keys=False, allow_unicode=True, width=100)
+    data = small_consensus()
+    data["notes"] = "θ_ref = π/4 for every robot; " * 12 + "\nand a second line: ‘quoted’ — dashes"
+    sc = from_dict(data)
+    assert yaml.safe_load(sc.to_yaml()) == sc.to_dict()

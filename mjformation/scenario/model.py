@@ -528,8 +528,9 @@ class Scenario:
         return yaml.dump(self.to_dict(), Dumper=_Dumper, sort_keys=False, allow_unicode=True, width=100)
 
 
-class _Dumper(yaml.SafeDumper):
-    """Short lists of numbers and names ([x, y, θ], schedule rows, edges) on one line."""
+class _Dumper(getattr(yaml, "CSafeDumper", yaml.SafeDumper)):
+    """Short lists of numbers and names ([x, y, θ], schedule rows, edges) on one line. LibYAML's
+    emitter where PyYAML has it (the same text, ten times faster: a 10,000-robot scenario)."""
 
 
 def _represent_list(dumper, data):

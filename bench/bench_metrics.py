@@ -1,0 +1,80 @@
+"""Metrics and results writing of large kinematic fleets: a benchmark, not a test.
+
+One case per process (its peak RSS its own): N robots on the kinematic backend, consensus over a
+random spanning tree, on a grid 2 m apart with random headings, for D simulated seconds at 100 Hz,
+optionally recorded every R-th tick (`--record-dt`). Prints one JSON line: wall time of the
+simulation (every tick computed), of the metrics (`results.metrics_of`; with record_dt they are
+computed at the end of the simulation, from every tick, and counted there), of writing the run
+directory, the real-time factor of the whole, and the peak RSS.
+
+    .venv/bin/python bench/bench_metrics.py --robots 1000 --duration 20
+    .venv/bin/python bench/bench_metrics.py --robots 10000 --duration 20 --record-dt 0.1
+    /usr/bin/time -v .venv/bin/python bench/bench_metrics.py --robots 10000 --duration 20 --record-dt 0.1
+
+Runs against any checkout of the package (PYTHONPATH): the scenario key record_dt is only passed
+when given.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def scenario_data(n: int, duration: float, record_dt: float | None) -> dict:
+    rng = np.random.default_rng(0)
+    side = int(np.ceil(np.sqrt(n)))
+    robots = [{"name": f"R{i}", "pose": [float(2.0 * (i % side)), float(2.0 * (i // side)),
+                                          float(rng.uniform(-1.5, 1.5))]} for i in range(n)]
+    edges = [[f"R{int(rng.integers(0, i))}", f"R{i}"] for i in range(1, n)]
+    data = {"schema": 1, "name": f"bench-{n}", "duration": duration, "control_dt": 0.01, "robots": robots,
+            "leader": {"robot": "R0", "reference": {"speed": 1.0, "heading": 0.5}}, "graph": {"edges": edges},
+            "controller": {"type": "consensus"}}
+    if record_dt is not None:
+        data["record_dt"] = record_dt
+    return data
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--robots", type=int, default=1000)
+    ap.add_argument("--duration", type=float, default=20.0)
+    ap.add_argument("--record-dt", type=float, default=None)
+    args = ap.parse_args(argv)
+
+    from mjformation import results
+    from mjformation.scenario import from_dict
+    from mjformation.simulate import simulate
+
+    sc = from_dict(scenario_data(args.robots, args.duration, args.record_dt))
+    t0 = time.perf_counter()
+    result = simulate(sc, "kinematic")
+    t1 = time.perf_counter()
+    m = results.metrics_of(result)
+    t2 = time.perf_counter()
+    with tempfile.TemporaryDirectory() as tmp:
+        results.write(result, results.plan(sc.name, "kinematic", Path(tmp) / "run"), m)
+        t3 = time.perf_counter()
+        size = sum(f.stat().st_size for f in (Path(tmp) / "run").iterdir())
+    total = t3 - t0
+    print(json.dumps({
+        "robots": args.robots, "duration_s": args.duration, "record_dt": args.record_dt,
+        "ticks": sc.ticks + 1, "rows": int(len(result.arrays["t"])),
+        "simulate_s": round(t1 - t0, 3), "metrics_s": round(t2 - t1, 3), "write_s": round(t3 - t2, 3),
+        "total_s": round(total, 3), "real_time_factor": round(args.duration / total, 3),
+        "run_dir_MB": round(size / 1e6, 1),
+        "peak_rss_MB": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+        "min_separation": m.get("min_separation"),
+    }))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
