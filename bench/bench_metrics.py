@@ -5,7 +5,8 @@ random spanning tree, on a grid 2 m apart with random headings, for D simulated 
 optionally recorded every R-th tick (`--record-dt`). Prints one JSON line: wall time of the
 simulation (every tick computed), of the metrics (`results.metrics_of`; with record_dt they are
 computed at the end of the simulation, from every tick, and counted there), of writing the run
-directory, the real-time factor of the whole, and the peak RSS.
+directory, the real-time factor of the whole, and the peak RSS. `finish_s` is the end of the
+simulation: with record_dt, the metrics of every tick and the copy of the recorded rows.
 
     .venv/bin/python bench/bench_metrics.py --robots 1000 --duration 20
     .venv/bin/python bench/bench_metrics.py --robots 10000 --duration 20 --record-dt 0.1
@@ -51,11 +52,16 @@ def main(argv=None) -> int:
 
     from mjformation import results
     from mjformation.scenario import from_dict
-    from mjformation.simulate import simulate
+    from mjformation.simulate import Loop
 
     sc = from_dict(scenario_data(args.robots, args.duration, args.record_dt))
     t0 = time.perf_counter()
-    result = simulate(sc, "kinematic")
+    loop = Loop(sc, "kinematic")
+    while loop.run(100):
+        pass
+    loop.close()
+    ts = time.perf_counter()
+    result = loop.finish(ts - t0)  # with record_dt: the metrics of every tick, then the recorded rows
     t1 = time.perf_counter()
     m = results.metrics_of(result)
     t2 = time.perf_counter()
@@ -67,7 +73,8 @@ def main(argv=None) -> int:
     print(json.dumps({
         "robots": args.robots, "duration_s": args.duration, "record_dt": args.record_dt,
         "ticks": sc.ticks + 1, "rows": int(len(result.arrays["t"])),
-        "simulate_s": round(t1 - t0, 3), "metrics_s": round(t2 - t1, 3), "write_s": round(t3 - t2, 3),
+        "simulate_s": round(ts - t0, 3), "finish_s": round(t1 - ts, 3), "metrics_s": round(t2 - t1, 3),
+        "write_s": round(t3 - t2, 3),
         "total_s": round(total, 3), "real_time_factor": round(args.duration / total, 3),
         "run_dir_MB": round(size / 1e6, 1),
         "peak_rss_MB": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),

@@ -1,5 +1,6 @@
-"""What every run answers from its arrays, whether it is still in memory (`simulate.Result`) or
-read back from its directory (`results.Run`): the robot names in index order and the tick times."""
+"""What every run answers, whether it is still in memory (`simulate.Result`) or read back from
+its directory (`runs.Run`): its typed Scenario, the robot names in index order and the times of
+the ticks its arrays hold."""
 
 from __future__ import annotations
 
@@ -7,10 +8,12 @@ import numpy as np
 
 
 class RunArrays:
-    """Base of `simulate.Result` and `results.Run`: the questions both answer from `arrays`
-    (the per-tick arrays of SPEC §8.3, with "t" and "names")."""
+    """Base of `simulate.Result` and `runs.Run`: the questions both answer from `arrays` (the
+    arrays of results.npz as `mjformation.arrays` declares them, with "t" and "names") and their
+    `scenario` (a `Scenario`)."""
 
     arrays: dict
+    scenario: object
 
     @property
     def names(self) -> list[str]:
@@ -19,5 +22,5 @@ class RunArrays:
 
     @property
     def t(self) -> np.ndarray:
-        """The times t_k of the ticks the arrays hold (s)."""
+        """The times t_k of the ticks the arrays hold (s): every tick, or those `record_dt` keeps."""
         return self.arrays["t"]

@@ -219,6 +219,8 @@ class _Scratch:
                 f"{self.path.parent}, which has {free / 2**30:.1f} GiB free (point TMPDIR at a larger disk)")
 
     def array(self, name: str, shape: tuple, dtype) -> np.ndarray:
+        if 0 in shape:  # nothing to keep (a radio without links): a file cannot map zero bytes
+            return np.zeros((self.ticks, *shape), dtype=dtype)
         mapped = np.lib.format.open_memmap(self.path / f"{name}.npy", mode="w+", dtype=dtype, shape=(self.ticks, *shape))
         return mapped.view(np.ndarray)  # a plain array (the compiled kernels' type) on the mapped file
 
@@ -229,7 +231,6 @@ class _Scratch:
 def _check_memory(scenario, series: dict, rows: int) -> None:
     """Refuse a run whose result arrays (`rows` recorded ticks) cannot fit in memory (invalid
     input, before allocating)."""
-    T = scenario.ticks
     need = declared_arrays.nbytes(series, rows)
     try:
         have = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
