@@ -92,8 +92,8 @@ for phase in phases:
         import mjformation.metrics
         stop_in(phase, mjformation.metrics, "compute")
     elif phase == "writing":  # every file written, the directory not yet under its final name
-        import mjformation.results
-        stop_in(phase, mjformation.results, "_move_into_place")
+        import mjformation.rundir
+        stop_in(phase, mjformation.rundir, "_move_into_place")
     elif phase == "written":  # the directory in place under its final name, the command not yet done
         import mjformation.results
         stop_in(phase, mjformation.results, "write", after=True)

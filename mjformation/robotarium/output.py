@@ -22,10 +22,7 @@ def plan(name: str, backend: str, out=None, overwrite: bool = False) -> results.
 
 
 def write(result, target: results.Target, block: dict) -> Path:
-    """Write `result` to `target` and add `block` to its metrics.json; returns the directory."""
-    path = results.write(result, target)
-    metrics_file = Path(path) / "metrics.json"
-    metrics = json.loads(metrics_file.read_text())
+    """Write `result` to `target`, its metrics.json with `block` added; returns the directory."""
+    metrics = results.metrics_of(result)
     metrics[BLOCK] = json_safe(block)
-    results.write_file(metrics_file, lambda tmp: tmp.write_text(json.dumps(metrics, indent=2, allow_nan=False) + "\n"))
-    return Path(path)
+    return Path(results.write(result, target, metrics))
