@@ -1,14 +1,13 @@
 """Run directories of Robotarium runs: `results.write`'s directory plus the `robotarium` block.
 
 The directory is the ordinary one (results.npz, metrics.json, scenario.yaml, SPEC §8.3), written
-by mjformation.results; metrics.json then gains a `robotarium` block (iterations, testbed time,
-the error counts of the release whose report the script printed, and of both releases), replaced
-atomically in place, so a reader sees either the plain metrics or the complete ones.
+by mjformation.results, its metrics.json with a `robotarium` block (iterations, testbed time,
+the error counts of the release whose report the script printed, and of both releases), written
+once with the rest of the directory.
 """
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from .. import results
@@ -23,10 +22,7 @@ def plan(name: str, backend: str, out=None, overwrite: bool = False) -> results.
 
 
 def write(result, target: results.Target, block: dict) -> Path:
-    """Write `result` to `target` and add `block` to its metrics.json; returns the directory."""
-    path = results.write(result, target)
-    metrics_file = Path(path) / "metrics.json"
-    metrics = json.loads(metrics_file.read_text())
+    """Write `result` to `target`, its metrics.json with `block` added; returns the directory."""
+    metrics = results.metrics_of(result)
     metrics[BLOCK] = json_safe(block)
-    results.write_file(metrics_file, lambda tmp: tmp.write_text(json.dumps(metrics, indent=2, allow_nan=False) + "\n"))
-    return Path(path)
+    return Path(results.write(result, target, metrics))
