@@ -15,6 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mjformation import MjformationNote
+
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from mjformation import api, render  # noqa: E402
@@ -396,16 +398,17 @@ def test_render_refuses_an_existing_video_unless_overwrite(ex1_kin, tmp_path):
     assert out.read_bytes()[4:8] == b"ftyp"
 
 
-def test_ghosts_of_another_controller_or_duration_are_named(ex1_phys, tmp_path, capsys):
+def test_ghosts_of_another_controller_or_duration_are_named(ex1_phys, tmp_path):
     run = load(ex1_phys)
     assert render.ghost_mismatch(run, run) == []
     other = _run_dir(tmp_path, EX2, ["duration=1"])
     with pytest.raises(RunDirError, match="robots"):  # other robots: refused
         render.ghost_source(run, other)
     shorter = _run_dir(tmp_path, EX1, ["duration=1", "control_dt=0.02"])
-    render.ghost_source(run, shorter)
-    err = capsys.readouterr().err
-    assert "note: ghosts" in err and "covers 1 s, this run 2 s" in err and "control_dt is 0.02 s" in err
+    with pytest.warns(MjformationNote) as notes:
+        render.ghost_source(run, shorter)
+    said = " ".join(str(w.message) for w in notes)
+    assert said.startswith("ghosts") and "covers 1 s, this run 2 s" in said and "control_dt is 0.02 s" in said
 
 
 def _run_dir(tmp_path, scenario, overrides):

@@ -54,7 +54,7 @@ def _non_negative(obj, path: str, *keys: str) -> None:
 
 MAX_TICKS = 100_000_000  # 10^8 ticks: 11.6 days at 100 Hz; result arrays ≈ 7 GB per robot-decade
 MAX_ROBOTS = 10_000
-MAX_HEADING = 1e3  # rad: the largest |θ| of a start pose
+MAX_HEADING = 1e7  # rad: the largest |θ| of a start pose (cos, sin still good to ~1e-9 rad there)
 MAX_STEPS_PER_TICK = 100_000
 
 
