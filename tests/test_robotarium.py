@@ -61,9 +61,10 @@ import runpy  # noqa: E402
 import signal  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
+import warnings  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from mjformation import results  # noqa: E402
+from mjformation import MjformationNote, results  # noqa: E402
 from mjformation.cli import main  # noqa: E402
 from mjformation.robotarium import Robotarium, RobotariumError  # noqa: E402
 from mjformation.robotarium import constants as C  # noqa: E402
@@ -484,8 +485,12 @@ def test_walls_stop_a_robot_on_physics_only(capsys):
     drives through, and both count rps's boundary errors."""
     ends = {}
     for backend in ("kinematic", "physics"):
-        r = Robotarium(number_of_robots=1, show_figure=False, initial_conditions=np.array([[1.3], [0.0], [0.0]]),
-                       backend=backend, arena="walls")
+        with warnings.catch_warnings(record=True) as said:
+            warnings.simplefilter("always", MjformationNote)
+            r = Robotarium(number_of_robots=1, show_figure=False, initial_conditions=np.array([[1.3], [0.0], [0.0]]),
+                           backend=backend, arena="walls")
+        walls_notes = [w for w in said if issubclass(w.category, MjformationNote) and "arena=walls" in str(w.message)]
+        assert len(walls_notes) == (backend == "kinematic"), [str(w.message) for w in said]
         for _ in range(90):  # 3 s at 0.2 m/s: 0.6 m, past the wall at 1.6 m
             x = r.get_poses()
             r.set_velocities([0], np.array([[0.2], [0.0]]))

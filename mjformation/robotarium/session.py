@@ -22,6 +22,7 @@ import numpy as np
 
 from .. import scenario as _scenario
 from ..backends import Diverged
+from ..notes import note
 from ..schema import ScenarioError
 from ..simulate import Loop
 from . import sensors
@@ -173,6 +174,9 @@ class Session:
         self.walls = np.concatenate([boundary_segments() if settings.arena == "walls" else np.zeros((0, 2, 2)),
                                      self.obstacles, sides])
         self.readout = None
+        if settings.arena == "walls" and backend == "kinematic":
+            note("arena=walls: the kinematic backend has no walls, so its robots drive through the boundary "
+                 "(the distance sensors see it and rps's boundary errors are counted; on physics the walls stop them)")
         if check_physics and backend != "physics":  # the physics run of the same script would refuse it
             self._physics_world(sc)
         sim = self._backend(sc, backend)
