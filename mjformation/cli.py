@@ -240,11 +240,17 @@ def _run(args) -> tuple[int, list[str]]:
     import json
     from pathlib import Path
 
-    from . import api
+    from . import api, results
     from .results import RunDirError, RunWriteError
     from .schema import ScenarioError
 
+    # Every output path is fixed before the user's code (plugins are imported by `load`) can change
+    # the working directory; paths are shown as the user gave them, relative to where they stood.
+    here = Path.cwd()
     sc = api.load(args.scenario, args.sets)
+    target = results.plan(sc.name, args.backend, here / args.out if args.out else args.out, args.overwrite,
+                          root=here / results.DEFAULT_ROOT)  # an empty --out stays empty: refused there
+    shown = _shown_from(here, args.out)
     lines = []
     if args.backend == "kinematic":
         try:
@@ -257,41 +263,57 @@ def _run(args) -> tuple[int, list[str]]:
     progress = not args.quiet and sys.stderr.isatty()
     with signals.protected() as block:  # a signal during the run is read from its outcome
         try:
-            outcome = api.run(sc, backend=args.backend, out=args.out, overwrite=args.overwrite, progress=progress)
+            outcome = api.run(sc, backend=args.backend, out=target, progress=progress)
         except RunWriteError as exc:  # the disk failed after the run: its metrics are what can be kept
             say(json.dumps(exc.metrics, indent=2, allow_nan=False))
             raise RunDirError(f"{exc}; its metrics.json is on stdout") from None
         block.take()
     result, path = outcome.result, Path(outcome.path)
     if result.status == "interrupted" or outcome.late_signal is not None:
-        say(str(path))
+        say(shown(path))
         return 128 + int(result.signum if result.status == "interrupted" else outcome.late_signal), [
             f"interrupted {outcome.stop_note}"]
     files = [path / name for name in ("results.npz", "metrics.json", "scenario.yaml")]
     code, errors = EXIT_OK, []
     if result.status == "diverged":
-        code, errors = EXIT_DIVERGED, [f"error: {result.error}; partial results in {path}"]
+        code, errors = EXIT_DIVERGED, [f"error: {result.error}; partial results in {shown(path)}"]
     else:
         if args.plots:
             files += api.plot([path], path / "plots")
         if args.render:
             try:
-                files += _render_after_run(path, sc, args, progress, outcome.metrics)
+                files += _render_after_run(path, sc, args, progress, outcome.metrics, here / "renders")
             except Exception as exc:  # the results are safe: say how to render them later
                 code, errors = EXIT_INPUT, [_render_failed(exc, path)]
     if args.quiet:
-        say(str(path))
+        say(shown(path))
         for f in files[3:]:
-            say(str(f))
+            say(shown(f))
     else:
         from .runsummary import summary_lines
 
-        for line in summary_lines(outcome.metrics, sc.control_dt, sc.controller_type.summary(outcome.metrics), files):
+        for line in summary_lines(outcome.metrics, sc.control_dt, sc.controller_type.summary(outcome.metrics),
+                                  [shown(f) for f in files]):
             say(line)
     return code, errors
 
 
-def _render_after_run(path, sc, args, progress: bool, metrics: dict) -> list:
+def _shown_from(here, out):
+    """How `run` shows a path it wrote: relative to the directory it started in when the user gave
+    a relative --out (or none) and the path lies below it, else absolute."""
+    import os
+    from pathlib import Path
+
+    def shown(path) -> str:
+        if out is not None and Path(out).is_absolute():
+            return str(path)
+        rel = os.path.relpath(path, here)
+        return str(path) if rel.startswith("..") else rel
+
+    return shown
+
+
+def _render_after_run(path, sc, args, progress: bool, metrics: dict, renders) -> list:
     """`run --render`: video.mp4 in the run directory and, unless --no-renders-copy, its copy in
     ./renders/ named with the run's own stamp; the files written."""
     from . import api
@@ -300,7 +322,7 @@ def _render_after_run(path, sc, args, progress: bool, metrics: dict) -> list:
     video = api.render_run(path, progress=progress, ghosts="auto" if args.backend == "physics" else None)
     if not args.renders_copy:
         return [video]
-    return [video, copy_to_renders_dir(video, sc.name, args.backend, stamp=run_stamp(path, metrics))]
+    return [video, copy_to_renders_dir(video, sc.name, args.backend, root=renders, stamp=run_stamp(path, metrics))]
 
 
 def run_stamp(path, metrics: dict) -> str:
