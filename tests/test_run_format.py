@@ -139,7 +139,7 @@ def test_a_damaged_array_is_refused_by_load(runs, tmp_path, damage):
 
 
 @pytest.mark.parametrize("key,says", [
-    ("safety", "holds safety arrays (safe_cmd, safety_active, safety_correction, safety_infeasible) but the run has no safety filter"),
+    ("safety", "holds safety arrays (safe_cmd, safety_active, safety_correction, safety_infeasible, safety_failed) but the run has no safety filter"),
     ("communication", "holds channel arrays (link_arrived, link_age, link_delivered) but the run has no communication model"),
     ("obstacles", "holds obstacles arrays (obstacle_contacts, obstacle_contact_with) but the run has no obstacles"),
 ])
