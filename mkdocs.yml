@@ -4,10 +4,9 @@ docs_dir: docs
 site_dir: site
 strict: true
 
-# docs/notes/ holds engineers' notes waiting to be folded into the pages; generate.py writes the
-# generated blocks (python docs/generate.py) and is not a page.
+# generate.py writes the generated blocks (python docs/generate.py) and is not a page; results/
+# holds the measurements it renders.
 exclude_docs: |
-  notes/
   *.py
   results/
 

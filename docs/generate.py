@@ -11,9 +11,9 @@ A generated block sits between two marker lines in a Markdown file:
     <!-- end generated: NAME -->
 
 and NAME is a key of BLOCKS. Blocks of the first kind come from the code as it is (the scenario
-schema, the arrays of results.npz, the command line's help); blocks of the second kind render the
-committed measurements in docs/results/ (Table 1, the studies, the README's numbers), which
-`--measure` writes from fresh runs of the bundled scenarios. So the check is cheap (no run) and the
+schema, the declaration of results.npz's arrays, the command line's help); blocks of the second
+kind render the committed measurements in docs/results/ (Table 1, the studies, the README's
+numbers), which `--measure` writes from fresh runs of the bundled scenarios. So the check is cheap (no run) and the
 one command that re-measures also rewrites every number shown.
 """
 
@@ -90,81 +90,11 @@ def cli_block() -> str:
     return "\n".join(parts)
 
 
-# What each array of results.npz holds. The shapes and the conditions under which an array exists
-# are read from short runs below; only the meanings are written here.
-ARRAY_MEANINGS = {
-    "t": "time of each tick t_k = k·control_dt (s)",
-    "names": "robot names, in the scenario's order (the index of every per-robot axis)",
-    "pose": "x, y (m), θ (rad, unwrapped) of each axle midpoint; the true pose",
-    "cmd": "raw (v, w) from the controller",
-    "applied": "(v, w) after the safety filter and the wheel limits: what the backend held over [t_k, t_k+1)",
-    "vel": "measured (v, w) at t_k (kinematic: the applied command of the interval before)",
-    "saturated": "the speed or acceleration limit changed the command",
-    "wheel_target": "wheel speed targets (right, left) after the limits (rad/s)",
-    "wheel_speed": "wheel speeds (right, left) (rad/s)",
-    "wheel_torque": "wheel motor torques (right, left) (N·m)",
-    "wheel_energy": "energy each motor delivered over [t_k−1, t_k), summed at the physics rate (J)",
-    "slip_lat": "lateral slip velocity −ẋ sin θ + ẏ cos θ at the axle midpoint (m/s)",
-    "slip_long": "longitudinal slip r·ω − v_contact per wheel (right, left) (m/s)",
-    "contacts": "robot–robot contacts at t_k",
-    "contact_with": "each robot's lowest-index touching robot, −1 if none",
-    "qpos": "MuJoCo's qpos (replay with `mjformation view`)",
-    "measured_pose": "the pose the controller saw (odometry or pose noise)",
-    "true_vel": "the true (v, w) (odometry or pose noise; `vel` is then the measured one)",
-    "link_arrived": "a message reached the link's receiver at t_k",
-    "link_age": "age of the newest message the link's receiver holds (s)",
-    "link_delivered": "1 delivered, 0 lost, −1 due after the run ends, per message sent at t_k",
-    "safe_cmd": "(v, w) after the safety filter, before the limits",
-    "safety_active": "the filter changed the robot's command",
-    "safety_correction": "by how much: ‖J_i (u_i − û_i)‖, speed of the projected point (m/s)",
-    "safety_infeasible": "the filter's QP was infeasible (the relaxed problem was solved)",
-    "obstacle_contacts": "robot–obstacle contacts at t_k",
-    "obstacle_contact_with": "each robot's lowest-index touching obstacle, −1 if none",
-}
-
-# The scenario variants whose arrays are listed, each with what turns its extra arrays on.
-_ARRAY_VARIANTS = [
-    ("kinematic", [], "always"),
-    ("physics", [], "physics"),
-    ("physics", ["physics.sensing=odometry"], "physics, `sensing: odometry` or `pose_noise`"),
-    ("kinematic", ["communication={delay: 0.01}"], "`communication:`"),
-    ("kinematic", ["safety={}"], "`safety:`"),
-    ("physics", ["obstacles=[{shape: cylinder, center: [50, 50], radius: 0.2}]"], "physics, `obstacles:`"),
-]
-
-
-def array_declarations() -> list[dict]:
-    """Every array of results.npz: name, shape, dtype, when it is written, meaning.
-
-    The single source to swap for a module that declares the arrays: the rows are read here from
-    short runs (nothing written) of paper Example 1 (N = 5 robots, E = 4 links, T + 1 = 6
-    ticks), one variant per option that adds arrays.
-    """
-    from mjformation import api
-
-    rows: dict[str, dict] = {}
-    for backend, sets, when in _ARRAY_VARIANTS:
-        sc = api.load("paper_example1_consensus", ["duration=0.05", *sets])
-        arrays = api.run(sc, backend, write=False).result.arrays
-        for name, arr in arrays.items():
-            if name in rows:
-                continue
-            symbols = {6: "T+1", 5: "N", 4: "E"}
-            dims = [symbols.get(n, str(n)) for n in arr.shape]
-            if name == "qpos":
-                dims[1] = "nq"
-            shape = "(" + ", ".join(dims) + ("," if len(dims) == 1 else "") + ")"
-            kind = "string" if arr.dtype.kind == "U" else str(arr.dtype)
-            rows[name] = {"name": name, "shape": shape, "dtype": kind, "when": when,
-                          "meaning": ARRAY_MEANINGS.get(name, "")}
-    return list(rows.values())
-
-
 def arrays_block() -> str:
-    lines = ["| array | shape | dtype | written | meaning |", "|---|---|---|---|---|"]
-    for r in array_declarations():
-        lines.append(f"| `{r['name']}` | {r['shape']} | {r['dtype']} | {r['when']} | {r['meaning']} |")
-    return "\n".join(lines) + "\n"
+    """The arrays of results.npz, from their one declaration (mjformation/arrays.py)."""
+    from mjformation import arrays
+
+    return arrays.markdown_table()
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -346,9 +276,9 @@ BLOCKS = {
 
 
 def documents() -> list[Path]:
-    """README.md and the Markdown of docs/ (docs/notes/ is not published, so not generated into)."""
+    """README.md and the pages of docs/ (not the measurements in docs/results/, which are not pages)."""
     return [ROOT / "README.md"] + sorted(p for p in (ROOT / "docs").rglob("*.md")
-                                         if "notes" not in p.relative_to(ROOT / "docs").parts)
+                                         if "results" not in p.relative_to(ROOT / "docs").parts[:-1])
 
 
 def regenerate(text: str, cache: dict) -> str:

@@ -32,7 +32,7 @@ def generator():
 
 
 def pages() -> list[Path]:
-    """README.md and every published page (docs/notes/ is not published)."""
+    """README.md and every published page."""
     return generator().documents()
 
 
@@ -182,8 +182,7 @@ def test_nothing_cites_files_a_user_does_not_have():
     tracked = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True).stdout.split()
     for name in tracked:  # nowhere in the package, tests or benchmarks either
         path = ROOT / name
-        if path.suffix in (".py", ".md", ".yaml", ".toml") and path != Path(__file__) and path.is_file() \
-                and not name.startswith("docs/notes/"):  # notes wait to be folded into the pages
+        if path.suffix in (".py", ".md", ".yaml", ".toml") and path != Path(__file__) and path.is_file():
             assert "../shared" not in path.read_text(encoding="utf-8", errors="replace"), name
 
 
