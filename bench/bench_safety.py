@@ -76,7 +76,7 @@ def _warm_up(backend: str) -> None:
 
 def metrics_cost(m: int, seconds: float) -> float:
     """Seconds of `obstacle_metrics` for a kinematic run of 20 robots among m posts."""
-    from mjformation.obstacles import obstacle_metrics
+    from mjformation.metrics import obstacle_metrics
 
     rng = np.random.default_rng(1)
     data = dense_scenario(20, seconds, "grid", safe=False)

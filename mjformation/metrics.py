@@ -12,12 +12,13 @@ import numpy as np
 
 from .channel import link_metrics
 from .geometry import wrap
-from .obstacles import obstacle_metrics
+from .obstacles import ObstacleSet, clearance_series
 from .safety import safety_metrics
 
 FLOOR_DISTANCE = 1e-3  # m
 FLOOR_ANGLE = 1e-3  # rad
 FLOOR_SPEED = 1e-3  # m/s
+CONTACT_SLACK = 0.005  # m: a footprint this close to an obstacle counts as MuJoCo's contact (penetration, margin)
 AGREEMENT_KEYS = ("heading_disagreement", "speed_disagreement", "convergence_time_heading", "convergence_time_speed")
 
 
@@ -285,3 +286,43 @@ def _joined(names: list | tuple) -> str:
     if all(isinstance(x, (list, tuple)) for x in names):
         return ";".join("-".join(map(str, x)) for x in names)
     return "-".join(map(str, names))
+
+
+def obstacle_metrics(result) -> dict:
+    """metrics.json's obstacle entries: `min_clearance` (smallest footprint–obstacle gap: distance,
+    robot, obstacle, t) on both backends, and `obstacle_contacts` (ticks, first_t, pairs): MuJoCo's
+    chassis–obstacle contacts on physics, footprint overlap (gap 0) on the kinematic backend.
+
+    `pairs` lists every robot–obstacle pair that touched. On physics the record keeps each robot's
+    lowest-index obstacle per tick and the number of touching pairs; where a tick counts more pairs
+    than robots, the others are the pairs whose footprints are within CONTACT_SLACK of touching."""
+    sc, a = result.scenario, result.arrays
+    if not sc.obstacles or len(a["t"]) == 0:
+        return {}
+    obs = ObstacleSet.of(sc.obstacles)
+    size = np.array([(r.preset.length, r.preset.width) for r in sc.robots])
+    t, names = a["t"], list(sc.names)
+    pose = a["pose"]
+    ok = np.isfinite(pose).all(axis=(1, 2))
+    last = len(t) if ok.all() else int(np.argmin(ok))
+    gap, robot, obstacle, touching, pairs = clearance_series(pose[:last], size, obs)
+    out: dict = {"min_clearance": None}
+    if last and np.isfinite(gap).any():
+        k = int(np.argmin(np.where(np.isnan(gap), np.inf, gap)))
+        out["min_clearance"] = {"distance": float(gap[k]), "robot": names[robot[k]], "obstacle": obs.names[obstacle[k]],
+                                "t": float(t[k])}
+    if "obstacle_contact_with" in a:
+        touching, counts = a["obstacle_contact_with"], a["obstacle_contacts"]
+        ticks = np.flatnonzero(counts > 0)
+        ks, i = np.nonzero(touching >= 0)
+        found = {(int(r), int(touching[k, r])) for k, r in zip(ks.tolist(), i.tolist())}
+        more = np.flatnonzero(counts[:last] > (touching[:last] >= 0).sum(axis=1))
+        if len(more):
+            slack = clearance_series(pose[more], size, obs, slack=CONTACT_SLACK)[4]
+            found |= {(int(r), int(o)) for _, r, o in slack.tolist()}
+    else:
+        ticks = np.flatnonzero((touching >= 0).any(axis=1))
+        found = {(int(r), int(o)) for _, r, o in pairs.tolist()}
+    out["obstacle_contacts"] = {"ticks": int(len(ticks)), "first_t": float(t[ticks[0]]) if len(ticks) else None,
+                                "pairs": [[names[r], obs.names[o]] for r, o in sorted(found)]}
+    return out

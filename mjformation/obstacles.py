@@ -6,7 +6,7 @@ An obstacle is a box (`center`, `size` = [length, width], `yaw`) or a vertical c
 - the safety filter (mjformation.safety): signed distance and outward normal from points;
 - the kinematic backend's clearance and overlap: robot footprint rectangle against box or cylinder;
 - the physics world: static geoms the chassis boxes collide with (built in mjformation.geoms);
-- plots and videos, which draw them (`draw`), and metrics.json (`obstacle_metrics`).
+- plots, which draw them (`plots.draw_obstacles`), and metrics.json (`metrics.obstacle_metrics`).
 
 `ObstacleSet` holds a scenario's obstacles as arrays (one row per obstacle), so every geometric
 question is a handful of array operations over (point, obstacle) or (robot, obstacle) pairs.
@@ -362,66 +362,3 @@ def describe(ob) -> str:
 __all__ = ["Obstacle", "ObstacleSet", "signed_distance", "footprint_clearance", "clearance_series",
            "candidate_pairs", "starts_inside", "check_names", "check_obstacles",
            "obstacle_at_start", "HEIGHT"]
-
-
-# --- in the physics world, plots and metrics ------------------------------------------------------
-
-CONTACT_SLACK = 0.005  # m: a footprint this close to an obstacle counts as MuJoCo's contact (penetration, margin)
-
-
-def draw(ax, obstacles, **style) -> None:
-    """Draw a scenario's obstacles (its Obstacle objects) on matplotlib axes."""
-    from matplotlib.patches import Circle, Rectangle
-    from matplotlib.transforms import Affine2D
-
-    kw = {"facecolor": "0.6", "edgecolor": "0.3", "alpha": 0.6, "zorder": 1} | style
-    for i, ob in enumerate(obstacles or ()):
-        (cx, cy) = (float(c) for c in ob.center)
-        if ob.shape == "box":
-            L, W = (float(c) for c in ob.size)
-            patch = Rectangle((cx - L / 2, cy - W / 2), L, W, **kw)
-            patch.set_transform(Affine2D().rotate_around(cx, cy, float(ob.yaw or 0.0)) + ax.transData)
-        else:
-            patch = Circle((cx, cy), float(ob.radius), **kw)
-        patch.set_label("obstacles" if i == 0 else None)
-        ax.add_patch(patch)
-
-
-def obstacle_metrics(result) -> dict:
-    """metrics.json's obstacle entries: `min_clearance` (smallest footprint–obstacle gap: distance,
-    robot, obstacle, t) on both backends, and `obstacle_contacts` (ticks, first_t, pairs): MuJoCo's
-    chassis–obstacle contacts on physics, footprint overlap (gap 0) on the kinematic backend.
-
-    `pairs` lists every robot–obstacle pair that touched. On physics the record keeps each robot's
-    lowest-index obstacle per tick and the number of touching pairs; where a tick counts more pairs
-    than robots, the others are the pairs whose footprints are within CONTACT_SLACK of touching."""
-    sc, a = result.scenario, result.arrays
-    if not sc.obstacles or len(a["t"]) == 0:
-        return {}
-    obs = ObstacleSet.of(sc.obstacles)
-    size = np.array([(r.preset.length, r.preset.width) for r in sc.robots])
-    t, names = a["t"], list(sc.names)
-    pose = a["pose"]
-    ok = np.isfinite(pose).all(axis=(1, 2))
-    last = len(t) if ok.all() else int(np.argmin(ok))
-    gap, robot, obstacle, touching, pairs = clearance_series(pose[:last], size, obs)
-    out: dict = {"min_clearance": None}
-    if last and np.isfinite(gap).any():
-        k = int(np.argmin(np.where(np.isnan(gap), np.inf, gap)))
-        out["min_clearance"] = {"distance": float(gap[k]), "robot": names[robot[k]], "obstacle": obs.names[obstacle[k]],
-                                "t": float(t[k])}
-    if "obstacle_contact_with" in a:
-        touching, counts = a["obstacle_contact_with"], a["obstacle_contacts"]
-        ticks = np.flatnonzero(counts > 0)
-        ks, i = np.nonzero(touching >= 0)
-        found = {(int(r), int(touching[k, r])) for k, r in zip(ks.tolist(), i.tolist())}
-        more = np.flatnonzero(counts[:last] > (touching[:last] >= 0).sum(axis=1))
-        if len(more):
-            slack = clearance_series(pose[more], size, obs, slack=CONTACT_SLACK)[4]
-            found |= {(int(r), int(o)) for _, r, o in slack.tolist()}
-    else:
-        ticks = np.flatnonzero((touching >= 0).any(axis=1))
-        found = {(int(r), int(o)) for _, r, o in pairs.tolist()}
-    out["obstacle_contacts"] = {"ticks": int(len(ticks)), "first_t": float(t[ticks[0]]) if len(ticks) else None,
-                                "pairs": [[names[r], obs.names[o]] for r, o in sorted(found)]}
-    return out

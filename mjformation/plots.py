@@ -33,7 +33,6 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from . import obstacles
 from .channel import delivered_fraction
 from .notes import note as warn
 from .render.overlays import LARGE_FLEET
@@ -251,7 +250,7 @@ def plot_trajectories(runs) -> Figure:
     extent = float(np.ptp(finite, axis=0).max()) if finite.size else 1.0
     arrow = 0.06 * max(extent, 1e-6)
     leader_idx, _ = _leader(traces)
-    obstacles.draw(ax, _scenario(traces).obstacles)
+    draw_obstacles(ax, _scenario(traces).obstacles)
     if len(traces[0].names) > LARGE_FLEET:
         _draw_fleet(fig, ax, traces)
         _title(fig, traces, "trajectories in the X–Y plane", "cf. paper Figs. 9, 15, 20")
@@ -597,3 +596,21 @@ def write_plots(runs, out_dir, fmt: str = "png", dpi: int = 150, only: Iterable[
         return lambda tmp: PLOTS[key](runs).savefig(tmp, format=fmt, dpi=dpi)
 
     return write_files([(out / f"{key}.{fmt}", draw(key)) for key in keys])  # all figures or none
+
+
+def draw_obstacles(ax, obstacles, **style) -> None:
+    """Draw a scenario's obstacles (its Obstacle objects) on matplotlib axes."""
+    from matplotlib.patches import Circle, Rectangle
+    from matplotlib.transforms import Affine2D
+
+    kw = {"facecolor": "0.6", "edgecolor": "0.3", "alpha": 0.6, "zorder": 1} | style
+    for i, ob in enumerate(obstacles or ()):
+        (cx, cy) = (float(c) for c in ob.center)
+        if ob.shape == "box":
+            L, W = (float(c) for c in ob.size)
+            patch = Rectangle((cx - L / 2, cy - W / 2), L, W, **kw)
+            patch.set_transform(Affine2D().rotate_around(cx, cy, float(ob.yaw or 0.0)) + ax.transData)
+        else:
+            patch = Circle((cx, cy), float(ob.radius), **kw)
+        patch.set_label("obstacles" if i == 0 else None)
+        ax.add_patch(patch)

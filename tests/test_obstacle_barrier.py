@@ -10,7 +10,8 @@ import pytest
 
 from conftest import small_consensus
 from mjformation import api
-from mjformation.obstacles import (Obstacle, ObstacleSet, clearance_series, footprint_clearance, obstacle_metrics)
+from mjformation.metrics import obstacle_metrics
+from mjformation.obstacles import Obstacle, ObstacleSet, clearance_series, footprint_clearance
 from mjformation.safety import obstacle_barrier, safe_command
 from test_safety import _p3dx_barrier
 
