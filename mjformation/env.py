@@ -101,10 +101,10 @@ from dm_env import specs
 
 from . import scenario as _scenario
 from .backends.base import FleetState
-from .backends.fleet import HEALTHY, Fleet, footprint_radius
+from .backends.fleet import HEALTHY, Fleet
 from .backends.physics import steps_per_tick, use_threads
 from .controllers.leader import Leader
-from .geometry import wrap
+from .geometry import circumscribed_radius, wrap
 from .robot import Limiter
 from .render.gl import has_display
 from .schema import ScenarioError
@@ -187,7 +187,7 @@ class FormationTask(control.Task):
         )
         self.pose0 = np.array([r.pose for r in sc.robots], dtype=float).reshape(n, 3)
         self.speed0 = np.array([r.speed for r in sc.robots], dtype=float)
-        self.radius = np.array([footprint_radius(p) for p in presets])  # circumscribed
+        self.radius = circumscribed_radius([p.length for p in presets], [p.width for p in presets])
         self._limiter = Limiter(lim, self.dt)
         self._cmd = np.zeros((n, 2))
         self._omega_prev = np.zeros((n, 2))

@@ -48,11 +48,6 @@ _BAD_WARNINGS = {
 }
 
 
-def footprint_radius(preset) -> float:
-    """Radius of the circle circumscribing a preset's footprint L × W (m)."""
-    return 0.5 * math.hypot(preset.length, preset.width)
-
-
 class Fleet:
     """The scenario's robots in a compiled world (`model`, `data`): their addresses, motor and health
     constants, and preallocated buffers, so that every per-tick call is one compiled pass.
