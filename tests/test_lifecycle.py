@@ -291,6 +291,19 @@ def test_compare_stops_after_the_run_being_written_not_after_the_report(tmp_path
 
 
 @pytest.mark.parametrize("signum", SIGNALS, ids=_name)
+def test_compare_interrupted_in_the_tick_loop_keeps_the_partial_run_and_says_where(tmp_path, signum):
+    """A signal in the kinematic run's tick loop: that run is written as interrupted, the physics
+    run and the report never start, and the one line is the signal's, as for `run`."""
+    report = tmp_path / "report"
+    rc, stdout, err, _ = _signal_at(tmp_path, [("loop", signum)], command=[
+        "compare", tmp_path / "s.yaml", "--out", report, "--no-video", "--quiet"])
+    assert (rc, err) == (128 + signum, [f"interrupted by {_name(signum)} at t={LOOP_TICK * 0.05:.2f} s; "
+                                        f"partial results in {report / 'kinematic'}"])
+    assert sorted(p.name for p in report.iterdir()) == ["kinematic"]
+    _assert_run(report / "kinematic", "interrupted", LOOP_TICK)
+
+
+@pytest.mark.parametrize("signum", SIGNALS, ids=_name)
 def test_render_stops_when_its_ghost_run_is_interrupted(tmp_path, signum):
     """`render --ghosts auto` simulates the kinematic run first: a signal there ends the command,
     rather than a video drawn with the ghosts of a run cut short."""

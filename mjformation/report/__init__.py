@@ -26,7 +26,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from .. import results
+from .. import results, signals
 from ..metrics import json_safe
 from .comparison import Comparison, Table, Video, build
 from .deviation import (contact_record, deviation_figure, deviation_series, deviation_summary,
@@ -35,7 +35,7 @@ from .findings import Evidence, summarize
 from .numbers import NA, fmt, metric_rows
 from .pages import DEV_COLS, VIDEO_EMBED_MAX, html, markdown
 
-__all__ = ["DEV_COLS", "NA", "VIDEO_EMBED_MAX", "Comparison", "CompareInterrupted", "Evidence", "Table", "Video",
+__all__ = ["DEV_COLS", "NA", "VIDEO_EMBED_MAX", "Comparison", "Evidence", "Table", "Video",
            "add_arguments", "build", "compare", "contact_record", "deviation_figure", "deviation_series",
            "deviation_summary", "fmt", "html", "markdown", "metric_rows", "obstacle_contact_record",
            "render_comparison", "run_cli", "summarize", "write"]
@@ -66,14 +66,6 @@ def render_comparison(phys_dir: Path, kin_dir: Path, out: Path, overwrite: bool 
     return Video(Path(path), "physics run with the kinematic run as ghosts")
 
 
-class CompareInterrupted(Exception):
-    """SIGINT/SIGTERM stopped one of the two runs (its partial directory is written)."""
-
-    def __init__(self, signum: int, path):
-        super().__init__(f"interrupted; partial results in {path}")
-        self.signum, self.path = signum, path
-
-
 def compare(scenario, out_dir, overrides=(), video: bool = True, overwrite: bool = False,
             progress: bool = False, paper_figures: bool = True) -> Path:
     """Run `scenario` (a path, a dict or a Scenario) on both backends into out_dir/kinematic and
@@ -96,7 +88,7 @@ def compare(scenario, out_dir, overrides=(), video: bool = True, overwrite: bool
     for b, target in targets.items():
         outcome = api.run(sc, backend=b, out=target, progress=progress)
         if outcome.result.status == "interrupted":  # the user stopped it: partial run kept, no report
-            raise CompareInterrupted(int(outcome.result.signum or 2), outcome.path)
+            raise signals.Interrupted(int(outcome.result.signum or 2), outcome.stop_note)
         runs[b] = results.load(outcome.path)
     kin, phys = runs["kinematic"], runs["physics"]
     clip = (render_comparison(phys.path, kin.path, out / "comparison.mp4", overwrite) if video
@@ -122,11 +114,7 @@ def run_cli(args) -> int:
 
     sc = api.load(args.scenario, args.sets)
     out = Path(args.out) if args.out else Path("reports") / sc.name
-    try:
-        path = compare(sc, out, video=not args.no_video, overwrite=args.overwrite,
-                       progress=not args.quiet and sys.stderr.isatty())
-    except CompareInterrupted as exc:
-        print(str(exc), file=sys.stderr)
-        return 128 + exc.signum
+    path = compare(sc, out, video=not args.no_video, overwrite=args.overwrite,
+                   progress=not args.quiet and sys.stderr.isatty())  # a signal: signals.Interrupted
     print(path / "report.html")
     return 0
