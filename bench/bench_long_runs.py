@@ -38,6 +38,19 @@ CASES = {
 }
 
 
+def fleet_data(n: int, duration: float) -> dict:
+    """A consensus fleet of `n` robots on a 2 m grid, random headings, over a random tree (seed 0),
+    at control_dt 0.01 s: the large-fleet scenario of the benchmarks, as plain data."""
+    rng = np.random.default_rng(0)
+    side = int(np.ceil(np.sqrt(n)))
+    robots = [{"name": f"R{i}", "pose": [float(2.0 * (i % side)), float(2.0 * (i // side)),
+                                          float(rng.uniform(-1.5, 1.5))]} for i in range(n)]
+    edges = [[f"R{int(rng.integers(0, i))}", f"R{i}"] for i in range(1, n)]
+    return {"schema": 1, "name": f"bench-{n}", "duration": duration, "control_dt": 0.01, "robots": robots,
+            "leader": {"robot": "R0", "reference": {"speed": 1.0, "heading": 0.5}}, "graph": {"edges": edges},
+            "controller": {"type": "consensus"}}
+
+
 def scenario_for(case: str, duration: float):
     import yaml
 
@@ -46,15 +59,7 @@ def scenario_for(case: str, duration: float):
 
     if case == "physics-1h":
         return api.load(find_scenario("paper_example1_consensus"), [f"duration={duration}"])
-    n = CASES[case]["n"]
-    rng = np.random.default_rng(0)
-    side = int(np.ceil(np.sqrt(n)))
-    robots = [{"name": f"R{i}", "pose": [float(2.0 * (i % side)), float(2.0 * (i // side)),
-                                          float(rng.uniform(-1.5, 1.5))]} for i in range(n)]
-    edges = [[f"R{int(rng.integers(0, i))}", f"R{i}"] for i in range(1, n)]
-    data = {"schema": 1, "name": f"bench-{n}", "duration": duration, "control_dt": 0.01, "robots": robots,
-            "leader": {"robot": "R0", "reference": {"speed": 1.0, "heading": 0.5}}, "graph": {"edges": edges},
-            "controller": {"type": "consensus"}}
+    data = fleet_data(CASES[case]["n"], duration)
     return api.load(yaml.safe_load(yaml.safe_dump(data)))
 
 

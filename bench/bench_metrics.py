@@ -28,16 +28,12 @@ from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_long_runs import fleet_data  # noqa: E402  (the benchmarks' large fleet, one definition)
+
 
 def scenario_data(n: int, duration: float, record_dt: float | None) -> dict:
-    rng = np.random.default_rng(0)
-    side = int(np.ceil(np.sqrt(n)))
-    robots = [{"name": f"R{i}", "pose": [float(2.0 * (i % side)), float(2.0 * (i // side)),
-                                          float(rng.uniform(-1.5, 1.5))]} for i in range(n)]
-    edges = [[f"R{int(rng.integers(0, i))}", f"R{i}"] for i in range(1, n)]
-    data = {"schema": 1, "name": f"bench-{n}", "duration": duration, "control_dt": 0.01, "robots": robots,
-            "leader": {"robot": "R0", "reference": {"speed": 1.0, "heading": 0.5}}, "graph": {"edges": edges},
-            "controller": {"type": "consensus"}}
+    data = fleet_data(n, duration)
     if record_dt is not None:
         data["record_dt"] = record_dt
     return data
