@@ -1,4 +1,4 @@
-"""Long and large runs (issue 6, part 5): a benchmark, not a test.
+"""Long and large runs: a benchmark, not a test.
 
 Cases (each in its own process, so that its peak RSS is its own):
   physics-1h   paper Example 1 (5 robots, consensus) on MuJoCo physics, one hour of simulated time

@@ -1,4 +1,4 @@
-"""Physics backend speed (issue 3): the full run loop against bare mj_step of the same model.
+"""Physics backend speed: the full run loop against bare mj_step of the same model.
 
 For each fleet size N, one scenario (consensus over a star graph, robots on a 1.5 m grid, the
 leader on a slow schedule) is stepped two ways in one process, on the same compiled model:

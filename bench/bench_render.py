@@ -1,4 +1,4 @@
-"""Rendering speed (issue 4): the render path against bare mujoco.Renderer.render(), encoding, end to end.
+"""Rendering speed: the render path against bare mujoco.Renderer.render(), encoding, end to end.
 
     MUJOCO_GL=egl .venv/bin/python bench/bench_render.py [--size 640x480] [--frames 150] [--full]
 

@@ -1,7 +1,7 @@
 """Sweep benchmarks.
 
     .venv/bin/python bench/bench_sweep.py [scaling] [--runs 12] [--workers 2] [--duration 30] [--backend physics]
-    .venv/bin/python bench/bench_sweep.py friction          # the 6-point friction trend (issue 5)
+    .venv/bin/python bench/bench_sweep.py friction          # the 6-point friction trend
 
 scaling: N independent runs of Example 2 l–φ apart (seeds 0..N-1, no deviation run) one after
 another in this process (`run_point`, the sweep's own task function) vs a sweep on a local spawn

@@ -1,4 +1,4 @@
-"""Calibrate the physics backend against the exact unicycle (SPEC §6 measurements, issue 3).
+"""Calibrate the physics backend against the exact unicycle (SPEC §6 measurements).
 
 One robot (default p3dx) is driven through `robot.apply_limits` exactly as the run loop does, and
 its MuJoCo pose is compared with the exact arc integration (SPEC §3) of the same applied commands:

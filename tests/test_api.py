@@ -1,4 +1,4 @@
-"""The Python API example of docs/api.md runs as written and agrees with the command line (issue 7)."""
+"""The Python API example of docs/api.md runs as written and agrees with the command line."""
 
 from __future__ import annotations
 

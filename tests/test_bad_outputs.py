@@ -1,6 +1,6 @@
 """Where the secondary commands write, and their options: one `error:` line and exit 2, nothing
-written (SPEC §8.2). Found by an audit: unwritable `--out`s gave tracebacks, `--fps 1e6` ran for
-15 minutes, an export that failed half-way left files, `compare` wrote half a comparison."""
+written (SPEC §8.2): unwritable `--out`s, render options out of range (`--fps 1e6`), an export that fails
+half-way (no files left), a `compare` that cannot finish (no half comparison)."""
 
 from __future__ import annotations
 

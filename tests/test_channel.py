@@ -1,4 +1,4 @@
-"""The communication channel (issue 8): delay, loss, bursts, failures, determinism, and consensus."""
+"""The communication channel: delay, loss, bursts, failures, determinism, and consensus."""
 
 from __future__ import annotations
 

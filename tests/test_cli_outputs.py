@@ -1,4 +1,4 @@
-"""The output verbs through the command line: plot, export, render, view, export-mjcf (issues 3, 4)."""
+"""The output verbs through the command line: plot, export, render, view, export-mjcf."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Determinism (issue 6, part 4): the same scenario and seed give the same results, across processes.
+"""Determinism: the same scenario and seed give the same results, across processes.
 
 - kinematic: `results.npz` byte-identical from two separate processes (README promises it);
 - physics: identical arrays from two separate processes (short run);
@@ -73,12 +73,10 @@ def test_noise_comes_from_the_seed_only(tmp_path):
     a, b, c = (_arrays(p) for p in _runs(tmp_path, jobs))
     _assert_same(a, b)
     # a different seed changes the measured pose (pose noise, encoder noise), the links' deliveries
-    # (loss, jitter) — and, through the controller, the true motion. (The layout of the recorded
-    # series has changed while this was written: measured in `measured_pose` and the truth in
-    # `pose`, or measured in `pose` and the truth in `true_pose`; both are accepted.)
-    measured = "measured_pose" if "measured_pose" in a else "pose"
-    true = "true_pose" if "true_pose" in a else "pose"
-    assert measured != true, sorted(a)
+    # (loss, jitter) — and, through the controller, the true motion. The run records what the
+    # controller saw in `measured_pose` and the truth in `pose`.
+    measured, true = "measured_pose", "pose"
+    assert measured in a, sorted(a)
     assert not np.array_equal(a[measured], c[measured])
     assert not np.array_equal(a["link_delivered"], c["link_delivered"])
     assert not np.array_equal(a[true], c[true])

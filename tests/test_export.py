@@ -1,4 +1,4 @@
-"""CSV and MATLAB export of a run (issue 4): reading the files back gives the results.npz arrays."""
+"""CSV and MATLAB export of a run: reading the files back gives the results.npz arrays."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Scenario fuzzing (issue 6, part 2): mutated shipped scenarios through `validate` and a short `run`.
+"""Scenario fuzzing: mutated shipped scenarios through `validate` and a short `run`.
 
 Every shipped scenario (scenarios/*.yaml, scenarios/studies/*.yaml) is cut to 0.05 s and mutated:
 dropped and misspelt keys, wrong types, NaN/inf (strings, YAML `.nan`/`.inf`), zero and negative
@@ -9,9 +9,9 @@ exit 0 (a complete run directory), 2 (exactly one `error:` line on stderr and no
 (a diverged run, written with `status: diverged`); an exception escaping `main` is a bug. A few
 cases run in a real `python -m mjformation` subprocess to prove stderr carries no traceback.
 
-The bugs it found (B1–B9: overflowing numbers and times, negative seeds, unbounded tick counts and
-latencies, absurd timesteps, deep YAML, enormous fleets) are fixed, each with a regression test
-below; any exception escaping `main` is now a failure.
+Cases of their own below cover the inputs that must be refused rather than run: overflowing numbers
+and times, negative seeds, unbounded tick counts and latencies, absurd timesteps, deep YAML and
+enormous fleets (B1–B9).
 """
 
 from __future__ import annotations
@@ -41,15 +41,6 @@ SEED = 20260613
 N_CASES = 340
 DURATION = 0.05
 BASE_FILES = sorted((ROOT / "scenarios").glob("*.yaml")) + sorted((ROOT / "scenarios" / "studies").glob("*.yaml"))
-
-# The bugs B1–B9 this fuzzing found are fixed; each keeps its own regression test below. Any
-# exception escaping main() now counts as a problem.
-KNOWN_BUGS: dict = {}
-
-
-def known_bug(exc: BaseException) -> str | None:
-    return None
-
 
 class Text(str):
     """A raw YAML text payload (written as is), as opposed to data to dump."""
@@ -433,7 +424,7 @@ def run_case(case: Case, workdir: Path, i: int) -> dict:
     out_dir = workdir / f"out{i:03d}"
     _write(case, path)
     sets = [a for s in case.sets for a in ("--set", s)]
-    record = {"case": i, "label": case.label, "backend": case.backend, "problems": [], "known": [], "rc": {}}
+    record = {"case": i, "label": case.label, "backend": case.backend, "problems": [], "rc": {}}
     steps = [("validate", ["validate", "--quiet", path, *sets], None),
              ("run", ["run", path, "--out", out_dir, "--quiet", "--backend", case.backend, *sets], out_dir)]
     for verb, argv, out in steps:
@@ -441,11 +432,7 @@ def run_case(case: Case, workdir: Path, i: int) -> dict:
         record["rc"][verb] = rc if not isinstance(rc, BaseException) else type(rc).__name__
         problem = check_outcome(verb, rc, err, out)
         if problem is not None:
-            bug = known_bug(rc) if isinstance(rc, BaseException) else None
-            if bug is not None:
-                record["known"].append(f"{verb}: {bug}")
-            else:
-                record["problems"].append(f"{verb}: {problem}")
+            record["problems"].append(f"{verb}: {problem}")
             break
         if verb == "validate" and rc == 2 and i % 4:
             break  # invalid: `run` is checked on every fourth invalid case (it must refuse the same way)
@@ -474,11 +461,7 @@ def test_fuzz_in_process(fuzz_results, record_property):
     for r in records:
         key = (r["rc"].get("validate"), r["rc"].get("run"))
         by_rc[key] = by_rc.get(key, 0) + 1
-    known = [r for r in records if r["known"]]
-    print(f"fuzz: {n} cases in {wall:.1f} s; (validate, run) exit codes: {by_rc}; "
-          f"known bugs hit: {len(known)}")
-    for r in known[:20]:
-        print(f"  known: case {r['case']} {r['label'][:90]} -> {r['known']}")
+    print(f"fuzz: {n} cases in {wall:.1f} s; (validate, run) exit codes: {by_rc}")
     record_property("fuzz_cases", n)
     record_property("fuzz_wall_s", round(wall, 1))
     assert n >= 300
@@ -499,7 +482,7 @@ def test_fuzz_is_deterministic():
 def test_fuzz_subprocess_no_traceback(fuzz_results, tmp_path):
     """About ten clean in-process cases again through `python -m mjformation`: same exit, clean stderr."""
     cases, records, _ = fuzz_results
-    clean = [r for r in records if not r["problems"] and not r["known"]]
+    clean = [r for r in records if not r["problems"]]
     picks = []
     for want in [(2, None), (2, 2), (0, 0), (0, 2), (0, 3)]:  # one of each outcome, then spread
         picks += [r for r in clean if (r["rc"].get("validate"), r["rc"].get("run")) == want][:2]
@@ -531,7 +514,7 @@ def _strip_known_noise(err: str) -> str:
     return "\n".join(ln for ln in err.splitlines() if not ln.startswith("WARNING: Nan, Inf"))
 
 
-# --- regression tests for the bugs fuzzing found (B1–B9) -------------------------------------------
+# --- inputs that must be refused, one case each (B1–B9) ------------------------------------------
 
 
 def _base_text(**changes) -> str:

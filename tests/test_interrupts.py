@@ -1,4 +1,4 @@
-"""Nothing lost (issue 6, part 3): run directories, signals, unwritable outputs (SPEC §8.2, §8.3).
+"""Nothing lost: run directories, signals, unwritable outputs (SPEC §8.2, §8.3).
 
 - an existing results directory is never overwritten silently (`--overwrite` needed);
 - a reader never sees a half-written run directory: the final name appears only complete, the

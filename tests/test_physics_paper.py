@@ -1,4 +1,4 @@
-"""The paper's experiments on the physics backend (issue 3, SPEC §9): what real robots change.
+"""The paper's experiments on the physics backend (SPEC §9): what real robots change.
 
 Each scenario runs once per module. Measured on this machine (MuJoCo 4.0.1, timestep 2 ms):
   - Example 1 at μ = 1: headings within 1e-4 rad of π/4 and speeds within 1e-4 m/s of 1 m/s at

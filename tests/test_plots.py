@@ -1,4 +1,4 @@
-"""Paper-style figures (issue 4): the matplotlib objects carry the recorded series, not just files.
+"""Paper-style figures: the matplotlib objects carry the recorded series, not just files.
 
 Also the l–φ geometry they share with the metrics (mjformation.geometry, SPEC §5.2).
 """
@@ -371,7 +371,7 @@ def test_real_kinematic_run_end_to_end(tmp_path):
     assert paths[0].stat().st_size > 0
 
 
-# ------------------------------------------------------------------------ communication (issue 8)
+# ------------------------------------------------------------------------ communication
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""Property-based tests (Hypothesis) over random and extreme fleet states (issue 6, part 1).
+"""Property-based tests (Hypothesis) over random and extreme fleet states.
 
 Every controller and the wheel limits (SPEC §2, §5) are fed fleet states that break naive code:
 coincident robots (D = 0), exactly singular l–φ geometry (α, β = ±π/2 built from the poses),

@@ -1,4 +1,4 @@
-"""Videos of runs (issue 4): mjformation/render.py.
+"""Videos of runs: mjformation/render.
 
 Rendering is Mesa software EGL on a CPU here: sizes are small (160×120) and runs short.
 """
@@ -312,7 +312,7 @@ def test_copies_to_renders_never_overwrite(tmp_path):
     assert all(p.name.startswith("demo-physics-") and p.suffix == ".mp4" for p in paths)
 
 
-# --- link state (issue 8): arrows fade while a link's data is stale -------------------------------
+# --- link state: arrows fade while a link's data is stale -------------------------------
 
 EX2C = ROOT / "scenarios" / "paper_example2_consensus.yaml"
 

@@ -82,7 +82,7 @@ def test_out_with_results_is_refused_unless_overwrite(tmp_path, capsys):
 
 def test_an_empty_out_directory_made_beforehand_is_used(tmp_path, capsys):
     """`mkdir out && mjformation run S --out out`: an empty directory holds no results, so it is
-    the run's directory (it was once refused after the whole run, its results left in a hidden
+    the run's directory (not refused after the whole run with its results left in a hidden
     sibling)."""
     out_dir = tmp_path / "out"
     out_dir.mkdir()

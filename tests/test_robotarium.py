@@ -1,4 +1,4 @@
-"""The Robotarium front end (issue 14): the gritsbot preset, the Robotarium API of both rps
+"""The Robotarium front end: the gritsbot preset, the Robotarium API of both rps
 releases, `mjformation robotarium SCRIPT.py`, sensors and the report."""
 
 from __future__ import annotations

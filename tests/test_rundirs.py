@@ -310,7 +310,7 @@ def _drop_tick(a):
             a[k] = a[k][:-1]
 
 
-DAMAGES = {  # each was accepted (exit 0) by plot, export and render
+DAMAGES = {  # each must be refused by plot, export and render
     "cmd-one-tick-short": ("kin", dict(arrays=lambda a: a.update(cmd=a["cmd"][:-1])),
                            "cmd has shape (10, 3, 2), but the run has 11 ticks, 3 robots"),
     "vel-a-robot-too-many": ("kin", dict(arrays=lambda a: a.update(vel=np.zeros((11, 4, 2)))),

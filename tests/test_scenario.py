@@ -247,7 +247,7 @@ def test_schema_lists_every_key_and_is_generated(capsys):
 
 def test_encoder_noise_needs_odometry():
     """Only odometry reads the encoders: noise on them under `sensing: truth` would silently do
-    nothing (an audit found the run bit-identical to the noiseless one)."""
+    nothing (the run would be bit-identical to the noiseless one)."""
     data = small_consensus()
     data["physics"] = {"encoder_noise": 0.5}
     with pytest.raises(ScenarioError, match=r"physics.encoder_noise: only odometry reads the wheel encoders"):

@@ -233,24 +233,8 @@ def test_the_private_name_finder_finds_both_forms(tmp_path):
     assert private_crossings(pkg) == ["pkg/__init__.py:1: pkg.a._hidden", "pkg/b.py:3: pkg.a._own"]
 
 
-# Crossings in modules of the report and Robotarium front ends, made public by the changes to those
-# modules; an entry goes as soon as its crossing does (the test fails on any crossing not listed).
-PENDING = {
-    "mjformation/report/__init__.py:34: mjformation.report.pages._html",
-    "mjformation/report/__init__.py:34: mjformation.report.pages._markdown",
-    "mjformation/report/__init__.py:34: mjformation.report.pages._rel",
-    "mjformation/report/findings.py:10: mjformation.report.numbers._len",
-    "mjformation/report/findings.py:10: mjformation.report.numbers._len_or",
-    "mjformation/report/findings.py:10: mjformation.report.numbers._pct",
-    "mjformation/report/findings.py:10: mjformation.report.numbers._rad_or",
-    "mjformation/report/findings.py:10: mjformation.report.numbers._speed",
-    "mjformation/report/findings.py:10: mjformation.report.numbers._speed_or",
-    "mjformation/robotarium/runner.py:33: mjformation.robotarium.robotarium._CONTEXT",
-}
-
-
 def test_no_module_takes_a_private_name_of_another():
-    assert sorted(set(private_crossings()) - PENDING) == []
+    assert private_crossings() == []
 
 
 # What a module's import must leave alone, checked in one fresh interpreter that imports every module

@@ -1,4 +1,4 @@
-"""Table 1, measured (mjformation/table1.py): the robustness rows (issue 8, item 4).
+"""Table 1, measured (mjformation/table1.py): the robustness rows.
 
 One short configuration (8 s runs, a reduced delay / loss grid, μ = 1 only) on both backends; the
 stated "smallest failing" values are recomputed from table1.csv.

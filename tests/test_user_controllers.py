@@ -1,4 +1,4 @@
-"""User-defined controllers (issue 7): registered functions and plugin files, on both backends."""
+"""User-defined controllers: registered functions and plugin files, on both backends."""
 
 from __future__ import annotations
 
@@ -227,7 +227,7 @@ def test_an_exception_mid_run_keeps_the_ticks_before_it(tmp_path):
 
 
 def test_a_controller_that_uses_no_graph_runs_without_one(tmp_path):
-    """uses_graph=False and no `graph:` key: the links are empty (it used to fail building them)."""
+    """uses_graph=False and no `graph:` key: the links are empty and the run does not build them."""
     scenario = write_plugin(tmp_path, _FAILING.format(uses_graph=False, body="pass"))
     text = scenario.read_text()
     start = text.index("graph:")
