@@ -21,15 +21,21 @@ HERE = Path(__file__).resolve()
 PATIENCE = 600.0  # s a gated run waits for its release before it gives up (a stuck test, not a timing)
 
 
+def hold(gate_dir, patience: float = PATIENCE) -> None:
+    """The held side of a gate: create `gate_dir/reached-<pid>`, then wait until `gate_dir/release`
+    exists (or `patience` seconds have passed: a stuck test gives up)."""
+    where = Path(gate_dir)
+    (where / f"reached-{os.getpid()}").touch()
+    give_up = time.monotonic() + patience
+    while not (where / "release").exists() and time.monotonic() < give_up:
+        time.sleep(0.01)
+
+
 @register_controller("gate")
 def gate(state, k, ctx):
     cfg = ctx.config
     if k == int(cfg.at):
-        where = Path(cfg.dir)
-        (where / f"reached-{os.getpid()}").touch()
-        give_up = time.monotonic() + PATIENCE
-        while not (where / "release").exists() and time.monotonic() < give_up:
-            time.sleep(0.01)
+        hold(cfg.dir)
     cmd = np.zeros((len(state.pose), 2))
     cmd[:, 0] = 0.2
     return cmd
@@ -60,19 +66,24 @@ def gate_scenario(path: Path, gate_dir: Path, at: int, duration: float = 1.0, co
     return path
 
 
-def wait_reached(gate_dir: Path, proc=None, count: int = 1, patience: float = PATIENCE) -> list[Path]:
-    """Block until `count` runs have reached their gate (or `proc` has ended: then fail loudly)."""
+def wait_until(condition, proc=None, what: str = "the condition", patience: float = PATIENCE) -> None:
+    """The waiting side: block until `condition()` holds. It must come true while `proc` (if given)
+    is still running, held at a gate: a process that ends first fails the test with its output."""
     give_up = time.monotonic() + patience
-    while True:
-        reached = sorted(gate_dir.glob("reached-*"))
-        if len(reached) >= count:
-            return reached
+    while not condition():
         if proc is not None and proc.poll() is not None:
             out, err = proc.communicate()
-            raise AssertionError(f"the run ended (rc {proc.returncode}) before its gate:\n{out}\n{err}")
+            raise AssertionError(f"the process ended (rc {proc.returncode}) before {what}:\n{out}\n{err}")
         if time.monotonic() > give_up:
-            raise AssertionError(f"no run reached the gate in {gate_dir}")
+            raise AssertionError(f"{what} never came true")
         time.sleep(0.01)
+
+
+def wait_reached(gate_dir: Path, proc=None, count: int = 1, patience: float = PATIENCE) -> list[Path]:
+    """Block until `count` runs have reached their gate (or `proc` has ended: then fail loudly)."""
+    wait_until(lambda: len(list(gate_dir.glob("reached-*"))) >= count, proc, f"a run reached the gate in {gate_dir}",
+               patience)
+    return sorted(gate_dir.glob("reached-*"))
 
 
 def release(gate_dir: Path) -> None:
@@ -83,16 +94,16 @@ def held_render_script(call: str) -> str:
     """A script that renders with frame `argv[2]` held until `argv[1]/release` exists (it touches
     `argv[1]/reached-<pid>` there: the video is being encoded), then runs `call` (Python code)."""
     return r"""
-import os, sys, time
+import sys
 from pathlib import Path
+sys.path.insert(0, %r)
+from _gate import hold
 from mjformation import render
 gate, at = Path(sys.argv[1]), int(sys.argv[2])
 real = render.FrameRenderer.render
 def held(self, i, out=None):  # frame `at` waits for the test: the video is being encoded
     if i == at:
-        (gate / f"reached-{os.getpid()}").touch()
-        while not (gate / "release").exists():
-            time.sleep(0.01)
+        hold(gate)
     return real(self, i, out)
 render.FrameRenderer.render = held
-""" + call + "\n"
+""" % str(HERE.parent) + call + "\n"

@@ -14,7 +14,7 @@ import yaml
 from mjformation import cli, results
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from conftest import ROOT, small_consensus, write_yaml  # noqa: E402
+from helpers import ROOT, one_error_line, small_consensus, write_yaml  # noqa: E402
 
 EX2 = ROOT / "scenarios" / "paper_example2_lphi.yaml"
 
@@ -42,8 +42,8 @@ def _main(argv, capsys):
 
 def _refused(argv, capsys, says: str):
     rc, out, err = _main(argv, capsys)
-    assert rc == 2 and out == "", (rc, out, err)
-    assert err.count("\n") == 1 and err.startswith("error: ") and says in err, err
+    one_error_line(rc, err, says)
+    assert out == "", out
 
 
 @pytest.mark.parametrize("verb", ["plot", "export-csv", "export-mat", "render"])

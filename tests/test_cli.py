@@ -14,7 +14,7 @@ import yaml
 
 from mjformation import cli
 
-from conftest import small_consensus, small_lphi, write_yaml
+from helpers import ROOT, one_error_line, run_cli, small_consensus, small_lphi, write_yaml
 
 
 def _set(path, value):
@@ -86,7 +86,7 @@ CASES = [
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
-def test_bad_input_is_refused_cleanly(case, tmp_path, run_cli):
+def test_bad_input_is_refused_cleanly(case, tmp_path):
     ident, base, mutation, extra, words = case
     path = tmp_path / f"{ident}.yaml"
     if isinstance(mutation, str):
@@ -98,15 +98,8 @@ def test_bad_input_is_refused_cleanly(case, tmp_path, run_cli):
         write_yaml(path, data)
     out_dir = tmp_path / "out"
     rc, out, err = run_cli(["run", path, "--out", out_dir, *extra], cwd=tmp_path)
-    assert rc == 2, (rc, out, err)
-    lines = err.splitlines()
-    assert len(lines) == 1, err
-    line = lines[0]
-    assert line.startswith("error: ")
-    assert "Traceback" not in err and out == ""
-    assert f"{ident}.yaml" in line
-    for w in words:
-        assert w in line, (w, line)
+    one_error_line(rc, err, f"{ident}.yaml", *words)
+    assert out == ""
     # nothing written
     assert not out_dir.exists()
     assert not (tmp_path / "runs").exists()
@@ -188,15 +181,13 @@ def test_usage_errors_are_one_error_line_and_exit_2(capsys, argv, says):
     assert exc.value.code == 2
     cap = capsys.readouterr()
     assert cap.out == ""
-    assert cap.err.count("\n") == 1 and cap.err.startswith(f"error: {says}"), cap.err
+    assert one_error_line(exc.value.code, cap.err).startswith(f"error: {says}")
     assert "--help)" in cap.err
 
 
 def test_a_diverged_run_says_one_line_even_when_its_numbers_overflow(tmp_path):
     """Without limits and with a huge speed gain the command overflows to inf (tick 76): exit 3 with
     the one `error:` line; the metrics of the partial run overflow too, silently, to `null`."""
-    from conftest import ROOT, run_cli
-
     out = tmp_path / "dv"
     rc, stdout, err = run_cli(["run", ROOT / "scenarios" / "paper_example1_consensus.yaml", "--out", out, "--quiet",
                                "--set", "limits=none", "--set", "controller.k_speed=1e6"], cwd=tmp_path)
@@ -210,8 +201,6 @@ def test_a_diverged_run_says_one_line_even_when_its_numbers_overflow(tmp_path):
 def test_absurd_pose_noise_overflows_silently_to_one_divergence_line(tmp_path):
     """pose_noise = 1e308 overflows the first measurement, before the tick loop: still exactly one
     line (NumPy's overflow warning came first), exit 3, and a readable partial run."""
-    from conftest import ROOT, run_cli
-
     out = tmp_path / "pn"
     rc, _, err = run_cli(["run", ROOT / "scenarios" / "paper_example1_consensus.yaml", "--backend", "physics",
                           "--out", out, "--quiet", "--set", "physics.pose_noise=1e308", "--set", "duration=1"], cwd=tmp_path)
@@ -230,16 +219,9 @@ def test_a_verb_run_as_a_module_answers_as_the_verb(tmp_path, module, verb, args
     """`python -m mjformation.sweep ARGS` is `mjformation sweep ARGS`: the same line, the same exit
     code, nothing written; a bundled scenario's name is looked up the same way."""
     import os
-    import subprocess
-    import sys
 
-    from conftest import ROOT, run_cli
-
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    env.pop("PYTHONWARNINGS", None)
-    proc = subprocess.run([sys.executable, "-m", f"mjformation.{module}", *args], cwd=tmp_path, env=env,
-                          capture_output=True, text=True, timeout=300)
+    as_module = run_cli(args, tmp_path, module=f"mjformation.{module}")
     code, out, err = run_cli([verb, *args], tmp_path)
-    assert (proc.returncode, proc.stdout, proc.stderr) == (code, out, err) and code == 2, proc.stderr
-    assert len(err.splitlines()) == 1 and err.startswith("error: ")
+    assert as_module == (code, out, err), as_module[2]
+    one_error_line(code, err)
     assert os.listdir(tmp_path) == []

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from conftest import ROOT, run_cli  # noqa: E402
+from helpers import ROOT, run_cli  # noqa: E402
 
 EXAMPLE1 = ROOT / "scenarios" / "paper_example1_consensus.yaml"
 LPHI = ROOT / "scenarios" / "paper_example2_lphi_apart.yaml"

@@ -16,7 +16,7 @@ import pytest
 from mjformation import MjformationNote, cli, notes
 from mjformation.runsummary import summary_lines
 
-from conftest import ROOT, run_cli, small_consensus, small_lphi, write_yaml
+from helpers import ROOT, run_cli, small_consensus, small_lphi, write_yaml
 
 
 def _metrics(**extra) -> dict:

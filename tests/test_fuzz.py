@@ -35,7 +35,7 @@ import yaml
 from mjformation.cli import main
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from conftest import ROOT, run_cli  # noqa: E402
+from helpers import ROOT, run_cli  # noqa: E402
 
 SEED = 20260613
 N_CASES = 340

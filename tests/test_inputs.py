@@ -21,7 +21,7 @@ from mjformation import scenario as scenario_mod
 from mjformation.channel import Channel, CommunicationSpec
 from mjformation.schema import ScenarioError
 
-from conftest import ROOT, run_cli, small_consensus, write_yaml
+from helpers import ROOT, one_error_line, run_cli, small_consensus, write_yaml
 
 
 def _validate(capsys, path, *sets) -> tuple[int, str]:
@@ -31,11 +31,6 @@ def _validate(capsys, path, *sets) -> tuple[int, str]:
         args += ["--set", item]
     rc = cli.main(args)
     return rc, capsys.readouterr().err
-
-
-def _one_error_line(err: str) -> str:
-    assert err.count("\n") == 1 and err.startswith("error: "), err
-    return err
 
 
 # --- duplicate edges --------------------------------------------------------------------------------
@@ -52,16 +47,15 @@ def test_a_duplicate_edge_is_refused_naming_it(tmp_path, capsys, edges, with_cha
     if with_channel:
         data["communication"] = {"loss": 0.2}
     rc, err = _validate(capsys, write_yaml(tmp_path / "dup.yaml", data))
-    assert rc == 2
-    assert "graph.edges: edge L0 -> F1 is given twice (edges 0 and 2)" in _one_error_line(err)
+    one_error_line(rc, err, "graph.edges: edge L0 -> F1 is given twice (edges 0 and 2)")
 
 
 def test_run_of_a_duplicate_edge_writes_nothing(tmp_path, capsys):
     data = small_consensus()
     data["graph"]["edges"].append(["F1", "F2"])
     path = write_yaml(tmp_path / "dup.yaml", data)
-    assert cli.main(["run", str(path), "--out", str(tmp_path / "out"), "--quiet"]) == 2
-    assert "edge F1 -> F2 is given twice" in _one_error_line(capsys.readouterr().err)
+    rc = cli.main(["run", str(path), "--out", str(tmp_path / "out"), "--quiet"])
+    one_error_line(rc, capsys.readouterr().err, "edge F1 -> F2 is given twice")
     assert not (tmp_path / "out").exists()
 
 
@@ -113,7 +107,7 @@ def test_merge_precedence_own_keys_then_earlier_sources():
 ])
 def test_bad_merges_are_one_line_errors(tmp_path, capsys, text, problem):
     rc, err = _validate(capsys, _write(tmp_path / "bad.yaml", text))
-    assert rc == 2 and problem in _one_error_line(err)
+    one_error_line(rc, err, problem)
 
 
 def test_chained_merges_keep_each_key_once(tmp_path):
@@ -129,7 +123,7 @@ def test_wide_merges_stop_at_the_budget(tmp_path, capsys, monkeypatch):
     keys = ", ".join(f"k{i}: {i}" for i in range(100))
     text = f"base: &b {{{keys}}}\nm: [{', '.join(['{<<: *b}'] * 11)}]\n"
     rc, err = _validate(capsys, _write(tmp_path / "bomb.yaml", text))
-    assert rc == 2 and "merge keys copy more than 1,000 values" in _one_error_line(err)
+    one_error_line(rc, err, "merge keys copy more than 1,000 values")
 
 
 # --- --set paths --------------------------------------------------------------------------------------
@@ -139,7 +133,7 @@ def test_set_indexes_lists_with_ascii_digits_only(tmp_path, capsys):
     path = write_yaml(tmp_path / "ok.yaml", small_consensus())
     for digit in ("١", "𝟏", "１"):  # Arabic-Indic, mathematical and fullwidth one
         rc, err = _validate(capsys, path, f"robots.{digit}.pose=[0, 5, 0]")
-        assert rc == 2 and f"--set robots.{digit}: no list item named {digit!r}" in _one_error_line(err)
+        one_error_line(rc, err, f"--set robots.{digit}: no list item named {digit!r}")
     sc = scenario_mod.load(path, ["robots.1.pose=[0, 5, 0]"])
     assert sc.robots[1].pose == (0.0, 5.0, 0.0)
 
@@ -147,7 +141,7 @@ def test_set_indexes_lists_with_ascii_digits_only(tmp_path, capsys):
 @pytest.mark.parametrize("item", [".duration=1", "duration.=1", "robots..pose=1", "leader..robot=F1"])
 def test_set_names_an_empty_path_segment(tmp_path, capsys, item):
     rc, err = _validate(capsys, write_yaml(tmp_path / "ok.yaml", small_consensus()), item)
-    assert rc == 2 and "empty key in the path" in _one_error_line(err)
+    one_error_line(rc, err, "empty key in the path")
 
 
 @pytest.mark.parametrize("key, shown", [("", "''"), (" duration", "' duration'"), ("dur\u0430tion", "'dur\\u0430tion'")])
@@ -155,27 +149,18 @@ def test_an_unknown_key_the_path_cannot_show_is_quoted(tmp_path, capsys, key, sh
     data = small_consensus()
     data[key] = 1
     rc, err = _validate(capsys, write_yaml(tmp_path / "key.yaml", data))
-    assert rc == 2 and f"unknown key {shown}" in _one_error_line(err)
+    one_error_line(rc, err, f"unknown key {shown}")
 
 
 # --- what a scenario file can be --------------------------------------------------------------------
 
 
-def _cli_bounded(args, cwd):
-    """The CLI in a subprocess whose address space is capped (4 GB, as test_fuzz's runs; a run
-    needs under 1 GB): a reader that never stops fails here instead of taking the machine's memory."""
-    def cap():
-        resource.setrlimit(resource.RLIMIT_AS, (4 << 30, 4 << 30))
-
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    proc = subprocess.run([sys.executable, "-m", "mjformation", *args], cwd=cwd, env=env, capture_output=True,
-                          text=True, timeout=300, preexec_fn=cap)
-    return proc.returncode, proc.stderr
-
-
 @pytest.mark.skipif(not os.path.exists("/dev/zero"), reason="needs /dev/zero")
 def test_a_device_is_refused_before_reading(tmp_path):
-    rc, err = _cli_bounded(["run", "/dev/zero", "--out", str(tmp_path / "out")], tmp_path)
+    # the address space capped (4 GB, as test_fuzz's runs; a run needs under 1 GB): a reader that
+    # never stops fails here instead of taking the machine's memory
+    rc, _, err = run_cli(["run", "/dev/zero", "--out", tmp_path / "out"], tmp_path, timeout=300,
+                         limits={resource.RLIMIT_AS: 4 << 30})
     assert rc == 2 and err == "error: /dev/zero: is not a regular file (a character device)\n"
     assert not (tmp_path / "out").exists()
 

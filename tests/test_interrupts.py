@@ -30,45 +30,22 @@ from mjformation.cli import main
 from mjformation.sweep import read_csv
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _gate import gate_scenario, held_render_script, release, wait_reached  # noqa: E402
-from conftest import ROOT, run_cli, small_consensus, write_yaml  # noqa: E402
+from _gate import gate_scenario, held_render_script, release, wait_reached, wait_until  # noqa: E402
+from helpers import HANG, ROOT, cli_env, one_error_line, run_cli, small_consensus, write_yaml  # noqa: E402
 
 EXAMPLE1 = ROOT / "scenarios" / "paper_example1_consensus.yaml"
 FILES = set(results.RESULT_FILES)
-HANG = 600  # s: a guard against a stuck test, never what decides a healthy one
-
-
-def _env():
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-    return env
 
 
 def _popen(args, cwd, **kw):
-    return subprocess.Popen([sys.executable, *args], cwd=str(cwd), env=_env(), stdout=subprocess.PIPE,
+    return subprocess.Popen([sys.executable, *args], cwd=str(cwd), env=cli_env(), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, **kw)
-
-
-def _wait_until(condition, proc) -> None:
-    """Until `condition()` holds (it must come true while `proc` is held at a gate)."""
-    import time
-
-    give_up = time.monotonic() + HANG
-    while not condition():
-        assert proc.poll() is None, proc.communicate()
-        assert time.monotonic() < give_up, "the condition never came true"
-        time.sleep(0.01)
 
 
 def _main(argv, capsys):
     rc = main([str(a) for a in argv])
     cap = capsys.readouterr()
     return rc, cap.out, cap.err
-
-
-def _one_error_line(err: str) -> None:
-    lines = [ln for ln in err.splitlines() if ln.strip()]
-    assert len(lines) == 1 and lines[0].startswith("error: "), err
 
 
 # --- existing results -----------------------------------------------------------------------------
@@ -81,8 +58,7 @@ def test_existing_results_need_overwrite(tmp_path, capsys):
     before = {f: (out / f).read_bytes() for f in FILES}
     mtimes = {f: (out / f).stat().st_mtime_ns for f in FILES}
     rc, _, err = _main(["run", scen, "--out", out, "--quiet", "--set", "seed=5"], capsys)
-    assert rc == 2
-    _one_error_line(err)
+    one_error_line(rc, err)
     assert "--overwrite" in err
     assert {f: (out / f).read_bytes() for f in FILES} == before
     assert {f: (out / f).stat().st_mtime_ns for f in FILES} == mtimes
@@ -99,8 +75,7 @@ def test_non_empty_directory_without_results_is_refused(tmp_path, capsys):
     out.mkdir()
     (out / "thesis.tex").write_text("precious")
     rc, _, err = _main(["run", scen, "--out", out, "--quiet"], capsys)
-    assert rc == 2
-    _one_error_line(err)
+    one_error_line(rc, err)
     assert (out / "thesis.tex").read_text() == "precious" and len(list(out.iterdir())) == 1
 
 
@@ -171,8 +146,10 @@ def test_the_writability_probe_is_named_after_the_run(tmp_path, capsys, monkeypa
 
 
 _HOLD_WHILE_WRITING = r"""
-import os, sys, time
+import sys
 from pathlib import Path
+sys.path.insert(0, %r)
+from _gate import hold
 from mjformation import rundir as results
 from mjformation.cli import main
 from mjformation.sweep import read_csv
@@ -180,12 +157,10 @@ gate = Path(sys.argv[1])
 real = results.save_npz
 def save_npz(path, arrays):  # the run is being written: hold it there until the test has looked
     real(path, arrays)
-    (gate / f"reached-{os.getpid()}").touch()
-    while not (gate / "release").exists():
-        time.sleep(0.01)
+    hold(gate)
 results.save_npz = save_npz
 sys.exit(main(sys.argv[2:]))
-"""
+""" % str(Path(__file__).resolve().parent)
 
 
 def test_reader_never_sees_a_half_written_run(tmp_path):
@@ -268,7 +243,7 @@ def test_signal_while_writing_loses_nothing(tmp_path, sig):
     scen = write_yaml(tmp_path / "s.yaml", small_consensus())
     out = tmp_path / "run"
     proc = subprocess.run([sys.executable, "-c", _SIGNAL_WHILE_WRITING, sig, "run", str(scen), "--out", str(out),
-                           "--quiet"], cwd=tmp_path, env=_env(), capture_output=True, text=True, timeout=60)
+                           "--quiet"], cwd=tmp_path, env=cli_env(), capture_output=True, text=True, timeout=60)
     assert proc.returncode in (0, 128 + getattr(signal, sig)), proc.stderr
     assert "Traceback" not in proc.stderr
     assert out.is_dir() and FILES <= {p.name for p in out.iterdir()}, sorted(p.name for p in tmp_path.iterdir())
@@ -295,8 +270,7 @@ def test_unwritable_out_is_reported_before_the_simulation(tmp_path):
     release(gate)
     for target in _unwritable_targets(tmp_path):
         rc, _, err = run_cli(["run", scen, "--out", target, "--quiet"], cwd=tmp_path)
-        assert rc == 2, (target, rc, err)
-        _one_error_line(err)
+        one_error_line(rc, err)
         assert not target.exists()
         assert not list(gate.glob("reached-*")), target
     assert run_cli(["run", scen, "--out", tmp_path / "ok", "--quiet"], cwd=tmp_path)[0] == 0
@@ -307,8 +281,7 @@ def test_out_under_a_file_in_process(tmp_path, capsys):
     scen = write_yaml(tmp_path / "s.yaml", small_consensus())
     for target in _unwritable_targets(tmp_path):
         rc, _, err = _main(["run", scen, "--out", target, "--quiet"], capsys)
-        assert rc == 2, (target, err)
-        _one_error_line(err)
+        one_error_line(rc, err)
     rc, _, err = _main(["run", scen, "--out", tmp_path / "a-file", "--quiet"], capsys)  # the file itself
     assert rc == 2 and "not a directory" in err
 
@@ -325,8 +298,7 @@ def test_read_only_directory_for_this_user(tmp_path, capsys):
         if os.geteuid() == 0:
             assert rc == 0, err
         else:
-            assert rc == 2
-            _one_error_line(err)
+            one_error_line(rc, err)
             assert not (ro / "run").exists()
     finally:
         ro.chmod(0o755)
@@ -370,7 +342,7 @@ def test_render_interrupt_leaves_no_partial_video(tmp_path):
     video = tmp_path / "v" / "video.mp4"
     proc = _popen(["-c", _RENDER_HELD, gate, "20", run_dir, video], tmp_path)
     wait_reached(gate, proc)
-    _wait_until(lambda: video.parent.is_dir() and os.listdir(video.parent), proc)  # ffmpeg has 20 frames
+    wait_until(lambda: video.parent.is_dir() and os.listdir(video.parent), proc, "ffmpeg's output exists")  # ffmpeg has 20 frames
     assert [p.name.startswith(".video.partial-") for p in video.parent.iterdir()] == [True]
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=HANG)

@@ -13,7 +13,7 @@ from mjformation import api
 from mjformation.backends.kinematic import arc_step
 from mjformation.simulate import simulate
 
-from conftest import small_consensus
+from helpers import small_consensus
 
 
 def step(pose, v, w, dt):

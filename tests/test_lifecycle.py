@@ -33,7 +33,7 @@ from mjformation import results
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _gate import gate_scenario, release, wait_reached  # noqa: E402
-from conftest import ROOT, run_cli, small_consensus, write_yaml  # noqa: E402
+from helpers import ROOT, run_cli, small_consensus, write_yaml  # noqa: E402
 
 WRAPPER = r'''
 """The console script (`from mjformation.cli import main; sys.exit(main())`), stopped at moments.
@@ -49,7 +49,8 @@ sys.argv = ["mjformation", *sys.argv[3:]]
 
 
 def block(phase):
-    """Say that the moment has come, then wait for the test's release."""
+    """Say that the moment has come, then wait for the test's release. (tests/_gate.py's `hold`,
+    written out: importing _gate would import mjformation before the moments this script stops at.)"""
     where = moments / phase
     (where / f"reached-{os.getpid()}").touch()
     give_up = time.monotonic() + 600
@@ -236,11 +237,12 @@ def test_a_signal_after_the_command_finished_leaves_exit_0(tmp_path, signum, bac
 
 
 _SWALLOWING = '''
-import os, time
-from pathlib import Path
+import sys
 
 import numpy as np
 
+sys.path.insert(0, %r)
+from _gate import hold
 from mjformation import register_controller
 
 
@@ -249,9 +251,7 @@ def swallow(state, k, ctx):
     """At tick `at`: say so, wait for the release, and swallow whatever is raised meanwhile."""
     if k == ctx.config.at:
         try:
-            (Path(ctx.config.dir) / f"reached-{os.getpid()}").touch()
-            while not (Path(ctx.config.dir) / "release").exists():
-                time.sleep(0.01)
+            hold(ctx.config.dir)
         except BaseException:
             pass
     cmd = np.zeros((len(state.pose), 2))
@@ -262,7 +262,7 @@ def swallow(state, k, ctx):
 
 @pytest.mark.parametrize("signum", SIGNALS, ids=_name)
 def test_a_controller_that_catches_everything_cannot_swallow_a_stop(tmp_path, signum):
-    (tmp_path / "swallow.py").write_text(_SWALLOWING)
+    (tmp_path / "swallow.py").write_text(_SWALLOWING % str(Path(__file__).resolve().parent))
     scenario = gate_scenario(tmp_path / "s.yaml", tmp_path / "gate", at=LOOP_TICK, duration=50.0)  # 1,001 ticks
     text = scenario.read_text().replace(str(ROOT / "tests" / "_gate.py"), "swallow.py").replace("type: gate", "type: swallow")
     scenario.write_text(text)

@@ -8,7 +8,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from conftest import small_consensus
+from helpers import small_consensus
 from mjformation import api
 from mjformation.obstacles import (Obstacle, ObstacleSet, clearance_series, footprint_clearance, obstacle_metrics)
 from mjformation.safety import obstacle_barrier, safe_command
@@ -131,7 +131,7 @@ def test_export_mjcf_at_the_ends_of_the_obstacle_ranges_loads_in_mujoco(tmp_path
     below the range is refused with one line, exit 2."""
     import mujoco
 
-    from conftest import run_cli, write_yaml
+    from helpers import run_cli, write_yaml
     from mjformation.obstacles import MAX_SIZE, MIN_SIZE
 
     data = small_consensus()

@@ -8,7 +8,7 @@ import re
 import numpy as np
 import pytest
 
-from conftest import run_cli, small_consensus, write_yaml
+from helpers import one_error_line, run_cli, small_consensus, write_yaml
 from mjformation import api
 from mjformation.schema import ScenarioError
 from mjformation.geoms import robot_obstacle_contacts
@@ -150,8 +150,7 @@ def test_bad_input_names_key_and_problem(obstacles, safety, message):
 def test_bad_input_is_one_line_exit_2(tmp_path, obstacles, safety, message):  # zero size, unknown robot
     path = write_yaml(tmp_path / "bad.yaml", _with(obstacles, safety))
     rc, out, err = run_cli(["run", str(path), "--out", str(tmp_path / "out")], tmp_path)
-    assert rc == 2, err
-    assert err.startswith("error:") and err.strip().count("\n") == 0 and message in err, err
+    one_error_line(rc, err, message)
     assert not (tmp_path / "out").exists()
 
 
@@ -160,7 +159,7 @@ def test_obstacle_on_a_start_pose_is_refused_on_physics_only(tmp_path):
     data["obstacles"] = [{"shape": "box", "center": [0.3, 1.0], "size": [0.3, 0.3], "name": "crate"}]
     path = write_yaml(tmp_path / "s.yaml", data)
     rc, out, err = run_cli(["validate", str(path), "--backend", "physics"], tmp_path)
-    assert rc == 2 and "obstacles.0: crate" in err and "start footprint of F1" in err and err.count("\n") == 1
+    one_error_line(rc, err, "obstacles.0: crate", "start footprint of F1")
     rc, out, err = run_cli(["validate", str(path)], tmp_path)
     assert rc == 0 and "note:" in err
     api.run(api.load(path), "kinematic", out=tmp_path / "kin")  # the kinematic backend takes it

@@ -20,7 +20,7 @@ import yaml
 
 from mjformation import cli
 
-from conftest import ROOT, SCENARIOS, run_cli, small_consensus, write_yaml
+from helpers import ROOT, SCENARIOS, run_cli, small_consensus, write_yaml
 
 SOURCES = ("pyproject.toml", "README.md", "mjformation", "models", "scenarios")  # what the build reads
 BUNDLED = sorted(p.relative_to(SCENARIOS).with_suffix("").as_posix() for p in SCENARIOS.rglob("*.yaml"))

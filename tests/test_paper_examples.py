@@ -12,7 +12,7 @@ from mjformation.geometry import wrap
 from mjformation.schema import ScenarioError
 from mjformation.simulate import simulate
 
-from conftest import SCENARIOS, write_yaml
+from helpers import SCENARIOS, one_error_line, run_cli, write_yaml
 
 EX1 = SCENARIOS / "paper_example1_consensus.yaml"
 EX2C = SCENARIOS / "paper_example2_consensus.yaml"
@@ -103,14 +103,10 @@ def test_example2_paper_matrix_is_refused_and_its_transpose_is_the_chain(scenari
         np.testing.assert_array_equal(a[key], b[key])
 
 
-def test_example2_paper_matrix_through_the_cli(tmp_path, scenario_dict, run_cli):
+def test_example2_paper_matrix_through_the_cli(tmp_path, scenario_dict):
     data = scenario_dict("paper_example2_consensus")
     data["graph"] = {"adjacency": PAPER_MATRIX}
     path = write_yaml(tmp_path / "paper_matrix.yaml", data)
     rc, out, err = run_cli(["run", path, "--out", tmp_path / "out"], cwd=tmp_path)
-    assert rc == 2
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: ")
-    assert "paper_matrix.yaml" in lines[0] and "graph.adjacency" in lines[0] and "sender-per-row" in lines[0]
-    assert "Traceback" not in err
+    one_error_line(rc, err, "paper_matrix.yaml", "graph.adjacency", "sender-per-row")
     assert not (tmp_path / "out").exists() and not (tmp_path / "runs").exists()

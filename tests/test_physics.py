@@ -21,7 +21,7 @@ from mjformation.backends.physics import PhysicsBackend, steps_per_tick
 from mjformation.calibration import drive
 from mjformation.robot import PRESETS, Limiter
 
-from conftest import SCENARIOS
+from helpers import SCENARIOS, run_cli
 
 G = 9.81
 
@@ -302,7 +302,7 @@ def test_nan_command_diverges():
         drive(scn, lambda k, s: [[np.nan, 0.0]] if k == 10 else [[0.5, 0.0]])
 
 
-def test_a_diverging_scenario_exits_3_with_one_line_and_readable_partial_results(tmp_path, run_cli):
+def test_a_diverging_scenario_exits_3_with_one_line_and_readable_partial_results(tmp_path):
     """SPEC §8.2: a 0.1 s physics timestep cannot hold the robots on the floor. The run stops with
     `error: physics diverged at t=… (…)`, exit 3, and the ticks up to the failure written."""
     out = tmp_path / "run"

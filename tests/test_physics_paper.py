@@ -23,7 +23,7 @@ from mjformation.report import contact_record, deviation_summary
 from mjformation.robot import PRESETS
 from mjformation.simulate import simulate
 
-from conftest import SCENARIOS
+from helpers import SCENARIOS
 
 EX1 = SCENARIOS / "paper_example1_consensus.yaml"
 EX2L = SCENARIOS / "paper_example2_lphi.yaml"

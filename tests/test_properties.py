@@ -34,7 +34,7 @@ from mjformation.robot import FleetLimits, Limiter, apply_limits, unicycle, whee
 from mjformation.simulate import simulate
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from conftest import small_consensus, small_lphi  # noqa: E402
+from helpers import small_consensus, small_lphi  # noqa: E402
 
 SETTINGS = settings(max_examples=60, deadline=None, derandomize=True,
                     suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])

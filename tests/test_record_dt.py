@@ -16,7 +16,7 @@ from mjformation import api, arrays, cli, export, plots, results
 from mjformation.simulate import simulate
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from conftest import small_consensus, write_yaml  # noqa: E402
+from helpers import small_consensus, write_yaml  # noqa: E402
 
 DT = 0.01
 

@@ -16,7 +16,7 @@ from mjformation.geometry import wrap
 from mjformation.metrics import convergence_time
 from mjformation.simulate import simulate
 
-from conftest import SCENARIOS, small_consensus, small_lphi, write_yaml
+from helpers import SCENARIOS, run_cli, small_consensus, small_lphi, write_yaml
 
 STAMP = re.compile(r"\d{8}-\d{6}(-\d+)?")
 
@@ -53,7 +53,7 @@ def test_default_directory_latest_link_and_distinct_runs(tmp_path, monkeypatch, 
     assert sorted(p.name for p in base.iterdir()) == sorted([d.name for d in made] + ["latest"])
 
 
-def test_default_directory_through_a_subprocess(tmp_path, run_cli):
+def test_default_directory_through_a_subprocess(tmp_path):
     path = write_yaml(tmp_path / "ok.yaml", small_lphi())
     rc, out, err = run_cli(["run", path, "--quiet"], cwd=tmp_path)
     assert rc == 0, err

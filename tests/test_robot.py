@@ -13,7 +13,7 @@ from mjformation import api
 from mjformation.robot import PRESETS, FleetLimits, apply_limits, unicycle, wheel_speeds
 from mjformation.simulate import simulate
 
-from conftest import SCENARIOS
+from helpers import SCENARIOS
 
 EX1 = SCENARIOS / "paper_example1_consensus.yaml"
 REL = 1e-12

@@ -69,6 +69,8 @@ from mjformation.robotarium import Robotarium, RobotariumError  # noqa: E402
 from mjformation.robotarium import constants as C  # noqa: E402
 from mjformation.robotarium.errors import Tally, count  # noqa: E402
 
+from helpers import cli_env  # noqa: E402
+
 rps_robotarium = pytest.importorskip("rps.robotarium", reason="the test extra robotarium-python-simulator")
 
 SCRIPTS = Path(__file__).resolve().parents[1] / "examples" / "robotarium"
@@ -616,7 +618,9 @@ def test_backend_both_writes_a_comparison(capsys, tmp_path):
 
 
 GATED = """
-import os, sys, time
+import sys
+sys.path.insert(0, %r)
+from _gate import hold
 import numpy as np
 import rps.robotarium as robotarium
 gate = sys.argv[1]
@@ -627,26 +631,21 @@ for k in range(1000):
     r.set_velocities(np.arange(2), np.full((2, 2), 0.1))
     r.step()
     if k == 19:
-        open(os.path.join(gate, 'reached'), 'w').close()
-        while not os.path.exists(os.path.join(gate, 'release')):
-            time.sleep(0.01)
-"""
+        hold(gate)
+""" % str(Path(__file__).resolve().parent)
 
 
 @pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_a_signal_mid_script_keeps_the_partial_run(tmp_path, sig, code):
-    import time
+    from _gate import wait_reached
 
     script = tmp_path / "gated.py"
     script.write_text(GATED)
-    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    env = cli_env()
     proc = subprocess.Popen([sys.executable, "-m", "mjformation", "robotarium", str(script), "--backend", "kinematic",
                              "--out", str(tmp_path / "o"), "--", str(tmp_path)], cwd=tmp_path, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    give_up = time.monotonic() + 600  # a stuck test, not a timing: the script waits at its gate
-    while not (tmp_path / "reached").exists():
-        assert proc.poll() is None and time.monotonic() < give_up, proc.communicate()
-        time.sleep(0.02)
+    wait_reached(tmp_path, proc)  # the script waits at its gate
     proc.send_signal(sig)
     out, err = proc.communicate(timeout=600)
     assert proc.returncode == code, err

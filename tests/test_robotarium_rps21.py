@@ -31,7 +31,7 @@ from mjformation.robotarium import constants as C
 from mjformation.robotarium.runner import run_script
 from mjformation.robotarium.session import Settings
 
-from _gate import PATIENCE
+from _gate import PATIENCE, wait_until
 
 BACKENDS = ["kinematic", "physics"]
 ROOT = Path(__file__).resolve().parents[1]
@@ -602,12 +602,7 @@ def start(tmp_path: Path, body: str, backend: str = "kinematic", extra=()):
 
 
 def wait_for(path: Path, proc):
-    give_up = time.monotonic() + PATIENCE
-    while not path.exists():
-        if proc.poll() is not None:
-            raise AssertionError(f"ended early (rc {proc.returncode}): {proc.communicate()}")
-        assert time.monotonic() < give_up, f"{path} never appeared"
-        time.sleep(0.01)
+    wait_until(path.exists, proc, f"{path} appeared")
 
 
 STEP_FOREVER_IN_BARE_EXCEPT = """

@@ -17,7 +17,7 @@ import yaml
 from mjformation import api, arrays, cli, results
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from conftest import small_consensus, write_yaml  # noqa: E402
+from helpers import small_consensus, write_yaml  # noqa: E402
 
 
 def _everything() -> dict:

@@ -15,7 +15,6 @@ import json
 import os
 import resource
 import shutil
-import subprocess
 import sys
 import zipfile
 from pathlib import Path
@@ -27,7 +26,7 @@ import yaml
 from mjformation import api, cli, results, rundir
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from conftest import ROOT, small_consensus, write_yaml  # noqa: E402
+from helpers import cli_env, one_error_line, run_cli, small_consensus, write_yaml  # noqa: E402
 
 NAME_MAX = 255
 
@@ -39,14 +38,6 @@ def _main(argv, capsys):
         rc = exc.code
     cap = capsys.readouterr()
     return rc, cap.out, cap.err
-
-
-def _one_error_line(rc, err, *says):
-    assert rc == 2, (rc, err)
-    lines = err.splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: ") and "Traceback" not in err, err
-    for s in says:
-        assert s in lines[0], (s, lines[0])
 
 
 def _listing(root: Path) -> list[str]:
@@ -77,17 +68,10 @@ def runs(small_runs):
 # --- a full disk ----------------------------------------------------------------------------------
 
 
-def _cli_with_file_limit(args, cwd, limit: int):
-    """`python -m mjformation ARGS` whose files cannot grow past `limit` bytes (RLIMIT_FSIZE)."""
-    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    env.setdefault("MUJOCO_GL", "egl")
-
-    def limit_files():
-        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
-
-    proc = subprocess.run([sys.executable, "-m", "mjformation", *map(str, args)], cwd=cwd, env=env,
-                          capture_output=True, text=True, timeout=300, preexec_fn=limit_files)
-    return proc.returncode, proc.stdout, proc.stderr
+def _with_file_limit(args, cwd, limit: int):
+    """The command line whose files cannot grow past `limit` bytes (RLIMIT_FSIZE: a full disk)."""
+    return run_cli(args, cwd, timeout=300, limits={resource.RLIMIT_FSIZE: limit},
+                   env=cli_env(MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl")))
 
 
 def test_a_full_disk_after_the_run_says_so_keeps_the_metrics_and_leaves_nothing(tmp_path):
@@ -98,8 +82,8 @@ def test_a_full_disk_after_the_run_says_so_keeps_the_metrics_and_leaves_nothing(
     data["duration"] = 100.0
     scen = write_yaml(tmp_path / "s.yaml", data)
     for out in (["--out", tmp_path / "deep" / "run"], []):
-        rc, stdout, err = _cli_with_file_limit(["run", scen, "--quiet", *out], tmp_path, 64 * 1024)
-        _one_error_line(rc, err, "the run finished (complete, 2001 of 2001 ticks)", "nothing was left on disk",
+        rc, stdout, err = _with_file_limit(["run", scen, "--quiet", *out], tmp_path, 64 * 1024)
+        one_error_line(rc, err, "the run finished (complete, 2001 of 2001 ticks)", "nothing was left on disk",
                         "metrics.json is on stdout")
         m = json.loads(stdout)
         assert m["status"] == "complete" and m["ticks_completed"] == 2001 and "heading_disagreement" in m
@@ -126,14 +110,14 @@ def test_a_full_disk_keeps_the_result_in_memory_for_the_api(tmp_path, monkeypatc
 
 @pytest.mark.parametrize("verb", ["plot", "export-csv", "export-mat", "render"])
 def test_a_full_disk_during_an_output_verb_leaves_nothing(runs, tmp_path, verb):
-    """Today's failure: a traceback, and the output directory (with a file or two) left behind."""
+    """One error line, no traceback, and neither the output directory nor a file of it left behind."""
     out = tmp_path / "out" / "deeper"
     argv = {"plot": ["plot", runs["phys"], "--out", out],
             "export-csv": ["export", runs["phys"], "--format", "csv", "--out", out],
             "export-mat": ["export", runs["phys"], "--format", "mat", "--out", out / "r.mat"],
             "render": ["render", runs["phys"], "--size", "320x240", "--quiet", "--out", out / "v.mp4"]}[verb]
-    rc, stdout, err = _cli_with_file_limit(argv, tmp_path, 2048)
-    _one_error_line(rc, err, str(out), "cannot be written", "nothing was written")
+    rc, stdout, err = _with_file_limit(argv, tmp_path, 2048)
+    one_error_line(rc, err, str(out), "cannot be written", "nothing was written")
     assert stdout == "" and _listing(tmp_path) == [], _listing(tmp_path)
 
 
@@ -196,7 +180,7 @@ def test_a_name_too_long_is_refused_before_any_work(runs, tmp_path, capsys, monk
             "plot": ["plot", runs["kin"], "--out", tmp_path / long]}[verb]
     _no_work(monkeypatch)
     rc, out, err = _main(argv, capsys)  # a long scenario name may also be refused as such (scenario.py)
-    _one_error_line(rc, err, *(["bytes; this file system allows at most 255"] if verb != "run-default" else []))
+    one_error_line(rc, err, *(["bytes; this file system allows at most 255"] if verb != "run-default" else []))
     assert _listing(tmp_path) == ["s.yaml"]
 
 
@@ -212,14 +196,14 @@ def test_out_a_broken_link_is_refused_before_the_run(runs, tmp_path, capsys, mon
     out = {"dangling": tmp_path / "dangling", "loop": tmp_path / "loop", "under-a-loop": tmp_path / "loop" / "run"}[kind]
     monkeypatch.setattr(api, "_simulate", lambda *a, **k: pytest.fail("simulated before the refusal"))
     rc, _, err = _main(["run", scen, "--quiet", "--out", out], capsys)
-    _one_error_line(rc, err, "dangling: a symbolic link to 'nowhere', which does not exist" if kind == "dangling"
+    one_error_line(rc, err, "dangling: a symbolic link to 'nowhere', which does not exist" if kind == "dangling"
                     else "loop: a loop of symbolic links")
     assert _listing(tmp_path) == ["dangling", "loop", "loop2", "s.yaml"]
     for argv in (["plot", out, "--out", out], ["render", out, "--out", tmp_path / "v.mp4"]):
-        _one_error_line(*_main(argv, capsys)[::2])  # as a run directory to read
+        one_error_line(*_main(argv, capsys)[::2])  # as a run directory to read
     for argv in (["export-mjcf", scen, "--out", out], ["export", runs["kin"], "--format", "mat", "--out", out],
                  ["plot", runs["kin"], "--out", out]):
-        _one_error_line(*_main(argv, capsys)[::2], "symbolic link")
+        one_error_line(*_main(argv, capsys)[::2], "symbolic link")
     assert _listing(tmp_path) == ["dangling", "loop", "loop2", "s.yaml"]
 
 
@@ -270,7 +254,7 @@ def _npz_with(src: Path, dst: Path, member: str, header: dict, data: bytes) -> P
     return dst
 
 
-def test_an_npz_header_declaring_a_huge_shape_is_one_error_line(runs, tmp_path, capsys):
+def test_an_npz_header_declaring_a_huge_shape_isone_error_line(runs, tmp_path, capsys):
     """Declared 120 TB in 64 bytes: refused from the header, before any array is read (today a
     MemoryError traceback in export, plot, render and --ghosts)."""
     bad = _npz_with(runs["kin"], tmp_path / "bad", "pose",
@@ -281,7 +265,7 @@ def test_an_npz_header_declaring_a_huge_shape_is_one_error_line(runs, tmp_path, 
                  ["plot", bad, "--out", tmp_path / "plots"],
                  ["render", bad, "--size", "64x48", "--quiet", "--out", tmp_path / "v.mp4"],
                  ["render", runs["phys"], "--ghosts", bad, "--size", "64x48", "--quiet", "--out", tmp_path / "g.mp4"]):
-        _one_error_line(*_main(argv, capsys)[::2], *says)
+        one_error_line(*_main(argv, capsys)[::2], *says)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad"]
 
 
@@ -367,7 +351,7 @@ def test_plot_export_render_refuse_a_contradictory_run_before_writing(runs, tmp_
     for argv in (["plot", bad, "--out", tmp_path / "plots"],
                  ["export", bad, "--format", "csv", "--out", tmp_path / "csv"],
                  ["render", bad, "--size", "64x48", "--quiet", "--out", tmp_path / "v.mp4"]):
-        _one_error_line(*_main(argv, capsys)[::2], str(bad / "results.npz"), "names[0] is 'L0' where scenario.yaml has robot 'L'")
+        one_error_line(*_main(argv, capsys)[::2], str(bad / "results.npz"), "names[0] is 'L0' where scenario.yaml has robot 'L'")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad"]
 
 
@@ -395,7 +379,7 @@ def spin(state, k, ctx):
 '''
 
 
-def test_reading_a_run_back_imports_its_recorded_plugin_and_goes_on_without_it_once_moved(tmp_path, run_cli):
+def test_reading_a_run_back_imports_its_recorded_plugin_and_goes_on_without_it_once_moved(tmp_path):
     """render, plot and export import the plugin a run records (its controller's hooks draw the
     run); once the file has moved they still work, with a note, on the generic hooks."""
     plug = tmp_path / "plug"

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import load_scenario_dict, small_consensus
+from helpers import load_scenario_dict, small_consensus
 from mjformation import api
 from mjformation.robot import apply_limits
 from mjformation.safety import barrier_of, projected_points

@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from conftest import run_cli, small_consensus, write_yaml
+from helpers import one_error_line, run_cli, small_consensus, write_yaml
 from mjformation import api, scenario as scenario_mod, world, worldcache
 from mjformation.backends.physics import PhysicsBackend, thread_count
 from mjformation.schema import ScenarioError
@@ -120,7 +120,7 @@ def test_bad_thread_count_on_the_command_line_is_one_line_exit_2(tmp_path):
     data = small_consensus()
     data["physics"] = {"threads": "many"}
     rc, out, err = run_cli(["run", write_yaml(tmp_path / "s.yaml", data), "--backend", "physics"], tmp_path)
-    assert rc == 2 and len(err.strip().splitlines()) == 1 and "physics.threads" in err
+    one_error_line(rc, err, "physics.threads")
 
 
 def test_the_environment_takes_the_threads_key():

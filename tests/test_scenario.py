@@ -17,7 +17,7 @@ from mjformation.controllers import REGISTRY
 from mjformation.schema import ScenarioError, parse_number
 from mjformation.simulate import simulate
 
-from conftest import SCENARIOS, small_consensus, write_yaml
+from helpers import SCENARIOS, small_consensus, write_yaml
 
 SHIPPED = sorted(p.stem for p in SCENARIOS.glob("*.yaml"))
 

@@ -8,7 +8,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -16,12 +15,11 @@ import pytest
 from mjformation import sweep as sw
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _gate import gate_scenario, release, wait_reached  # noqa: E402
+from _gate import gate_scenario, release, wait_reached, wait_until  # noqa: E402
+from helpers import HANG, ROOT, cli_env, one_error_line, run_cli  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
 EX1 = ROOT / "scenarios" / "paper_example1_consensus.yaml"
 EX2_APART = ROOT / "scenarios" / "paper_example2_lphi_apart.yaml"
-HANG = 600  # s: a guard against a stuck test, never what decides a healthy one
 
 
 # --- parsing and ids ------------------------------------------------------------------------------
@@ -125,13 +123,8 @@ def log_lines(out: Path) -> list[str]:
 
 
 def wait_rows(out: Path, proc, n: int) -> None:
-    """Until rows.jsonl holds n rows (a guard, not a timing: the gated runs cannot finish)."""
-    give_up = time.monotonic() + HANG
-    while not ((out / "rows.jsonl").exists() and len(log_lines(out)) >= n):
-        if proc.poll() is not None:
-            raise AssertionError(f"sweep ended early: {proc.communicate()}")
-        assert time.monotonic() < give_up, "no rows appeared"
-        time.sleep(0.01)
+    """Until rows.jsonl holds n rows (the gated runs cannot finish)."""
+    wait_until(lambda: (out / "rows.jsonl").exists() and len(log_lines(out)) >= n, proc, f"{n} rows appeared")
 
 
 def held_sweep(tmp_path: Path, workers: int):
@@ -235,21 +228,16 @@ def test_a_grid_too_large_is_refused_before_it_is_built(tmp_path, capsys, monkey
     out = tmp_path / "s"
     rc = main(["sweep", str(EX1), *args, "--out", str(out), "--backend", "kinematic", "--quiet"])
     err = capsys.readouterr().err
-    assert rc == 2, err
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: ") and f"at most {sw.MAX_RUNS:,}" in lines[0], err
+    one_error_line(rc, err, f"at most {sw.MAX_RUNS:,}")
     assert not out.exists()
 
 
 def test_an_unreachable_dask_scheduler_is_one_error_line(tmp_path):
-    env = dict(os.environ, DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT="1s")  # nothing listens on port 1
+    env = cli_env(DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT="1s")  # nothing listens on port 1
     out = tmp_path / "s"
-    proc = subprocess.run([sys.executable, "-m", "mjformation", "sweep", str(EX1), "--param", "controller.k_heading=1,2",
-                           "--backend", "kinematic", "--dask", "tcp://127.0.0.1:1", "--out", str(out), "--quiet"],
-                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=HANG)
-    assert proc.returncode == 2, proc.stderr
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: --dask tcp://127.0.0.1:1: "), proc.stderr
+    rc, _, err = run_cli(["sweep", EX1, "--param", "controller.k_heading=1,2", "--backend", "kinematic",
+                          "--dask", "tcp://127.0.0.1:1", "--out", out, "--quiet"], tmp_path, env=env)
+    assert one_error_line(rc, err).startswith("error: --dask tcp://127.0.0.1:1: "), err
     assert not out.exists() and os.listdir(tmp_path) == []
 
 

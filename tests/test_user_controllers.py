@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 import textwrap
 from pathlib import Path
@@ -15,7 +14,8 @@ import yaml
 from mjformation import MjformationNote, api, register_controller
 from mjformation.simulate import simulate
 
-ROOT = Path(__file__).resolve().parents[1]
+from helpers import ROOT, one_error_line, run_cli
+
 EX1 = ROOT / "scenarios" / "paper_example1_consensus.yaml"
 DISPLACEMENT = ROOT / "examples" / "displacement_formation.yaml"
 
@@ -62,12 +62,6 @@ def write_plugin(tmp_path: Path, body: str) -> Path:
     return scenario
 
 
-def cli(*args, cwd):
-    proc = subprocess.run([sys.executable, "-m", "mjformation", *map(str, args)], capture_output=True,
-                          text=True, cwd=cwd, timeout=600)
-    return proc.returncode, proc.stdout, proc.stderr
-
-
 def test_a_plugin_file_named_in_the_scenario_runs_from_the_command_line(tmp_path):
     scenario = write_plugin(tmp_path, """
         import numpy as np
@@ -79,12 +73,12 @@ def test_a_plugin_file_named_in_the_scenario_runs_from_the_command_line(tmp_path
             cmd[:, 0] = 0.3
             return cmd
     """)
-    rc, out, err = cli("run", scenario, "--out", tmp_path / "run", cwd=tmp_path)
+    rc, out, err = run_cli(["run", scenario, "--out", tmp_path / "run"], tmp_path)
     assert rc == 0, err
     m = json.loads((tmp_path / "run" / "metrics.json").read_text())
     assert m["status"] == "complete"
     # the resolved scenario names the plugin by absolute path: it re-runs from its run directory
-    rc, _, err = cli("run", tmp_path / "run" / "scenario.yaml", "--out", tmp_path / "again", cwd="/")
+    rc, _, err = run_cli(["run", tmp_path / "run" / "scenario.yaml", "--out", tmp_path / "again"], "/")
     assert rc == 0, err
 
 
@@ -97,11 +91,8 @@ def test_a_controller_returning_the_wrong_shape_is_stopped_before_the_run(tmp_pa
         def mine(state, k, ctx):
             return np.zeros((len(state.pose), 3))
     """)
-    rc, out, err = cli("run", scenario, "--out", tmp_path / "run", cwd=tmp_path)
-    assert rc == 2
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: ") and "Traceback" not in err
-    assert "'mine'" in lines[0] and "(5, 2)" in lines[0] and "scenario.yaml" in lines[0]
+    rc, out, err = run_cli(["run", scenario, "--out", tmp_path / "run"], tmp_path)
+    one_error_line(rc, err, "'mine'", "(5, 2)", "scenario.yaml")
     assert not (tmp_path / "run").exists() and not (tmp_path / "runs").exists()
 
 
@@ -117,7 +108,7 @@ def test_a_controller_returning_nan_mid_run_stops_with_partial_results(tmp_path)
                 cmd[2, 1] = np.nan
             return cmd
     """)
-    rc, out, err = cli("run", scenario, "--out", tmp_path / "run", cwd=tmp_path)
+    rc, out, err = run_cli(["run", scenario, "--out", tmp_path / "run"], tmp_path)
     assert rc == 3, err
     assert "non-finite command for F2" in err and "Traceback" not in err
     m = json.loads((tmp_path / "run" / "metrics.json").read_text())
@@ -155,7 +146,7 @@ def test_a_non_finite_command_of_any_float_type_is_refused(bad):
 
 
 def test_an_unknown_controller_names_the_plugins_key(tmp_path):
-    rc, _, err = cli("validate", EX1, "--set", "controller.type=consenssus", cwd=tmp_path)
+    rc, _, err = run_cli(["validate", EX1, "--set", "controller.type=consenssus"], tmp_path)
     assert rc == 2 and "did you mean 'consensus'" in err and "plugins" in err
 
 
@@ -206,9 +197,8 @@ _FAILING = """
 ])
 def test_a_bad_first_answer_or_exception_is_one_line_and_exit_2(tmp_path, body, says):
     scenario = write_plugin(tmp_path, _FAILING.format(uses_graph=True, body=body))
-    rc, out, err = cli("run", scenario, "--out", tmp_path / "run", "--quiet", cwd=tmp_path)
-    assert rc == 2, err
-    assert err.count("\n") == 1 and err.startswith(f"error: {scenario}: controller.type: controller 'mine' {says}"), err
+    rc, out, err = run_cli(["run", scenario, "--out", tmp_path / "run", "--quiet"], tmp_path)
+    assert one_error_line(rc, err).startswith(f"error: {scenario}: controller.type: controller 'mine' {says}"), err
     assert not (tmp_path / "run").exists()
 
 
@@ -216,7 +206,7 @@ def test_an_exception_mid_run_keeps_the_ticks_before_it(tmp_path):
     """Raising at tick 20 stops the run as diverged: exit 3, one line naming the exception and the
     plugin's line, and ticks 0-19 written (a user's SystemExit or error never loses a run)."""
     scenario = write_plugin(tmp_path, _FAILING.format(uses_graph=True, body="if k == 20:\n            1 / 0"))
-    rc, out, err = cli("run", scenario, "--out", tmp_path / "run", "--quiet", cwd=tmp_path)
+    rc, out, err = run_cli(["run", scenario, "--out", tmp_path / "run", "--quiet"], tmp_path)
     assert rc == 3
     assert err.count("\n") == 1 and err.startswith(
         "error: controller 'mine' raised at t=0.200 s: ZeroDivisionError: division by zero (my_plugin.py:9)"), err
@@ -234,7 +224,7 @@ def test_a_controller_that_uses_no_graph_runs_without_one(tmp_path):
     end = text.index("\n", text.index("edges:", start))
     scenario.write_text(text[:start] + text[end + 1:])
     assert "graph" not in api.load(scenario).to_dict()
-    rc, out, err = cli("run", scenario, "--out", tmp_path / "run", "--quiet", cwd=tmp_path)
+    rc, out, err = run_cli(["run", scenario, "--out", tmp_path / "run", "--quiet"], tmp_path)
     assert rc == 0, err
     assert json.loads((tmp_path / "run" / "metrics.json").read_text())["status"] == "complete"
 
@@ -340,20 +330,20 @@ def _plugin_run(tmp_path):
     data = yaml.safe_load((ROOT / "scenarios" / "paper_example1_consensus.yaml").read_text())
     data.update(duration=0.3, plugins=[str(plugin)], controller={"type": f"theirs_{tmp_path.name[-12:]}", "speed": 0.2})
     (tmp_path / "s.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
-    rc, _, err = cli("run", tmp_path / "s.yaml", "--out", tmp_path / "run", "--quiet", cwd=tmp_path)
+    rc, _, err = run_cli(["run", tmp_path / "s.yaml", "--out", tmp_path / "run", "--quiet"], tmp_path)
     assert rc == 0, err
     return tmp_path / "run", plugin
 
 
 def test_reading_a_run_back_loads_its_recorded_plugin_and_says_when_it_changed_or_went(tmp_path):
     run, plugin = _plugin_run(tmp_path)
-    rc, out, err = cli("plot", run, "--out", tmp_path / "p1", cwd=tmp_path)
+    rc, out, err = run_cli(["plot", run, "--out", tmp_path / "p1"], tmp_path)
     assert rc == 0 and "their_zero.png" in out and err == "", err  # the plugin's own figure
     plugin.write_text(plugin.read_text() + "# edited\n")
-    rc, out, err = cli("plot", run, "--out", tmp_path / "p2", cwd=tmp_path)
+    rc, out, err = run_cli(["plot", run, "--out", tmp_path / "p2"], tmp_path)
     assert rc == 0 and "their_zero.png" in out and "has changed since the run" in err, err
     plugin.unlink()
-    rc, out, err = cli("plot", run, "--out", tmp_path / "p3", cwd=tmp_path)
+    rc, out, err = run_cli(["plot", run, "--out", tmp_path / "p3"], tmp_path)
     assert rc == 0 and "their_zero.png" not in out and "missing here" in err, err
 
 
@@ -365,9 +355,8 @@ def test_an_error_in_a_plugin_names_its_line_and_the_nearest_key(tmp_path):
     data = yaml.safe_load((ROOT / "scenarios" / "paper_example1_consensus.yaml").read_text())
     data.update(duration=0.1, plugins=[str(plugin)], controller={"type": "typo_ctl", "speed": 0.2})
     (tmp_path / "s.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
-    rc, _, err = cli("run", tmp_path / "s.yaml", "--out", tmp_path / "run", cwd=tmp_path)
-    assert rc == 2 and err.count("\n") == 1, err
-    assert "(did you mean 'speed'?) (typo.py:6)" in err
+    rc, _, err = run_cli(["run", tmp_path / "s.yaml", "--out", tmp_path / "run"], tmp_path)
+    one_error_line(rc, err, "(did you mean 'speed'?) (typo.py:6)")
 
 
 def test_a_plugin_already_imported_by_name_is_not_run_again(tmp_path, monkeypatch):
