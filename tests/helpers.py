@@ -8,6 +8,9 @@
   module, the timeout and resource limits.
 - `one_error_line(rc, err, *says)`: the refusal every command gives bad input: exit 2, one
   `error:` line on stderr (no traceback) containing each of `says`.
+- `consensus_scenario()` / `lphi_scenario()` and `write_run(path, data, backend)`: runs for the
+  readers' tests (figures, exports), made by the real simulator and writer, so that they have the
+  format a user's runs have.
 """
 
 from __future__ import annotations
@@ -122,3 +125,33 @@ def small_lphi() -> dict:
             ],
         },
     }
+
+
+def consensus_scenario(duration: float = 10.0, dt: float = 0.05) -> dict:
+    """Paper Example 1 (SPEC §9) on a coarse grid: 5 robots, leader reference V_ref = 1, θ_ref = π/4."""
+    data = load_scenario_dict("paper_example1_consensus")
+    data.update(duration=duration, control_dt=dt)
+    return data
+
+
+def lphi_scenario(duration: float = 10.0, dt: float = 0.05) -> dict:
+    """An l–φ run on a coarse grid: F1 and F2 follow the leader L0, which turns from t = 3 s."""
+    return {
+        "schema": 1, "name": "paper-example-2-lphi", "notes": "F1 and F2 follow L0", "seed": 0,
+        "duration": duration, "control_dt": dt, "robot": "p3dx",
+        "robots": [{"name": "L0", "pose": [0.0, 0.0, 0.0]}, {"name": "F1", "pose": [0.0, 2.0, 0.0]},
+                   {"name": "F2", "pose": [0.0, 4.0, 0.0]}],
+        "leader": {"robot": "L0", "inputs": [[0.0, 0.5, 0.0], [3.0, 0.5, 0.2]]},
+        "controller": {"type": "lphi", "k_v": 1.0, "k_w": 1.0, "cos_eps": 0.01, "d_min": 1e-3,
+                       "pairs": [{"follower": "F1", "leader": "L0", "distance": 1.0, "angle": 0.5},
+                                 {"follower": "F2", "leader": "L0", "distance": 1.5, "angle": -0.5}]},
+    }
+
+
+def write_run(path: Path, data: dict, backend: str = "kinematic"):
+    """Run the scenario `data` on `backend` with the real simulator and writer into the run
+    directory `path`; returns the run read back with the project's loader (`results.load`)."""
+    from mjformation import api, results
+
+    scenario = api.load(write_yaml(Path(path).with_suffix(".yaml"), data))
+    return results.load(api.run(scenario, backend=backend, out=path).path)

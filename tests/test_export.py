@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 import scipy.io
 
-import _fakeruns
 from mjformation import export
 from mjformation.geometry import wrap
+
+from helpers import consensus_scenario, lphi_scenario, write_run
 
 BASE_COLUMNS = ["t", "tick", "robot", "x", "y", "theta", "v", "w", "v_cmd", "w_cmd", "v_applied", "w_applied"]
 PHYSICS_COLUMNS = ["wheel_target_R", "wheel_target_L", "wheel_speed_R", "wheel_speed_L", "wheel_torque_R",
@@ -28,8 +29,8 @@ ROBOT_ARRAYS = {  # npz key -> its columns in robots.csv
 def runs(tmp_path_factory):
     root = tmp_path_factory.mktemp("runs")
     return {
-        "ck": _fakeruns.load(_fakeruns.consensus_run(root / "ck", "kinematic", duration=3.0)),
-        "lp": _fakeruns.load(_fakeruns.lphi_run(root / "lp", "physics", duration=3.0)),
+        "ck": write_run(root / "ck", consensus_scenario(duration=3.0), "kinematic"),
+        "lp": write_run(root / "lp", lphi_scenario(duration=3.0), "physics"),
     }
 
 
@@ -125,9 +126,9 @@ def test_metrics_csv_is_flat(runs, tmp_path):
     m = dict(rows)
     assert m["status"] == "complete"
     assert m["provenance.backend"] == "kinematic"
-    assert m["convergence_time_heading"] == ""  # null
-    assert float(m["saturation_fraction.per_robot.F1"]) == 0.25
-    assert json.loads(m["min_separation.pair"]) == ["F1", "F2"]
+    assert run.metrics["convergence_time_heading"] is None and m["convergence_time_heading"] == ""  # null
+    assert float(m["saturation_fraction.per_robot.F1"]) == run.metrics["saturation_fraction"]["per_robot"]["F1"] > 0
+    assert json.loads(m["min_separation.pair"]) == run.metrics["min_separation"]["pair"] == ["F2", "F3"]
 
 
 @pytest.mark.parametrize("which", ["ck", "lp"])
@@ -151,9 +152,12 @@ def test_mat_reads_back_with_scipy(runs, tmp_path, which):
     metrics = s["metrics"]
     assert metrics["status"] == "complete"
     assert metrics["provenance"]["backend"] == run.backend
-    assert metrics["saturation_fraction"]["per_robot"]["F1"] == 0.25
-    assert np.asarray(metrics["convergence_time_heading"]).size == 0  # null -> []
-    assert list(metrics["min_separation"]["pair"]) == ["F1", "F2"]
+    assert metrics["saturation_fraction"]["per_robot"]["F1"] == run.metrics["saturation_fraction"]["per_robot"]["F1"] > 0
+    nulls = [k for k, v in run.metrics.items() if v is None]  # the consensus run's heading has not converged
+    assert nulls or which == "lp"
+    for k in nulls:
+        assert np.asarray(metrics[k]).size == 0, k  # null -> []
+    assert list(metrics["min_separation"]["pair"]) == run.metrics["min_separation"]["pair"]
     assert json.loads(s["metrics_json"]) == run.metrics
     assert s["scenario_yaml"] == (run.path / "scenario.yaml").read_text()
 

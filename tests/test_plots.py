@@ -12,19 +12,20 @@ import sys
 import numpy as np
 import pytest
 
-import _fakeruns
 from mjformation import plots
 from mjformation.geometry import pair_errors, pair_geometry, wrap
+
+from helpers import consensus_scenario, lphi_scenario, write_run
 
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     root = tmp_path_factory.mktemp("runs")
     return {
-        "ck": _fakeruns.load(_fakeruns.consensus_run(root / "ck", "kinematic")),
-        "cp": _fakeruns.load(_fakeruns.consensus_run(root / "cp", "physics")),
-        "lk": _fakeruns.load(_fakeruns.lphi_run(root / "lk", "kinematic")),
-        "lp": _fakeruns.load(_fakeruns.lphi_run(root / "lp", "physics")),
+        "ck": write_run(root / "ck", consensus_scenario(), "kinematic"),
+        "cp": write_run(root / "cp", consensus_scenario(), "physics"),
+        "lk": write_run(root / "lk", lphi_scenario(), "kinematic"),
+        "lp": write_run(root / "lp", lphi_scenario(), "physics"),
     }
 
 
@@ -337,9 +338,10 @@ def test_write_plots_rejects_bad_requests(runs, tmp_path):
 
 def test_no_pyplot_state(runs):
     """Figures are built without pyplot: nothing registered globally, nothing to close."""
-    code = ("import sys, _fakeruns, pathlib, tempfile; from mjformation import plots\n"
+    code = ("import sys, pathlib, tempfile; from mjformation import plots\n"
+            "from helpers import consensus_scenario, write_run\n"
             "d = pathlib.Path(tempfile.mkdtemp())\n"
-            "plots.figures(_fakeruns.load(_fakeruns.consensus_run(d / 'r', duration=1.0)))\n"
+            "plots.figures(write_run(d / 'r', consensus_scenario(duration=1.0)))\n"
             "print('matplotlib.pyplot' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                          cwd=str(__import__("pathlib").Path(__file__).parent))

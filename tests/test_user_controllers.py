@@ -14,7 +14,7 @@ import yaml
 from mjformation import MjformationNote, api, register_controller
 from mjformation.simulate import simulate
 
-from helpers import ROOT, one_error_line, run_cli
+from helpers import ROOT, consensus_scenario, one_error_line, run_cli, write_run
 
 EX1 = ROOT / "scenarios" / "paper_example1_consensus.yaml"
 DISPLACEMENT = ROOT / "examples" / "displacement_formation.yaml"
@@ -292,10 +292,10 @@ def test_a_run_whose_controller_is_not_registered_gets_the_generic_figures_and_t
     """A run directory of a controller whose plugin cannot be found here: the generic figures and
     tables, and a note saying why; never an error."""
 
-    from _fakeruns import consensus_run, load
     from mjformation import export, plots
+    from mjformation.results import load
 
-    path = consensus_run(tmp_path / "run", duration=2.0)
+    path = write_run(tmp_path / "run", consensus_scenario(duration=2.0)).path
     data = yaml.safe_load((path / "scenario.yaml").read_text())
     data["plugins"] = [str(tmp_path / "gone" / "their_plugin.py")]
     data["controller"] = {"type": "theirs", "gain": 1.0}
