@@ -135,7 +135,6 @@ class Channel:
         if len(set(zip(self.src.tolist(), self.dst.tolist()))) != self.E:
             raise ValueError("a link is listed twice: each sender -> receiver pair is one link of the channel")
         self.ideal = spec is None
-        self.k_last = -1
         self._gathered, self._payload_shape = None, None  # ideal channel: the buffer of payload[src]
         if self.ideal:
             return
@@ -169,7 +168,6 @@ class Channel:
     def exchange(self, k: int, payload: np.ndarray) -> np.ndarray:
         """Send this tick's messages, deliver what arrives now, return what each receiver uses."""
         if self.ideal:
-            self.k_last = k
             out = self._gathered
             if payload.shape != self._payload_shape or out.dtype != payload.dtype:
                 out = self._gathered = np.empty((self.E, *payload.shape[1:]), dtype=payload.dtype)
@@ -181,7 +179,6 @@ class Channel:
             self.buf = np.zeros((self.size, self.E, payload.shape[1]))
         self._send(k, payload)
         self._receive(k)
-        self.k_last = k
         return self.held
 
     def _send(self, k: int, payload: np.ndarray) -> None:

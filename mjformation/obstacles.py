@@ -114,10 +114,6 @@ class ObstacleSet:
         return np.where(self.kind == BOX, np.hypot(self.half[:, 0], self.half[:, 1]), self.half[:, 0])
 
     @cached_property
-    def bound_max(self) -> float:
-        return float(self.bound.max()) if len(self) else 0.0
-
-    @cached_property
     def cos_yaw(self) -> np.ndarray:
         return np.cos(self.yaw)
 

@@ -433,11 +433,6 @@ class WorldIndex:
         """(x, y, θ) per robot (N, 3), θ wrapped."""
         return np.column_stack([self.position(data)[:, :2], self.heading(data)])
 
-    def up_z(self, data: mujoco.MjData) -> np.ndarray:
-        """z component of each chassis's up axis: 1 − 2(qx² + qy²) (1 upright, < 0 upside down)."""
-        q = data.qpos[self.free_q[:, 4:6]]
-        return 1.0 - 2.0 * (q * q).sum(axis=1)
-
     def wheel_speed(self, data: mujoco.MjData) -> np.ndarray:
         """Wheel joint speeds (ω_R, ω_L) per robot (N, 2), relative to the chassis."""
         return data.qvel[self.wheel_v]

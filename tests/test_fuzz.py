@@ -25,7 +25,6 @@ import random
 import subprocess
 import sys
 import time
-import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -372,12 +371,6 @@ def _write(case: Case, path: Path) -> None:
         path.write_text(case.payload, encoding="utf-8")
     else:
         path.write_text(yaml.safe_dump(case.payload, sort_keys=False, allow_unicode=True), encoding="utf-8")
-
-
-def _signature(exc: BaseException) -> tuple[str, str]:
-    frames = [f for f in traceback.extract_tb(exc.__traceback__) if "mjformation" in f.filename
-              and "/tests/" not in f.filename]
-    return type(exc).__name__, frames[-1].name if frames else "?"
 
 
 def call_main(argv) -> tuple[object, str, str]:

@@ -568,7 +568,6 @@ def test_missing_script_is_exit_2(capsys, tmp_path):
 
 
 def test_seed_makes_random_initial_conditions_reproducible(capsys, tmp_path):
-    body = ("import random\nr2 = None\n" if False else "") + ""
     script = tmp_path / "rand.py"
     script.write_text("import numpy as np\nfrom rps.robotarium import Robotarium\n"
                       "r = Robotarium(number_of_robots=4, show_figure=False)\n"

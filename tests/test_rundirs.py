@@ -179,7 +179,7 @@ def test_a_name_too_long_is_refused_before_any_work(runs, tmp_path, capsys, monk
             "render": ["render", runs["kin"], "--size", "64x48", "--quiet", "--out", tmp_path / f"{long}.mp4"],
             "plot": ["plot", runs["kin"], "--out", tmp_path / long]}[verb]
     _no_work(monkeypatch)
-    rc, out, err = _main(argv, capsys)  # a long scenario name may also be refused as such (scenario.py)
+    rc, out, err = _main(argv, capsys)  # a long scenario name may also be refused as such (mjformation.scenario)
     one_error_line(rc, err, *(["bytes; this file system allows at most 255"] if verb != "run-default" else []))
     assert _listing(tmp_path) == ["s.yaml"]
 
