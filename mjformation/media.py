@@ -6,7 +6,7 @@
   `mjformation.media.mediapy_module()` (or `mediapy.set_ffmpeg(mjformation.media.ffmpeg_exe())`)
   once.
 - `read_video(path)` reads a video back into frames. `mediapy.read_video` cannot be used here: it
-  passes `-vsync`, an option that the wheel's ffmpeg (9.x) no longer accepts.
+  passes `-vsync`, an option that the wheel's ffmpeg (9.x) does not accept.
 """
 
 from __future__ import annotations

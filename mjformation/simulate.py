@@ -59,7 +59,7 @@ class Result(RunArrays):
     wall_time: float = 0.0
     error: str | None = None
     signum: int | None = None
-    metrics: dict | None = None  # with record_dt: metrics.compute over every tick, which `arrays` no longer hold
+    metrics: dict | None = None  # with record_dt: metrics.compute over every tick, which the thinned `arrays` do not hold
 
 
 def simulate(scenario, backend: str = "kinematic", progress: bool = False) -> Result:

@@ -11,7 +11,7 @@ cases run in a real `python -m mjformation` subprocess to prove stderr carries n
 
 Cases of their own below cover the inputs that must be refused rather than run: overflowing numbers
 and times, negative seeds, unbounded tick counts and latencies, absurd timesteps, deep YAML and
-enormous fleets (B1–B9).
+enormous fleets.
 """
 
 from __future__ import annotations
@@ -507,7 +507,7 @@ def _strip_known_noise(err: str) -> str:
     return "\n".join(ln for ln in err.splitlines() if not ln.startswith("WARNING: Nan, Inf"))
 
 
-# --- inputs that must be refused, one case each (B1–B9) ------------------------------------------
+# --- inputs that must be refused, one case each ------------------------------------------------
 
 
 def _base_text(**changes) -> str:

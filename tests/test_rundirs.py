@@ -254,9 +254,9 @@ def _npz_with(src: Path, dst: Path, member: str, header: dict, data: bytes) -> P
     return dst
 
 
-def test_an_npz_header_declaring_a_huge_shape_isone_error_line(runs, tmp_path, capsys):
-    """Declared 120 TB in 64 bytes: refused from the header, before any array is read (today a
-    MemoryError traceback in export, plot, render and --ghosts)."""
+def test_an_npz_header_declaring_a_huge_shape_is_one_error_line(runs, tmp_path, capsys):
+    """Declared 120 TB in 64 bytes: refused from the header, before any array is read (not a
+    MemoryError traceback in export, plot, render or --ghosts)."""
     bad = _npz_with(runs["kin"], tmp_path / "bad", "pose",
                     {"descr": "<f8", "fortran_order": False, "shape": (10**12, 5, 3)}, b"\0" * 64)
     says = [f"{bad / 'results.npz'}: pose: its header declares shape (1000000000000, 5, 3)", "but the archive holds 64"]
