@@ -4,14 +4,12 @@ from __future__ import annotations
 
 import json
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+from helpers import ROOT, run_cli
 
 
 def readme_api_example() -> str:
@@ -50,12 +48,9 @@ def test_the_readme_example_runs_and_makes_its_outputs(api_run):
 def test_api_numbers_match_the_command_lines_metrics(api_run, tmp_path, backend):
     _, ns = api_run
     out = tmp_path / backend
-    proc = subprocess.run(
-        [sys.executable, "-m", "mjformation", "run", str(ROOT / "scenarios/paper_example1_consensus.yaml"),
-         "--set", "duration=10", "--backend", backend, "--out", str(out)],
-        capture_output=True, text=True, timeout=600,
-    )
-    assert proc.returncode == 0, proc.stderr
+    rc, _, err = run_cli(["run", ROOT / "scenarios/paper_example1_consensus.yaml", "--set", "duration=10",
+                          "--backend", backend, "--out", out], tmp_path)
+    assert rc == 0, err
     cli = json.loads((out / "metrics.json").read_text())
     api = (ns["kin"] if backend == "kinematic" else ns["phys"]).metrics
     strip = lambda m: {k: v for k, v in m.items() if k != "provenance"}  # noqa: E731

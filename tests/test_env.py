@@ -3,10 +3,7 @@
 from __future__ import annotations
 
 import math
-import os
-import subprocess
 import sys
-from pathlib import Path
 
 import dm_env
 import numpy as np
@@ -20,7 +17,8 @@ from mjformation.env import FormationTask, expert_policy, make_env
 from mjformation.geometry import wrap
 from mjformation.simulate import simulate
 
-ROOT = Path(__file__).resolve().parents[1]
+from helpers import ROOT, cli_env, run_cli
+
 LPHI = ROOT / "scenarios" / "paper_example2_lphi_apart.yaml"
 CONSENSUS = ROOT / "scenarios" / "paper_example1_consensus.yaml"
 P3DX_V, P3DX_W = 1.2, 2 * 1.2 / 0.33  # max_speed, 2·max_speed/b
@@ -247,17 +245,14 @@ def test_formation_task_rejects_a_fleet_without_followers(lphi_data):
 
 
 # --- the viewer entry point -------------------------------------------------------------------
-def _run_module(*args):
-    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
-    env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-    return subprocess.run([sys.executable, "-m", "mjformation.env", *map(str, args)], env=env,
-                          capture_output=True, text=True, timeout=600)
+def _viewer_without_display(*args):
+    return run_cli(args, ROOT, module="mjformation.env", env=cli_env(DISPLAY=None, WAYLAND_DISPLAY=None))
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="display detection is X11/Wayland")
 def test_viewer_without_display_exits_2():
-    proc = _run_module(LPHI)
-    assert proc.returncode == 2, proc.stderr
-    assert "no display" in proc.stderr
-    proc = _run_module(ROOT / "scenarios" / "missing.yaml")
-    assert proc.returncode == 2 and proc.stderr.startswith("error:")
+    rc, _, err = _viewer_without_display(LPHI)
+    assert rc == 2, err
+    assert "no display" in err
+    rc, _, err = _viewer_without_display(ROOT / "scenarios" / "missing.yaml")
+    assert rc == 2 and err.startswith("error:")

@@ -184,11 +184,7 @@ def test_a_closed_stdout_is_no_error(tmp_path, argv):
 
 
 def test_the_environment_viewer_answers_like_the_command_line(tmp_path):
-    rc, out, err = _module(["mjformation.env"], tmp_path)
+    rc, out, err = run_cli([], tmp_path, module="mjformation.env")
     assert rc == 2 and err.startswith("error: python -m mjformation.env: the following arguments are required")
 
 
-def _module(args, cwd):
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.run([sys.executable, "-m", *args], capture_output=True, text=True, cwd=cwd, env=env, timeout=600)
-    return proc.returncode, proc.stdout, proc.stderr
