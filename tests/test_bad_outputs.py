@@ -1,6 +1,6 @@
 """Where the secondary commands write, and their options: one `error:` line and exit 2, nothing
-written (SPEC §8.2). Found by an audit: unwritable `--out`s gave tracebacks, `--fps 1e6` ran for
-15 minutes, an export that failed half-way left files, `compare` wrote half a comparison."""
+written (SPEC §8.2): unwritable `--out`s, render options out of range (`--fps 1e6`), an export that fails
+half-way (no files left), a `compare` that cannot finish (no half comparison)."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ import yaml
 from mjformation import cli, results
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from conftest import ROOT, small_consensus, write_yaml  # noqa: E402
+from helpers import ROOT, one_error_line, small_consensus, write_yaml  # noqa: E402
 
 EX2 = ROOT / "scenarios" / "paper_example2_lphi.yaml"
 
@@ -42,8 +42,8 @@ def _main(argv, capsys):
 
 def _refused(argv, capsys, says: str):
     rc, out, err = _main(argv, capsys)
-    assert rc == 2 and out == "", (rc, out, err)
-    assert err.count("\n") == 1 and err.startswith("error: ") and says in err, err
+    one_error_line(rc, err, says)
+    assert out == "", out
 
 
 @pytest.mark.parametrize("verb", ["plot", "export-csv", "export-mat", "render"])

@@ -1,4 +1,4 @@
-"""Property-based tests (Hypothesis) over random and extreme fleet states (issue 6, part 1).
+"""Property-based tests (Hypothesis) over random and extreme fleet states.
 
 Every controller and the wheel limits (SPEC §2, §5) are fed fleet states that break naive code:
 coincident robots (D = 0), exactly singular l–φ geometry (α, β = ±π/2 built from the poses),
@@ -34,7 +34,7 @@ from mjformation.robot import FleetLimits, Limiter, apply_limits, unicycle, whee
 from mjformation.simulate import simulate
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from conftest import small_consensus, small_lphi  # noqa: E402
+from helpers import small_consensus, small_lphi  # noqa: E402
 
 SETTINGS = settings(max_examples=60, deadline=None, derandomize=True,
                     suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])

@@ -16,7 +16,7 @@ from mjformation.geometry import wrap
 from mjformation.metrics import convergence_time
 from mjformation.simulate import simulate
 
-from conftest import SCENARIOS, small_consensus, small_lphi, write_yaml
+from helpers import SCENARIOS, run_cli, small_consensus, small_lphi, write_yaml
 
 STAMP = re.compile(r"\d{8}-\d{6}(-\d+)?")
 
@@ -53,7 +53,7 @@ def test_default_directory_latest_link_and_distinct_runs(tmp_path, monkeypatch, 
     assert sorted(p.name for p in base.iterdir()) == sorted([d.name for d in made] + ["latest"])
 
 
-def test_default_directory_through_a_subprocess(tmp_path, run_cli):
+def test_default_directory_through_a_subprocess(tmp_path):
     path = write_yaml(tmp_path / "ok.yaml", small_lphi())
     rc, out, err = run_cli(["run", path, "--quiet"], cwd=tmp_path)
     assert rc == 0, err
@@ -82,7 +82,7 @@ def test_out_with_results_is_refused_unless_overwrite(tmp_path, capsys):
 
 def test_an_empty_out_directory_made_beforehand_is_used(tmp_path, capsys):
     """`mkdir out && mjformation run S --out out`: an empty directory holds no results, so it is
-    the run's directory (it was once refused after the whole run, its results left in a hidden
+    the run's directory (not refused after the whole run with its results left in a hidden
     sibling)."""
     out_dir = tmp_path / "out"
     out_dir.mkdir()

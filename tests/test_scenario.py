@@ -17,7 +17,7 @@ from mjformation.controllers import REGISTRY
 from mjformation.schema import ScenarioError, parse_number
 from mjformation.simulate import simulate
 
-from conftest import SCENARIOS, small_consensus, write_yaml
+from helpers import SCENARIOS, small_consensus, write_yaml
 
 SHIPPED = sorted(p.stem for p in SCENARIOS.glob("*.yaml"))
 
@@ -247,7 +247,7 @@ def test_schema_lists_every_key_and_is_generated(capsys):
 
 def test_encoder_noise_needs_odometry():
     """Only odometry reads the encoders: noise on them under `sensing: truth` would silently do
-    nothing (an audit found the run bit-identical to the noiseless one)."""
+    nothing (the run would be bit-identical to the noiseless one)."""
     data = small_consensus()
     data["physics"] = {"encoder_noise": 0.5}
     with pytest.raises(ScenarioError, match=r"physics.encoder_noise: only odometry reads the wheel encoders"):
