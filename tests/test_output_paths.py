@@ -9,7 +9,7 @@ import os
 
 import pytest
 
-from conftest import run_cli, small_consensus, write_yaml
+from helpers import run_cli, small_consensus, write_yaml
 
 AT_IMPORT = """
 import os, tempfile

@@ -74,13 +74,18 @@ def _with_file_limit(args, cwd, limit: int):
                    env=cli_env(MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl")))
 
 
-def test_a_full_disk_after_the_run_says_so_keeps_the_metrics_and_leaves_nothing(tmp_path):
+def test_a_full_disk_after_the_run_says_so_keeps_the_metrics_and_leaves_nothing(tmp_path, tmp_path_factory):
     """The run completes, results.npz (430 kB) cannot be written: one line saying the run finished
     and nothing was kept on disk, its metrics.json on stdout, and neither the run directory, its
     transient nor the directories made for it (`runs/<name>/<backend>/`) left to fill the disk."""
     data = small_consensus()
     data["duration"] = 100.0
     scen = write_yaml(tmp_path / "s.yaml", data)
+    # The same run, short and unlimited, first: numba's compiled kernels are then in its on-disk
+    # cache, which the limited run could not write (a fresh checkout has none).
+    warm = tmp_path_factory.mktemp("warm")
+    rc, _, err = run_cli(["run", scen, "--set", "duration=0.5", "--out", warm / "run", "--quiet"], warm)
+    assert rc == 0, err
     for out in (["--out", tmp_path / "deep" / "run"], []):
         rc, stdout, err = _with_file_limit(["run", scen, "--quiet", *out], tmp_path, 64 * 1024)
         one_error_line(rc, err, "the run finished (complete, 2001 of 2001 ticks)", "nothing was left on disk",
