@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import io
 import json
 import os
 import platform
@@ -42,14 +41,14 @@ MARKER = re.compile(r"^<!-- generated: (?P<name>[a-z0-9-]+) -->\n(?P<body>.*?)^<
 
 
 def schema_block() -> str:
-    """The output of `mjformation schema`, verbatim."""
-    out = io.StringIO()
-    from mjformation import cli
+    """The output of `mjformation schema`, verbatim, from a fresh interpreter: the schema lists the
+    registered controller types, and a process that imported a user plugin has one more."""
+    import subprocess
 
-    with contextlib.redirect_stdout(out):
-        code = cli.main(["schema"], program=False)
-    assert code == 0, "mjformation schema failed"
-    return "```text\n" + out.getvalue().rstrip() + "\n```\n"
+    proc = subprocess.run([sys.executable, "-m", "mjformation", "schema"], capture_output=True, text=True,
+                          cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")))
+    assert proc.returncode == 0, f"mjformation schema failed: {proc.stderr}"
+    return "```text\n" + proc.stdout.rstrip() + "\n```\n"
 
 
 def presets_block() -> str:

@@ -235,8 +235,8 @@ def test_a_latest_that_is_a_directory_is_left_alone_with_a_note(tmp_path, capsys
     (latest / "mine.txt").write_text("a user's file\n")
     rc, out, err = _main(["run", scen, "--quiet"], capsys)
     assert rc == 0
-    assert err == (f"note: {Path('runs/small-consensus/kinematic/latest')} is not a link but a directory: "
-                   "left as it is, and not pointed at this run\n")
+    assert err == (f"note: {Path.cwd() / 'runs/small-consensus/kinematic/latest'} is not a link but a directory: "
+                   "left as it is, and not pointed at this run\n")  # `run` plans its paths absolute
     assert (Path(out.strip()) / "results.npz").is_file()
     assert sorted(p.name for p in latest.iterdir()) == ["mine.txt"]
     assert _hidden(tmp_path) == []  # no `.latest-<pid>` link left beside it
