@@ -425,8 +425,10 @@ def test_distance_sensors_read_a_wall_and_a_robot_at_known_distances(backend):
     """r0 faces the east wall, r1 and r2 face each other; the front sensor sits 0.05 m ahead of the robot
     centre, which is 0.01 m ahead of the axle. Readings: the truth within rps's noise model."""
     ic = np.array([[1.0, -1.0, -0.4], [0.5, -0.5, -0.5], [0.0, 0.0, np.pi]])
-    r = Robotarium(number_of_robots=3, show_figure=False, initial_conditions=ic, backend=backend,
-                   use_distance_sensors=True, arena="walls", seed=3)
+    with warnings.catch_warnings():  # on kinematic the walls are sensed only, which a note says
+        warnings.filterwarnings("ignore", "arena=walls", MjformationNote)
+        r = Robotarium(number_of_robots=3, show_figure=False, initial_conditions=ic, backend=backend,
+                       use_distance_sensors=True, arena="walls", seed=3)
     reads = np.array([(_still(r, 3), r.get_distances())[1] for _ in range(100)])  # (100, 7, N)
     wall = 1.6 - (1.0 + 0.06)  # 0.54 m
     robot = (-0.4 - 0.055) - (-1.0 + 0.06)  # r2 faces r1: its chassis front, 0.485 m
