@@ -37,6 +37,15 @@ def _owner(name: str, modules: dict[str, Path]) -> str | None:
     return name or None
 
 
+def from_base(node: ast.ImportFrom, module: str, is_package: bool) -> str:
+    """The absolute module a `from ... import` in `module` names (`from ..a import b` → `pkg.a`)."""
+    if not node.level:
+        return node.module or ""
+    parts = module.split(".")
+    keep = len(parts) - node.level + (1 if is_package else 0)
+    return ".".join(parts[:keep] + ([node.module] if node.module else []))
+
+
 def imports_of(module: str, file: Path, modules: dict[str, Path]) -> set[str]:
     """The package modules that `module` imports anywhere in its file (top level or in a function).
 
@@ -49,12 +58,7 @@ def imports_of(module: str, file: Path, modules: dict[str, Path]) -> set[str]:
         if isinstance(node, ast.Import):
             targets = [alias.name for alias in node.names]
         elif isinstance(node, ast.ImportFrom):
-            if node.level:
-                parts = module.split(".")
-                keep = len(parts) - node.level + (1 if is_package else 0)
-                base = ".".join(parts[:keep] + ([node.module] if node.module else []))
-            else:
-                base = node.module or ""
+            base = from_base(node, module, is_package)
             targets = [f"{base}.{alias.name}" if f"{base}.{alias.name}" in modules else base for alias in node.names]
         else:
             continue
@@ -195,12 +199,7 @@ def private_crossings(package: Path = PACKAGE) -> list[str]:
         aliases: dict[str, str] = {}  # local name -> package module it is bound to
         for node in ast.walk(tree):
             if isinstance(node, ast.ImportFrom):
-                if node.level:
-                    parts = module.split(".")
-                    keep = len(parts) - node.level + (1 if is_package else 0)
-                    base = ".".join(parts[:keep] + ([node.module] if node.module else []))
-                else:
-                    base = node.module or ""
+                base = from_base(node, module, is_package)
                 if _owner(base, modules) is None:
                     continue
                 for alias in node.names:
