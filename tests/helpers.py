@@ -155,3 +155,16 @@ def write_run(path: Path, data: dict, backend: str = "kinematic"):
 
     scenario = api.load(write_yaml(Path(path).with_suffix(".yaml"), data))
     return results.load(api.run(scenario, backend=backend, out=path).path)
+
+
+def main_in_process(argv, capsys):
+    """`mjformation ARGV` in this process (`cli.main`) → (rc, stdout, stderr) as captured by pytest's
+    `capsys`; an argparse usage error's SystemExit gives its code."""
+    from mjformation import cli
+
+    try:
+        rc = cli.main([str(a) for a in argv])
+    except SystemExit as exc:
+        rc = exc.code
+    cap = capsys.readouterr()
+    return rc, cap.out, cap.err

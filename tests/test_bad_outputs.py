@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 import yaml
 
-from mjformation import cli, results
+from mjformation import results
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from helpers import ROOT, one_error_line, small_consensus, write_yaml  # noqa: E402
+from helpers import ROOT, main_in_process, one_error_line, small_consensus, write_yaml  # noqa: E402
 
 EX2 = ROOT / "scenarios" / "paper_example2_lphi.yaml"
 
@@ -31,13 +31,7 @@ def afile(tmp_path):
     return path
 
 
-def _main(argv, capsys):
-    try:
-        rc = cli.main([str(a) for a in argv])
-    except SystemExit as exc:  # argparse usage errors
-        rc = exc.code
-    cap = capsys.readouterr()
-    return rc, cap.out, cap.err
+_main = main_in_process
 
 
 def _refused(argv, capsys, says: str):

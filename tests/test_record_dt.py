@@ -12,11 +12,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mjformation import api, arrays, cli, export, plots, results
+from mjformation import api, arrays, export, plots, results
 from mjformation.simulate import simulate
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from helpers import small_consensus, write_yaml  # noqa: E402
+from helpers import main_in_process, small_consensus, write_yaml  # noqa: E402
 
 DT = 0.01
 
@@ -109,11 +109,8 @@ def test_the_memory_check_counts_the_recorded_ticks(monkeypatch):
 
 
 def _main(argv, capsys):
-    try:
-        rc = cli.main([str(a) for a in argv])
-    except SystemExit as exc:
-        rc = exc.code
-    return rc, capsys.readouterr().err
+    rc, _, err = main_in_process(argv, capsys)
+    return rc, err
 
 
 @pytest.mark.parametrize("value,says", [

@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 import yaml
 
-from mjformation import api, arrays, cli, results
+from mjformation import api, arrays, results
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from helpers import small_consensus, write_yaml  # noqa: E402
+from helpers import main_in_process, small_consensus, write_yaml  # noqa: E402
 
 
 def _everything() -> dict:
@@ -156,11 +156,8 @@ def test_arrays_of_a_feature_the_run_does_not_have_are_refused(runs, tmp_path, k
 
 
 def _main(argv, capsys):
-    try:
-        rc = cli.main([str(a) for a in argv])
-    except SystemExit as exc:
-        rc = exc.code
-    return rc, capsys.readouterr().err
+    rc, _, err = main_in_process(argv, capsys)
+    return rc, err
 
 
 @pytest.mark.parametrize("damage", ["safe_cmd-as-text", "safety_infeasible-yes", "obstacle_contact_with-99",

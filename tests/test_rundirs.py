@@ -23,21 +23,15 @@ import numpy as np
 import pytest
 import yaml
 
-from mjformation import api, cli, results, rundir
+from mjformation import api, results, rundir
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from helpers import cli_env, one_error_line, run_cli, small_consensus, write_yaml  # noqa: E402
+from helpers import cli_env, main_in_process, one_error_line, run_cli, small_consensus, write_yaml  # noqa: E402
 
 NAME_MAX = 255
 
 
-def _main(argv, capsys):
-    try:
-        rc = cli.main([str(a) for a in argv])
-    except SystemExit as exc:
-        rc = exc.code
-    cap = capsys.readouterr()
-    return rc, cap.out, cap.err
+_main = main_in_process
 
 
 def _listing(root: Path) -> list[str]:
