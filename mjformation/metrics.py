@@ -6,14 +6,16 @@ Every value is JSON-safe: no NaN or inf (undefined values are None → `null`).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from typing import Any, Callable, Mapping
 
-import numba
 import numpy as np
 
 from .channel import link_metrics
 from .geometry import wrap
 from .obstacles import ObstacleSet, clearance_series
 from .safety import safety_metrics
+from .streaming import ClosestPairs, PairwiseSum
 
 FLOOR_DISTANCE = 1e-3  # m
 FLOOR_ANGLE = 1e-3  # rad
@@ -45,137 +47,120 @@ def finite(x) -> float | None:
 
 def min_separation(t, pose, names) -> dict | None:
     """Smallest centre distance between any two robots over the run, with the pair and the time
-    (the first tick at which it occurs; of equal pairs at that tick, the one of the lowest indices).
+    (the first tick at which it occurs; of equal pairs at that tick, the one of the lowest indices):
+    `streaming.ClosestPairs` over every tick."""
+    pairs = ClosestPairs(pose.shape[1])
+    pairs.add(pose)
+    return _separation(pairs, t, names)
 
-    All pairs at once for small fleets; for large ones a grid search (`_closest_pairs`, compiled):
-    O(N) a tick where robots move less than a cell a tick, O(N log N) at worst, whatever the
-    fleet's extent, instead of O(N²).
-    """
-    n = pose.shape[1]
-    if n < 2 or len(t) == 0:
+
+def _separation(pairs: ClosestPairs, t, names) -> dict | None:
+    best = pairs.closest() if len(t) else None
+    if best is None:
         return None
-    best = (math.inf, 0, 0, 0)
-    if n > 64:
-        finite = np.isfinite(pose[:, :, :2]).all(axis=(1, 2))
-        last = len(t) if finite.all() else int(np.argmin(finite))  # stop at the first non-finite tick
-        if last:
-            best = _closest_pairs(pose[:last])
-    else:
-        iu, ju = np.triu_indices(n, 1)
-        chunk = max(1, 2_000_000 // max(1, len(iu)))
-        for a in range(0, len(t), chunk):
-            p = pose[a : a + chunk, :, :2]
-            d = np.hypot(p[:, iu, 0] - p[:, ju, 0], p[:, iu, 1] - p[:, ju, 1])
-            k, m = np.unravel_index(np.argmin(d), d.shape)
-            if d[k, m] < best[0]:
-                best = (float(d[k, m]), int(iu[m]), int(ju[m]), a + int(k))
     dist, i, j, k = best
-    if not math.isfinite(dist):
-        return None
     return {"distance": dist, "pair": [str(names[i]), str(names[j])], "t": float(t[k])}
 
 
-@numba.njit(cache=True, nogil=True)
-def _closest_pairs(pose):
-    """(distance, i, j, tick) of the closest pair over all ticks of `pose` (T, N, ≥2), N ≥ 2.
+@dataclass(frozen=True)
+class SeriesMetrics:
+    """Metrics of every tick in two steps, so that a run can measure them as it goes: `series(
+    scenario, arrays)` → {name: array with one row per tick}, computed row by row (any block of
+    consecutive ticks gives the rows of the whole run), and `summary(scenario, t, series)` →
+    metrics.json entries from the series of every tick. Called on a run's arrays, it is both."""
 
-    Tick 0 starts from an upper bound, the closest of the pairs adjacent in x order or in y order;
-    every later tick from the closest distance so far. A pair at most that far apart lies in the
-    same or adjacent cells of a grid of cells of that size, so only those pairs are compared, each
-    once: with the robots sorted by cell (column-major keys), a robot's own cell and the one above
-    it follow it in that order, and the three cells of the next column are found by a pointer that
-    only moves forward. The order of the previous tick is re-sorted by insertion (robots change
-    cells rarely: O(N) a tick), by a full sort where that would cost more. Cells are at least 2⁻²⁰
-    of the fleet's extent, so that cell keys fit in 64 bits."""
-    T, N = pose.shape[0], pose.shape[1]
-    x, y = pose[0, :, 0], pose[0, :, 1]
-    bound = np.inf
-    for c in (x, y):
-        o = np.argsort(c)
-        for m in range(N - 1):
-            bound = min(bound, math.hypot(x[o[m]] - x[o[m + 1]], y[o[m]] - y[o[m + 1]]))
-    best, a, b, tick = np.inf, 0, 0, 0
-    key = np.empty(N, np.int64)
-    order = np.arange(N)
-    sk = np.empty(N, np.int64)
-    for k in range(T):
-        limit = bound if k == 0 else best
-        if limit <= 0.0 and k > 0:
-            break  # two robots on one point: nothing can be closer
-        x, y = pose[k, :, 0], pose[k, :, 1]
-        x0, y0, x1, y1 = x.min(), y.min(), x.max(), y.max()
-        cell = max(limit, max(x1 - x0, y1 - y0) * 2.0**-20)
-        if cell <= 0.0:
-            cell = 1.0  # every robot on one point
-        ny = np.int64((y1 - y0) / cell) + 3
-        for i in range(N):
-            key[i] = (np.int64((x[i] - x0) / cell) + 1) * ny + np.int64((y[i] - y0) / cell) + 1
-        moves, budget = 0, 16 * N
-        for q in range(1, N):  # insertion sort of last tick's order
-            r, kr, p = order[q], key[order[q]], q - 1
-            while p >= 0 and key[order[p]] > kr:
-                order[p + 1] = order[p]
-                p -= 1
-                moves += 1
-            order[p + 1] = r
-            if moves > budget:
-                break
-        if moves > budget:
-            order = np.argsort(key, kind="mergesort")
-        for q in range(N):
-            sk[q] = key[order[q]]
-        fd, fi, fj = np.inf, 0, 0
-        nxt = 0
-        for q in range(N):
-            i, kq = order[q], sk[q]
-            for stop, start in ((kq + 1, q + 1), (kq + ny + 1, -1)):
-                if start < 0:  # the next column: cells kq + ny − 1 … kq + ny + 1
-                    while nxt < N and sk[nxt] < kq + ny - 1:
-                        nxt += 1
-                    start = nxt
-                r = start
-                while r < N and sk[r] <= stop:
-                    j = order[r]
-                    r += 1
-                    d = math.hypot(x[i] - x[j], y[i] - y[j])
-                    lo, hi = min(i, j), max(i, j)
-                    if d < fd or (d == fd and (lo < fi or (lo == fi and hi < fj))):
-                        fd, fi, fj = d, lo, hi
-        if fd < best:
-            best, a, b, tick = fd, fi, fj, k
-    return best, a, b, tick
+    series: Callable[[Any, Mapping[str, np.ndarray]], dict]
+    summary: Callable[[Any, np.ndarray, Mapping[str, np.ndarray]], dict]
+
+    def __call__(self, scenario, arrays) -> dict:
+        return self.summary(scenario, arrays["t"], self.series(scenario, arrays))
 
 
-def compute(result) -> dict:
+class TickMetrics:
+    """The metrics every run has (saturation, control effort, minimum separation) and the
+    controller type's where they are SeriesMetrics, accumulated over blocks of consecutive ticks
+    (`add`) and given by `entries` (the first entries of metrics.json, in their order).
+
+    The values are those of the arrays of every tick at once, to the last bit, whatever the blocks:
+    counts for the saturation, NumPy's pairwise sum for the effort (`streaming.PairwiseSum`), the
+    grid search for the separation, the controller's per-tick series kept (a few numbers a tick)
+    for its summary. A run that stopped early sums its effort over the tree of the whole planned
+    run (the ticks not run count 0), so that it does not depend on how the run was recorded."""
+
+    def __init__(self, scenario):
+        n = len(scenario.robots)
+        self.scenario, self.n, self.k = scenario, n, 0
+        self.saturated = np.zeros(n, dtype=np.int64)
+        self.effort = PairwiseSum(scenario.ticks * n * 2, square=True)  # the held commands of ticks 0 … T − 1
+        self.pairs = ClosestPairs(n)
+        kind = scenario.controller_type.metrics
+        self.controller = kind if isinstance(kind, SeriesMetrics) else None
+        self._series: dict[str, list] = {}
+        self._applied_last = None  # the newest tick's command: held over the next interval, if there is one
+
+    @staticmethod
+    def streams(scenario) -> bool:
+        """Whether the controller type's metrics can be accumulated tick by tick."""
+        return isinstance(scenario.controller_type.metrics, SeriesMetrics)
+
+    def add(self, arrays: Mapping[str, np.ndarray]) -> None:
+        """Feed the next consecutive ticks: `pose`, `applied`, `vel`, `saturated` with one row a tick."""
+        rows = len(arrays["pose"])
+        if rows == 0:
+            return
+        self.saturated += np.count_nonzero(arrays["saturated"], axis=0)
+        if self._applied_last is not None:
+            self.effort.add(self._applied_last)
+        self.effort.add(arrays["applied"][:-1])
+        self._applied_last = np.array(arrays["applied"][-1])
+        self.pairs.add(arrays["pose"])
+        if self.controller is not None:
+            for key, value in self.controller.series(self.scenario, arrays).items():
+                self._series.setdefault(key, []).append(value)
+        self.k += rows
+
+    def entries(self, t: np.ndarray, arrays: Mapping[str, np.ndarray] | None = None) -> dict:
+        """The metrics of the ticks fed (`t` their times); `arrays` (every tick) serve a controller
+        type whose metrics are not SeriesMetrics."""
+        sc, names = self.scenario, list(self.scenario.names)
+        per_robot = self.saturated / self.k  # counts of 0/1: exact, as NumPy's mean of each column
+        out: dict = {"saturation_fraction": {
+            "total": float(self.saturated.sum() / (self.k * self.n)),
+            "per_robot": {n: float(per_robot[i]) for i, n in enumerate(names)},
+        }}
+        # ∫ (v² + w²) dt with the zero-order hold: the command at t_k is held over [t_k, t_{k+1}).
+        out["control_effort"] = float(self.effort.total() * sc.control_dt)
+        out["min_separation"] = _separation(self.pairs, t, names)
+        if self.controller is not None:
+            series = {key: np.concatenate(parts) for key, parts in self._series.items()}
+            out.update(self.controller.summary(sc, t, series))
+        else:
+            out.update(sc.controller_type.metrics(sc, arrays))
+        return out
+
+
+def compute(result, every_tick: TickMetrics | None = None, t: np.ndarray | None = None) -> dict:
     """metrics.json content for a Result (status and provenance are added by results.metrics_of).
 
-    A diverged run's last ticks may hold huge values: their overflow to inf is expected here and
-    becomes `null` (json_safe), so NumPy's warnings about it would only add noise to the one
-    `error:` line."""
+    `every_tick`: the run's TickMetrics, fed every tick while it ran, and `t` the times of those
+    ticks, where its arrays hold only the recorded ticks (`record_dt`; the loop streams only runs
+    whose other metrics are empty). A diverged run's last ticks may hold huge values: their
+    overflow to inf is expected here and becomes `null` (json_safe), so NumPy's warnings about it
+    would only add noise to the one `error:` line."""
     with np.errstate(all="ignore"):
-        return _compute(result)
+        return _compute(result, every_tick, t)
 
 
-def _compute(result) -> dict:
+def _compute(result, every_tick: TickMetrics | None, t: np.ndarray | None) -> dict:
     sc, a = result.scenario, result.arrays
-    t, pose, applied = a["t"], a["pose"], a["applied"]
+    t, pose = a["t"] if t is None else t, a["pose"]
     names = list(sc.names)
-    out: dict = {}
     if len(t) == 0:
-        return out
-    dt = sc.control_dt
-    sat = a["saturated"]
-    per_robot = sat.mean(axis=0)  # counts of 0/1 over the same ticks: exact, as each column's mean
-    out["saturation_fraction"] = {
-        "total": float(sat.mean()),
-        "per_robot": {n: float(per_robot[i]) for i, n in enumerate(names)},
-    }
-    # ∫ (v² + w²) dt with the zero-order hold: the command at t_k is held over [t_k, t_{k+1}).
-    held = applied[:-1] if len(t) > 1 else applied[:0]
-    out["control_effort"] = float(np.sum(held**2) * dt)
-    out["min_separation"] = min_separation(t, pose, names)
-
-    out.update(sc.controller_type.metrics(sc, a))  # what the controller type measures (SPEC §7)
+        return {}
+    if every_tick is None:
+        every_tick = TickMetrics(sc)
+        every_tick.add(a)
+    out = every_tick.entries(t, a)  # saturation, effort, separation and the controller type's (SPEC §7)
     links = link_metrics(a, names, sc.links.src, sc.links.dst)
     if links is not None:
         out["communication"] = links
@@ -191,23 +176,34 @@ def _compute(result) -> dict:
     return out
 
 
-def agreement(scenario, arrays) -> dict:
-    """How far the followers are from the leader's heading and speed (SPEC §7, the consensus
-    metrics): the largest |wrap(θ_f − θ_L)| and |v_f − v_L| over the followers at the end, and when
-    each settled. The default metrics of a controller type."""
-    t, pose, vel = arrays["t"], arrays["pose"], arrays["vel"]
+def _agreement_series(scenario, arrays) -> dict:
+    """Per tick, the largest |wrap(θ_f − θ_L)| and |v_f − v_L| over the followers."""
+    pose, vel = arrays["pose"], arrays["vel"]
     lead = scenario.index(scenario.leader.robot)
     others = [i for i in range(len(scenario.robots)) if i != lead]
     if not others:  # a leader alone: nothing to agree with
+        return {}
+    return {"heading": np.max(np.abs(wrap(pose[:, others, 2] - pose[:, [lead], 2])), axis=1),
+            "speed": np.max(np.abs(vel[:, others, 0] - vel[:, [lead], 0]), axis=1)}
+
+
+def _agreement_summary(scenario, t, series) -> dict:
+    if not series:
         return dict.fromkeys(AGREEMENT_KEYS)
-    e_th = np.max(np.abs(wrap(pose[:, others, 2] - pose[:, [lead], 2])), axis=1)
-    e_v = np.max(np.abs(vel[:, others, 0] - vel[:, [lead], 0]), axis=1)
+    e_th, e_v = series["heading"], series["speed"]
     return {
         "heading_disagreement": float(e_th[-1]),
         "speed_disagreement": float(e_v[-1]),
         "convergence_time_heading": convergence_time(t, e_th, FLOOR_ANGLE),
         "convergence_time_speed": convergence_time(t, e_v, FLOOR_SPEED),
     }
+
+
+# How far the followers are from the leader's heading and speed (SPEC §7, the consensus metrics): the
+# largest |wrap(θ_f − θ_L)| and |v_f − v_L| over the followers at the end, and when each settled.
+# The default metrics of a controller type.
+agreement = SeriesMetrics(_agreement_series, _agreement_summary)
+
 
 
 def physics_metrics(result) -> dict:

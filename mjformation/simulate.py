@@ -6,10 +6,15 @@ Result arrays are preallocated for T+1 ticks; a run that stops early (divergence
 returns the ticks it completed.
 
 Decimated recording (`record_dt` = R · control_dt, R > 1): every tick is still simulated,
-controlled and written, into files of a temporary directory mapped into memory (`_Scratch`, under
-TMPDIR) instead of RAM; at the end the metrics are computed from every tick by the same functions
-as for any run (so they are exactly those of the run recorded at every tick), the Result keeps
-the ticks 0, R, 2R, … and the last one (`arrays.recorded_ticks`), and the files are removed.
+controlled and measured. Where every metric of the run can be accumulated tick by tick (the
+metrics every run has, and the controller type's where they are `metrics.SeriesMetrics`), the loop
+writes its ticks into a block of a few MB reused from block to block; each full block is added to
+the run's `metrics.TickMetrics` and its ticks 0, R, 2R, … are copied into the Result, which holds
+those and the last tick (`arrays.recorded_ticks`). Otherwise (a communication model, a safety
+filter, obstacles, the physics backend's records, a controller type's own metrics) every tick is
+written into files of a temporary directory mapped into memory (`_Scratch`, under TMPDIR), the
+metrics are computed from them at the end by the same functions as for any run, and the files are
+removed. Either way the metrics are exactly those of the run recorded at every tick.
 """
 
 from __future__ import annotations
@@ -32,6 +37,7 @@ from .controllers.user import ControllerError
 from .robot import Limiter, wheel_speeds
 from . import arrays as declared_arrays
 from .runview import RunArrays
+from .metrics import TickMetrics, compute
 from .safety import make_safety
 from ._kernels import all_finite, log_tick
 from .schema import ScenarioError
@@ -39,6 +45,7 @@ from .signals import Interrupted
 from . import signals
 
 _F8 = np.dtype(np.float64)
+_BLOCK_BYTES = 16 * 2**20  # the ticks a streamed run keeps at once: a block of about this size
 
 
 @dataclass
@@ -137,11 +144,19 @@ class Loop:
         if self.safety is not None:
             series.update(self.safety.series())
         _check_memory(scenario, series, rows)
-        self._scratch = _Scratch(series, T + 1) if self.every > 1 else None
+        self._streamed = self.every > 1 and _streams(scenario, series)
+        self._scratch = _Scratch(series, T + 1) if self.every > 1 and not self._streamed else None
+        # the loop writes tick k into row k − base of `arrays`; a streamed run's arrays are a block
+        # of `block` ticks, passed to `finished` and then reused (base += block)
+        self.block, self.base = T + 1, 0
+        if self._streamed:
+            self.block = max(1, min(T + 1, _BLOCK_BYTES // max(1, declared_arrays.nbytes(series, 1))))
+            self.ticks = TickMetrics(scenario)
+            self.kept = {name: np.zeros((rows, *shape), dtype=dtype) for name, (shape, dtype) in series.items()}
         self.arrays = arrays = {"t": scenario.times.copy(), "names": np.array(scenario.names)}
         for name, (shape, dtype) in series.items():
             if self._scratch is None:
-                arrays[name] = np.zeros((T + 1, *shape), dtype=dtype)
+                arrays[name] = np.zeros((self.block, *shape), dtype=dtype)
             else:
                 arrays[name] = self._scratch.array(name, shape, dtype)
         speed0 = np.array([r.speed for r in scenario.robots], dtype=float)
@@ -157,18 +172,22 @@ class Loop:
         pose, cmd_log, applied_log, vel_log, sat_log = a["pose"], a["cmd"], a["applied"], a["vel"], a["saturated"]
         T, n, state, omega_prev = sc.ticks, len(pose[0]), self.state, self.omega_prev
         safety = self.safety
-        k = self.k
+        k, block = self.k, self.block
         stop = min(k + count, T + 1)
         try:
             while k < stop:
+                row = k - self.base
+                if row == block:  # a streamed run's block is full: measured, its recorded ticks kept, reused
+                    self._finished(block)
+                    self.base, row = k, 0
                 raw = _check_command(controller(state, k), n, k, sc)
                 # SPEC §5.3: controller → safety filter → limits → backend; `cmd` logs the raw command
                 applied, omega, sat = limiter(raw if safety is None else safety(k, state, raw), omega_prev)
-                log_tick(k, state.pose, state.vel, raw, applied, sat, pose, vel_log, cmd_log, applied_log, sat_log)
-                sim.record(k, a)
-                channel.record(k, a)
+                log_tick(row, state.pose, state.vel, raw, applied, sat, pose, vel_log, cmd_log, applied_log, sat_log)
+                sim.record(row, a)
+                channel.record(row, a)
                 if safety is not None:
-                    safety.record(k, a)
+                    safety.record(row, a)
                 k += 1  # tick k − 1 is complete: kept even if the backend diverges integrating past it
                 if k <= T:
                     state = sim.advance(applied, omega)
@@ -176,6 +195,16 @@ class Loop:
         finally:
             self.k, self.state, self.omega_prev = k, state, omega_prev
         return k <= T
+
+    def _finished(self, rows: int) -> None:
+        """The first `rows` ticks of a streamed run's block (ticks base, base + 1, …) are complete:
+        add them to the metrics and copy the recorded ones (multiples of `every`) into `kept`."""
+        block = {key: v[:rows] for key, v in self.arrays.items() if key not in ("t", "names")}
+        self.ticks.add(block)
+        every, base = self.every, self.base
+        ks = np.arange(-(-base // every) * every, base + rows, every)
+        for key, v in block.items():
+            self.kept[key][ks // every] = v[ks - base]
 
     def close(self) -> None:
         self.sim.close()
@@ -185,6 +214,8 @@ class Loop:
         result.wall_time = wall_time
         result.ticks_completed = k
         arrays = dict(self.arrays)
+        if self._streamed:
+            arrays.update(self._kept_arrays(k))
         if "true_pose" in arrays:  # the controller saw an estimate (odometry, noise): `pose` is the truth,
             # `measured_pose` what it saw; `vel` stays the measured velocity (SPEC §8.3), `true_vel` the truth
             arrays["measured_pose"] = arrays.pop("pose")
@@ -192,14 +223,36 @@ class Loop:
         if k < self.scenario.ticks + 1:
             arrays = {key: (v if key == "names" else v[:k]) for key, v in arrays.items()}
         result.arrays = arrays
-        if self._scratch is not None:  # the metrics of every tick, then only the recorded ticks kept
-            from .metrics import compute
-
+        if self._streamed:
+            result.metrics = compute(result, self.ticks, self.scenario.times[:k])
+        elif self._scratch is not None:  # the metrics of every tick, then only the recorded ticks kept
             result.metrics = compute(result)
             rows = declared_arrays.recorded_ticks(k, self.every)
             result.arrays = {key: (v if key == "names" else v[rows]) for key, v in arrays.items()}
             self._scratch.remove()
         return result
+
+    def _kept_arrays(self, done: int) -> dict:
+        """A streamed run's recorded rows after `done` ticks: the last block measured, the last tick
+        kept, rows as many as `recorded_ticks(done, every)` (the truncation to `done` in `finish`
+        leaves them whole), and `t` of those ticks."""
+        if done > self.base:
+            self._finished(done - self.base)
+        rows = declared_arrays.recorded_ticks(done, self.every)
+        out = {"t": self.scenario.times[rows]}
+        for key, v in self.kept.items():
+            if done and (done - 1) % self.every:
+                v[len(rows) - 1] = self.arrays[key][done - 1 - self.base]
+            out[key] = v[: len(rows)]
+        return out
+
+
+def _streams(scenario, series: dict) -> bool:
+    """Whether a run's metrics can all be accumulated tick by tick (`metrics.TickMetrics`): it
+    records only the arrays every run has, in a world without obstacles, and its controller
+    type's metrics are SeriesMetrics."""
+    always = declared_arrays.series("always", declared_arrays.sizes_of(scenario))
+    return set(series) == set(always) and not scenario.obstacles and TickMetrics.streams(scenario)
 
 
 class _Scratch:

@@ -137,3 +137,64 @@ def test_a_decimated_run_whose_rows_are_every_tick_is_refused(pair, tmp_path):
     shutil.copy(pair[0] / "results.npz", bad / "results.npz")
     with pytest.raises(results.RunDirError, match="t has shape \\(56,\\), but the run has 7 ticks"):
         results.load(bad)
+
+
+def _fleet(n: int) -> dict:
+    """n robots in a row 0.5 m apart, consensus along the row, 1.2 s at 10 ms (121 ticks)."""
+    data = small_consensus()
+    data["robots"] = [{"name": f"R{i}", "pose": [0.5 * i, 0.1 * (i % 3), 0.3 * ((i * 7) % 5 - 2)]} for i in range(n)]
+    data["leader"]["robot"] = "R0"
+    data["graph"] = {"edges": [[f"R{i}", f"R{i + 1}"] for i in range(n - 1)]}
+    data.update(duration=1.2, control_dt=DT)
+    return data
+
+
+def _lphi() -> dict:
+    from helpers import small_lphi
+
+    data = small_lphi()
+    data.update(duration=1.2, control_dt=DT)
+    return data
+
+
+def _until(scenario, ticks: int | None):
+    """The Result of `scenario` on the kinematic backend, stopped after `ticks` ticks (None: all)."""
+    from mjformation.simulate import Loop
+
+    loop = Loop(scenario)
+    while loop.run(1 if ticks is not None else 100):
+        if ticks is not None and loop.k >= ticks:
+            break
+    loop.close()
+    return loop, loop.finish()
+
+
+@pytest.mark.parametrize("data", [_fleet(3), _fleet(70), _lphi()], ids=["3-robots", "70-robots", "lphi"])
+@pytest.mark.parametrize("stop", [None, 37], ids=["complete", "stopped"])
+def test_streamed_metrics_are_those_of_every_tick(monkeypatch, data, stop):
+    """Without a channel, a filter or obstacles the loop accumulates the metrics block by block
+    (blocks of 3 ticks here, so that they cut across the recorded ticks): the metrics of every
+    tick, also of a run stopped early, and the arrays those of every tick sliced."""
+    from mjformation import metrics, simulate as sim
+    from mjformation.scenario import from_dict
+
+    monkeypatch.setattr(sim, "_BLOCK_BYTES", 3 * arrays.nbytes(arrays.series("always", {"N": len(data["robots"])}), 1))
+    loop, tenth = _until(from_dict({**data, "record_dt": 10 * DT}), stop)
+    assert loop._streamed and loop.block == 3 and loop._scratch is None
+    _, full = _until(from_dict(data), stop)
+    assert tenth.ticks_completed == full.ticks_completed == (stop or 121)
+    assert tenth.metrics == metrics.compute(full)
+    rows = arrays.recorded_ticks(full.ticks_completed, 10)
+    for key, value in full.arrays.items():
+        assert np.array_equal(tenth.arrays[key], value if key == "names" else value[rows]), key
+
+
+def test_a_run_with_a_channel_keeps_every_tick_for_its_metrics():
+    """A communication model's metrics read every tick's link arrays: that run is not streamed."""
+    from mjformation.simulate import Loop
+    from mjformation.scenario import from_dict
+
+    loop = Loop(from_dict({**_scenario(record_dt=0.1)}))
+    assert not loop._streamed and loop._scratch is not None
+    loop.close()
+    loop._scratch.remove()

@@ -20,7 +20,7 @@ import numpy as np
 from .. import wording
 from ..geometry import pair_errors, pair_geometry, pair_slots, relative_geometry, wrap
 from ..graph import Graph
-from ..metrics import FLOOR_ANGLE, FLOOR_DISTANCE, convergence_time
+from ..metrics import FLOOR_ANGLE, FLOOR_DISTANCE, SeriesMetrics, convergence_time
 from ..schema import ScenarioError, option
 from .leader import Leader
 from .registry import ControllerType, Overlay, TimeSeries, Tracking, register
@@ -153,12 +153,16 @@ def _pairs(scenario):
             np.array([float(p.distance) for p in pairs]), np.array([float(p.angle) for p in pairs]))
 
 
-def follower_metrics(scenario, arrays) -> dict:
-    """Per follower (SPEC §7): the final |e_D| and |e_α| and when each settled."""
-    t = arrays["t"]
+def _follower_series(scenario, arrays) -> dict:
+    """Per tick, every pair's e_D and e_α (T, P)."""
     f, l, D_d, alpha_d = _pairs(scenario)
     D, _, alpha, _ = pair_geometry(arrays["pose"], f, l)
     e_D, e_a = pair_errors(D, alpha, D_d, alpha_d)
+    return {"e_D": e_D, "e_alpha": e_a}
+
+
+def _follower_summary(scenario, t, series) -> dict:
+    e_D, e_a = series["e_D"], series["e_alpha"]
     return {"followers": {
         p.follower: {
             "distance_error": float(abs(e_D[-1, i])),
@@ -168,6 +172,10 @@ def follower_metrics(scenario, arrays) -> dict:
         }
         for i, p in enumerate(scenario.controller.pairs)
     }}
+
+
+# Per follower (SPEC §7): the final |e_D| and |e_α| and when each settled.
+follower_metrics = SeriesMetrics(_follower_series, _follower_summary)
 
 
 def follower_findings(km, pm) -> list[str]:

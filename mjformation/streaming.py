@@ -1,0 +1,289 @@
+"""Reductions over every tick of a run, fed block by block of consecutive ticks (compiled).
+
+A run that records only every R-th tick (`record_dt`) still measures every tick: its metrics are
+accumulated while it runs, from blocks of ticks that are then dropped. Each reduction here gives
+exactly, bit for bit, what the same reduction over the whole array at once gives, whatever the
+blocks:
+  PairwiseSum    NumPy's `np.sum` of a float64 array (its pairwise summation, emulated in order);
+  ClosestPairs   the closest pair of robots over all ticks (a grid search carried from tick to tick).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+_LEAF = 128  # NumPy's PW_BLOCKSIZE: the pairwise sum adds runs of up to 128 elements in 8 lanes
+_STACK = 256  # tasks and partial sums pending: twice the depth of the tree (log2(n / 64) + 1)
+
+
+@numba.njit(cache=True, nogil=True)
+def _element(p, carry, carry_start, chunk, chunk_start, have, square):
+    """Element p of the stream: in the carried elements, in the chunk, or 0 beyond the end (`have`)."""
+    if p >= have:
+        return 0.0
+    x = carry[p - carry_start] if p < chunk_start else chunk[p - chunk_start]
+    return x * x if square else x
+
+
+@numba.njit(cache=True, nogil=True)
+def _leaf(off, n, carry, carry_start, chunk, chunk_start, have, square):
+    """NumPy's pairwise_sum of n ≤ 128 elements from off: fewer than 8 in sequence from 0.0, else
+    eight lanes over the multiples of 8, combined as ((0+1)+(2+3))+((4+5)+(6+7)), then the rest."""
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += _element(off + i, carry, carry_start, chunk, chunk_start, have, square)
+        return res
+    r = np.empty(8)
+    for j in range(8):
+        r[j] = _element(off + j, carry, carry_start, chunk, chunk_start, have, square)
+    i = 8
+    while i < n - n % 8:
+        for j in range(8):
+            r[j] += _element(off + i + j, carry, carry_start, chunk, chunk_start, have, square)
+        i += 8
+    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    while i < n:
+        res += _element(off + i, carry, carry_start, chunk, chunk_start, have, square)
+        i += 1
+    return res
+
+
+@numba.njit(cache=True, nogil=True)
+def _pairwise_feed(chunk, square, final, tasks, vals, carry, state):
+    """Advance the pairwise sum by the elements of `chunk` (squared if `square`); with `final`,
+    every element not fed yet is 0. state = [tasks pending, sums pending, carry start, carry count].
+
+    The tree is NumPy's: a node of n > 128 elements is the sum of its first n2 = ⌊n/2⌋ − (⌊n/2⌋ mod 8)
+    and of the rest. It is walked depth first, left to right, with an explicit stack of tasks
+    (kind 0: sum a node (off, n); kind 1: add the two partial sums on top); a leaf waits until its
+    elements have arrived, which are kept (`carry`, fewer than 128) from one chunk to the next."""
+    nt, nv, carry_start, carry_count = state[0], state[1], state[2], state[3]
+    chunk_start = carry_start + carry_count
+    have = chunk_start + len(chunk)
+    while nt > 0:
+        kind, off, n = tasks[nt - 1, 0], tasks[nt - 1, 1], tasks[nt - 1, 2]
+        if kind == 1:
+            nt -= 1
+            nv -= 1
+            vals[nv - 1] = vals[nv - 1] + vals[nv]
+        elif final and off >= have:  # beyond the data: a sum of zeros
+            nt -= 1
+            vals[nv] = 0.0
+            nv += 1
+        elif n > _LEAF:
+            n2 = n // 2
+            n2 -= n2 % 8
+            tasks[nt - 1, 0], tasks[nt - 1, 1], tasks[nt - 1, 2] = 1, 0, 0
+            tasks[nt, 0], tasks[nt, 1], tasks[nt, 2] = 0, off + n2, n - n2
+            tasks[nt + 1, 0], tasks[nt + 1, 1], tasks[nt + 1, 2] = 0, off, n2
+            nt += 2
+        elif final or off + n <= have:
+            nt -= 1
+            vals[nv] = _leaf(off, n, carry, carry_start, chunk, chunk_start, have, square)
+            nv += 1
+        else:
+            break
+    if nt > 0:  # keep the elements of the leaf waiting, from its first one
+        off = tasks[nt - 1, 1]
+        keep = np.empty(have - off)
+        for p in range(off, have):
+            x = carry[p - carry_start] if p < chunk_start else chunk[p - chunk_start]
+            keep[p - off] = x
+        carry[: len(keep)] = keep
+        carry_start, carry_count = off, len(keep)
+    else:
+        carry_start, carry_count = have, 0
+    state[0], state[1], state[2], state[3] = nt, nv, carry_start, carry_count
+
+
+class PairwiseSum:
+    """np.sum(x) (or np.sum(x**2) with `square`) of a float64 array of `size` elements given in
+    order, in chunks of any lengths: the same value to the last bit, computed as the elements arrive
+    (NumPy sums a contiguous array pairwise, over a tree fixed by its size). Fewer elements than
+    `size` sum as if the rest were zeros: the sum of what arrived, over the tree of `size`."""
+
+    def __init__(self, size: int, square: bool = False):
+        self.size, self.square = int(size), bool(square)
+        self._tasks = np.zeros((_STACK, 3), dtype=np.int64)
+        self._tasks[0] = (0, 0, self.size)
+        self._vals = np.zeros(_STACK)
+        self._carry = np.zeros(_LEAF)
+        self._state = np.array([1, 0, 0, 0], dtype=np.int64)
+        self.fed = 0
+
+    def add(self, values: np.ndarray) -> None:
+        """Feed the next elements (any shape, read in C order; float64)."""
+        flat = np.ascontiguousarray(values, dtype=np.float64).reshape(-1)
+        take = min(len(flat), self.size - self.fed)
+        if take > 0:
+            _pairwise_feed(flat[:take], self.square, False, self._tasks, self._vals, self._carry, self._state)
+            self.fed += take
+
+    def total(self) -> float:
+        """The sum: np.sum of the elements fed followed by zeros up to `size` (call once, at the end)."""
+        _pairwise_feed(np.zeros(0), self.square, True, self._tasks, self._vals, self._carry, self._state)
+        return float(0.0 + self._vals[0])
+
+
+@numba.njit(cache=True, nogil=True)
+def _pair_bound(x, y):
+    """An upper bound of the closest distance at one tick: the closest of the pairs adjacent in x
+    order or in y order."""
+    bound = np.inf
+    for c in (x, y):
+        o = np.argsort(c)
+        for m in range(len(c) - 1):
+            bound = min(bound, math.hypot(x[o[m]] - x[o[m + 1]], y[o[m]] - y[o[m + 1]]))
+    return bound
+
+
+@numba.njit(cache=True, nogil=True)
+def _closest_pairs(pose, k0, bound, order, best, who):
+    """Carry the closest pair (best[0] = distance, who = i, j, tick) over the ticks k0, k0 + 1, …
+    of `pose` (T, N, ≥2), N ≥ 2; `order` (N,) is the robots' cell order of the last tick, updated.
+
+    Tick 0 starts from `bound` (`_pair_bound` of tick 0); every later tick from the closest distance
+    so far. A pair at most that far apart lies in the same or adjacent cells of a grid of cells of
+    that size, so only those pairs are compared, each once: with the robots sorted by cell
+    (column-major keys), a robot's own cell and the one above it follow it in that order, and the
+    three cells of the next column are found by a pointer that only moves forward. The order of the
+    previous tick is re-sorted by insertion (robots change cells rarely: O(N) a tick), by a full
+    sort where that would cost more. Cells are at least 2⁻²⁰ of the fleet's extent, so that cell
+    keys fit in 64 bits. Of equal distances, the first tick and then the lowest indices win."""
+    T, N = pose.shape[0], pose.shape[1]
+    key = np.empty(N, np.int64)
+    sk = np.empty(N, np.int64)
+    for k in range(T):
+        limit = bound if k0 + k == 0 else best[0]
+        if limit <= 0.0 and k0 + k > 0:
+            break  # two robots on one point: nothing can be closer
+        x, y = pose[k, :, 0], pose[k, :, 1]
+        x0, y0, x1, y1 = x.min(), y.min(), x.max(), y.max()
+        cell = max(limit, max(x1 - x0, y1 - y0) * 2.0**-20)
+        if cell <= 0.0:
+            cell = 1.0  # every robot on one point
+        ny = np.int64((y1 - y0) / cell) + 3
+        for i in range(N):
+            key[i] = (np.int64((x[i] - x0) / cell) + 1) * ny + np.int64((y[i] - y0) / cell) + 1
+        moves, budget = 0, 16 * N
+        for q in range(1, N):  # insertion sort of last tick's order
+            r, kr, p = order[q], key[order[q]], q - 1
+            while p >= 0 and key[order[p]] > kr:
+                order[p + 1] = order[p]
+                p -= 1
+                moves += 1
+            order[p + 1] = r
+            if moves > budget:
+                break
+        if moves > budget:
+            order[:] = np.argsort(key, kind="mergesort")
+        for q in range(N):
+            sk[q] = key[order[q]]
+        fd, fi, fj = np.inf, 0, 0
+        nxt = 0
+        for q in range(N):
+            i, kq = order[q], sk[q]
+            for stop, start in ((kq + 1, q + 1), (kq + ny + 1, -1)):
+                if start < 0:  # the next column: cells kq + ny − 1 … kq + ny + 1
+                    while nxt < N and sk[nxt] < kq + ny - 1:
+                        nxt += 1
+                    start = nxt
+                r = start
+                while r < N and sk[r] <= stop:
+                    j = order[r]
+                    r += 1
+                    d = math.hypot(x[i] - x[j], y[i] - y[j])
+                    lo, hi = min(i, j), max(i, j)
+                    if d < fd or (d == fd and (lo < fi or (lo == fi and hi < fj))):
+                        fd, fi, fj = d, lo, hi
+        if fd < best[0]:
+            best[0] = fd
+            who[0], who[1], who[2] = fi, fj, k0 + k
+
+
+class ClosestPairs:
+    """The smallest centre distance between two robots over the ticks fed, with the pair (lowest
+    indices first) and the first tick at which it occurs; ticks after the first non-finite
+    position are not compared (a diverged run).
+
+    All pairs at once for fleets of up to 64 robots, in groups of ticks aligned to tick 0 (NumPy's
+    argmin over each group); for larger ones the grid search of `_closest_pairs`: O(N) a tick where
+    robots move less than a cell a tick, O(N log N) at worst, whatever the fleet's extent, instead
+    of O(N²)."""
+
+    ALL_PAIRS = 64
+
+    def __init__(self, n: int):
+        self.n = n
+        self.k = 0  # ticks fed
+        self.stopped = n < 2
+        self.best, self.who = np.array([np.inf]), np.zeros(3, dtype=np.int64)
+        if n <= self.ALL_PAIRS:
+            self.iu, self.ju = np.triu_indices(n, 1)
+            self.group = max(1, 2_000_000 // max(1, len(self.iu)))
+            self._pending: list[np.ndarray] = []
+            self._pending_start = 0
+        else:
+            self.order = np.arange(n)
+            self.bound = np.inf
+
+    def add(self, pose: np.ndarray) -> None:
+        """Feed the next ticks' poses (rows, N, ≥2)."""
+        rows = len(pose)
+        if self.stopped or rows == 0:
+            self.k += rows
+            return
+        if self.n > self.ALL_PAIRS:
+            finite = np.isfinite(pose[:, :, :2]).all(axis=(1, 2))
+            last = rows if finite.all() else int(np.argmin(finite))  # stop at the first non-finite tick
+            if last:
+                if self.k == 0:
+                    self.bound = _pair_bound(np.ascontiguousarray(pose[0, :, 0]), np.ascontiguousarray(pose[0, :, 1]))
+                _closest_pairs(pose[:last], self.k, self.bound, self.order, self.best, self.who)
+            self.stopped = last < rows
+        else:
+            self._add_grouped(pose[:, :, :2])
+        self.k += rows
+
+    def _add_grouped(self, xy: np.ndarray) -> None:
+        pos = 0
+        while pos < len(xy):
+            k = self.k + pos  # the tick of xy[pos]
+            start = k - k % self.group
+            take = min(start + self.group - k, len(xy) - pos)
+            if k == start and take == self.group:
+                self._all_pairs(xy[pos: pos + take], k)
+            else:
+                if not self._pending:
+                    self._pending_start = start
+                self._pending.append(np.array(xy[pos: pos + take]))
+                if k + take == start + self.group:
+                    self._flush()
+            pos += take
+
+    def _flush(self) -> None:
+        if self._pending:
+            p = np.concatenate(self._pending)
+            self._pending = []
+            self._all_pairs(p, self._pending_start)
+
+    def _all_pairs(self, p: np.ndarray, k0: int) -> None:
+        iu, ju = self.iu, self.ju
+        d = np.hypot(p[:, iu, 0] - p[:, ju, 0], p[:, iu, 1] - p[:, ju, 1])
+        k, m = np.unravel_index(np.argmin(d), d.shape)
+        if d[k, m] < self.best[0]:
+            self.best[0] = float(d[k, m])
+            self.who[:] = (int(iu[m]), int(ju[m]), k0 + int(k))
+
+    def closest(self) -> tuple[float, int, int, int] | None:
+        """(distance, i, j, tick) over every tick fed, or None where no finite distance was seen."""
+        if self.n <= self.ALL_PAIRS and not self.stopped:
+            self._flush()
+        dist = float(self.best[0])
+        if not math.isfinite(dist):
+            return None
+        return dist, int(self.who[0]), int(self.who[1]), int(self.who[2])
