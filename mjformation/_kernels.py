@@ -1,5 +1,6 @@
 """Compiled per-tick kernels: the wheel limits (SPEC §2), the exact arc step (SPEC §3), the
-consensus law (SPEC §5.1), and the physics backend's reads, writes and records of MuJoCo state.
+consensus law (SPEC §5.1), the physics backend's reads, writes and records of MuJoCo state, and
+the agreement errors of every tick (SPEC §7).
 
 NumPy costs 1–2 µs a call on these machines (and twice that right after an mj_step has flushed the
 caches), so at small N a tick is bounded by the number of array calls, not by arithmetic. These
@@ -13,6 +14,7 @@ from __future__ import annotations
 import math
 
 import numba
+import numpy as np
 
 
 @numba.njit(cache=True, nogil=True)
@@ -264,3 +266,40 @@ def any_marked(mask, idx):
         if mask[k]:
             return True
     return False
+
+
+@numba.njit(cache=True, nogil=True)
+def wrap_value(a):
+    """geometry.wrap of one float, to the bit: NumPy's remainder (a + π) mod 2π (fmod, plus 2π where
+    the signs differ, +0 for a zero remainder), then − π; fmod only where |a + π| ≥ 2π."""
+    x, b = a + math.pi, 2.0 * math.pi
+    if -b < x < b:
+        mod = x if x > 0.0 else (x + b if x < 0.0 else 0.0)
+    else:
+        mod = np.fmod(x, b)  # NaN for ±inf or NaN, as NumPy's
+        if mod < 0.0:
+            mod += b
+        elif mod == 0.0:
+            mod = 0.0
+    return mod - math.pi
+
+
+@numba.njit(cache=True, nogil=True)
+def agreement_errors(pose, vel, lead, e_heading, e_speed):
+    """Per tick k: e_heading[k] = max over i ≠ lead of |wrap(θ_i − θ_lead)|, e_speed[k] = max of
+    |v_i − v_lead| (NumPy's max: NaN if any term is NaN). pose (T, N, 3), vel (T, N, 2), N ≥ 2."""
+    for k in range(pose.shape[0]):
+        th, v = pose[k, lead, 2], vel[k, lead, 0]
+        mh, mv = -1.0, -1.0
+        for i in range(pose.shape[1]):
+            if i == lead:
+                continue
+            h = abs(wrap_value(pose[k, i, 2] - th))
+            s = abs(vel[k, i, 0] - v)
+            if not h <= mh:  # larger, or NaN (which then stays)
+                if mh == mh:
+                    mh = h
+            if not s <= mv:
+                if mv == mv:
+                    mv = s
+        e_heading[k], e_speed[k] = mh, mv

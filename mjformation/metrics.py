@@ -11,6 +11,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from ._kernels import agreement_errors
 from .channel import link_metrics
 from .geometry import wrap
 from .obstacles import ObstacleSet, clearance_series
@@ -177,14 +178,15 @@ def _compute(result, every_tick: TickMetrics | None, t: np.ndarray | None) -> di
 
 
 def _agreement_series(scenario, arrays) -> dict:
-    """Per tick, the largest |wrap(θ_f − θ_L)| and |v_f − v_L| over the followers."""
-    pose, vel = arrays["pose"], arrays["vel"]
-    lead = scenario.index(scenario.leader.robot)
-    others = [i for i in range(len(scenario.robots)) if i != lead]
-    if not others:  # a leader alone: nothing to agree with
+    """Per tick, the largest |wrap(θ_f − θ_L)| and |v_f − v_L| over the followers (one compiled
+    pass: `np.max(np.abs(wrap(θ_f − θ_L)), axis=1)` to the bit)."""
+    pose = np.ascontiguousarray(arrays["pose"], dtype=np.float64)
+    vel = np.ascontiguousarray(arrays["vel"], dtype=np.float64)
+    if pose.shape[1] < 2:  # a leader alone: nothing to agree with
         return {}
-    return {"heading": np.max(np.abs(wrap(pose[:, others, 2] - pose[:, [lead], 2])), axis=1),
-            "speed": np.max(np.abs(vel[:, others, 0] - vel[:, [lead], 0]), axis=1)}
+    e_th, e_v = np.empty(len(pose)), np.empty(len(pose))
+    agreement_errors(pose, vel, scenario.index(scenario.leader.robot), e_th, e_v)
+    return {"heading": e_th, "speed": e_v}
 
 
 def _agreement_summary(scenario, t, series) -> dict:

@@ -20,34 +20,30 @@ _STACK = 256  # tasks and partial sums pending: twice the depth of the tree (log
 
 
 @numba.njit(cache=True, nogil=True)
-def _element(p, carry, carry_start, chunk, chunk_start, have, square):
-    """Element p of the stream: in the carried elements, in the chunk, or 0 beyond the end (`have`)."""
-    if p >= have:
-        return 0.0
-    x = carry[p - carry_start] if p < chunk_start else chunk[p - chunk_start]
-    return x * x if square else x
-
-
-@numba.njit(cache=True, nogil=True)
-def _leaf(off, n, carry, carry_start, chunk, chunk_start, have, square):
-    """NumPy's pairwise_sum of n ≤ 128 elements from off: fewer than 8 in sequence from 0.0, else
-    eight lanes over the multiples of 8, combined as ((0+1)+(2+3))+((4+5)+(6+7)), then the rest."""
+def _leaf(x, off, n, square):
+    """NumPy's pairwise_sum of x[off : off + n], n ≤ 128 (squared if `square`): fewer than 8 in
+    sequence from 0.0, else eight lanes over the multiples of 8, combined as
+    ((0+1)+(2+3))+((4+5)+(6+7)), then the rest in sequence."""
     if n < 8:
         res = 0.0
         for i in range(n):
-            res += _element(off + i, carry, carry_start, chunk, chunk_start, have, square)
+            v = x[off + i]
+            res += v * v if square else v
         return res
     r = np.empty(8)
     for j in range(8):
-        r[j] = _element(off + j, carry, carry_start, chunk, chunk_start, have, square)
+        v = x[off + j]
+        r[j] = v * v if square else v
     i = 8
     while i < n - n % 8:
         for j in range(8):
-            r[j] += _element(off + i + j, carry, carry_start, chunk, chunk_start, have, square)
+            v = x[off + i + j]
+            r[j] += v * v if square else v
         i += 8
     res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
     while i < n:
-        res += _element(off + i, carry, carry_start, chunk, chunk_start, have, square)
+        v = x[off + i]
+        res += v * v if square else v
         i += 1
     return res
 
@@ -62,6 +58,7 @@ def _pairwise_feed(chunk, square, final, tasks, vals, carry, state):
     (kind 0: sum a node (off, n); kind 1: add the two partial sums on top); a leaf waits until its
     elements have arrived, which are kept (`carry`, fewer than 128) from one chunk to the next."""
     nt, nv, carry_start, carry_count = state[0], state[1], state[2], state[3]
+    leaf = np.empty(_LEAF)
     chunk_start = carry_start + carry_count
     have = chunk_start + len(chunk)
     while nt > 0:
@@ -81,9 +78,18 @@ def _pairwise_feed(chunk, square, final, tasks, vals, carry, state):
             tasks[nt, 0], tasks[nt, 1], tasks[nt, 2] = 0, off + n2, n - n2
             tasks[nt + 1, 0], tasks[nt + 1, 1], tasks[nt + 1, 2] = 0, off, n2
             nt += 2
-        elif final or off + n <= have:
+        elif off >= chunk_start and off + n <= have:  # a leaf within the chunk
             nt -= 1
-            vals[nv] = _leaf(off, n, carry, carry_start, chunk, chunk_start, have, square)
+            vals[nv] = _leaf(chunk, off - chunk_start, n, square)
+            nv += 1
+        elif final or off + n <= have:  # a leaf across the carried elements, the chunk and the end
+            nt -= 1
+            for p in range(off, off + n):
+                if p >= have:
+                    leaf[p - off] = 0.0
+                else:
+                    leaf[p - off] = carry[p - carry_start] if p < chunk_start else chunk[p - chunk_start]
+            vals[nv] = _leaf(leaf, 0, n, square)
             nv += 1
         else:
             break

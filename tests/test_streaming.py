@@ -74,3 +74,26 @@ def test_closest_pairs_stop_at_the_first_non_finite_tick():
     pairs.add(pose[:10])
     pairs.add(pose[10:])
     assert pairs.closest()[1:] == _brute_force(pose[:12])[1:]
+
+
+def test_the_compiled_agreement_errors_are_numpys():
+    """`_kernels.agreement_errors` against the NumPy expression it replaces, on headings far from
+    zero, on multiples of π, signed zeros, infinities and NaN."""
+    from mjformation._kernels import agreement_errors
+    from mjformation.geometry import wrap
+
+    rng = np.random.default_rng(4)
+    T, N, lead = 40, 9, 3
+    pose = rng.normal(0.0, 1.0, (T, N, 3)) * rng.choice([1e-3, 1.0, 1e3, 1e9], (T, N, 3))
+    vel = rng.normal(0.0, 1.0, (T, N, 2))
+    pose[:5, :, 2] = np.pi * rng.integers(-8, 8, (5, N))
+    pose[5, :, 2], pose[6, :, 2] = -0.0, 0.0
+    pose[7, 1, 2], pose[8, 2, 2], pose[9, lead, 2], pose[10, 4, 2] = np.inf, -np.inf, np.nan, np.nan
+    vel[11, 1, 0], vel[12, lead, 0], vel[13, 5, 0] = np.inf, np.inf, np.nan
+    others = [i for i in range(N) if i != lead]
+    with np.errstate(all="ignore"):
+        want_h = np.max(np.abs(wrap(pose[:, others, 2] - pose[:, [lead], 2])), axis=1)
+        want_v = np.max(np.abs(vel[:, others, 0] - vel[:, [lead], 0]), axis=1)
+    got_h, got_v = np.empty(T), np.empty(T)
+    agreement_errors(pose, vel, lead, got_h, got_v)
+    assert np.array_equal(got_h, want_h, equal_nan=True) and np.array_equal(got_v, want_v, equal_nan=True)
