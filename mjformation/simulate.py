@@ -147,11 +147,11 @@ class Loop:
         self._streamed = self.every > 1 and _streams(scenario, series)
         self._scratch = _Scratch(series, T + 1) if self.every > 1 and not self._streamed else None
         # the loop writes tick k into row k − base of `arrays`; a streamed run's arrays are a block
-        # of `block` ticks, passed to `finished` and then reused (base += block)
+        # of `block` ticks, measured and kept by `_finished` and then reused (base += block)
         self.block, self.base = T + 1, 0
         if self._streamed:
             self.block = max(1, min(T + 1, _BLOCK_BYTES // max(1, declared_arrays.nbytes(series, 1))))
-            self.ticks = TickMetrics(scenario)
+            self.every_tick = TickMetrics(scenario)
             self.kept = {name: np.zeros((rows, *shape), dtype=dtype) for name, (shape, dtype) in series.items()}
         self.arrays = arrays = {"t": scenario.times.copy(), "names": np.array(scenario.names)}
         for name, (shape, dtype) in series.items():
@@ -179,7 +179,7 @@ class Loop:
                 row = k - self.base
                 if row == block:  # a streamed run's block is full: measured, its recorded ticks kept, reused
                     self._finished(block)
-                    self.base, row = k, 0
+                    row = 0
                 raw = _check_command(controller(state, k), n, k, sc)
                 # SPEC §5.3: controller → safety filter → limits → backend; `cmd` logs the raw command
                 applied, omega, sat = limiter(raw if safety is None else safety(k, state, raw), omega_prev)
@@ -198,13 +198,16 @@ class Loop:
 
     def _finished(self, rows: int) -> None:
         """The first `rows` ticks of a streamed run's block (ticks base, base + 1, …) are complete:
-        add them to the metrics and copy the recorded ones (multiples of `every`) into `kept`."""
-        block = {key: v[:rows] for key, v in self.arrays.items() if key not in ("t", "names")}
-        self.ticks.add(block)
-        every, base = self.every, self.base
-        ks = np.arange(-(-base // every) * every, base + rows, every)
-        for key, v in block.items():
-            self.kept[key][ks // every] = v[ks - base]
+        add them to the metrics, copy the recorded ones (multiples of `every`) into `kept`, and
+        start the next block after them. All or nothing: a stop signal waits for its end."""
+        with signals.protected():
+            block = {key: v[:rows] for key, v in self.arrays.items() if key not in ("t", "names")}
+            self.every_tick.add(block)
+            every, base = self.every, self.base
+            ks = np.arange(-(-base // every) * every, base + rows, every)
+            for key, v in block.items():
+                self.kept[key][ks // every] = v[ks - base]
+            self.base = base + rows
 
     def close(self) -> None:
         self.sim.close()
@@ -224,7 +227,7 @@ class Loop:
             arrays = {key: (v if key == "names" else v[:k]) for key, v in arrays.items()}
         result.arrays = arrays
         if self._streamed:
-            result.metrics = compute(result, self.ticks, self.scenario.times[:k])
+            result.metrics = compute(result, self.every_tick, self.scenario.times[:k])
         elif self._scratch is not None:  # the metrics of every tick, then only the recorded ticks kept
             result.metrics = compute(result)
             rows = declared_arrays.recorded_ticks(k, self.every)
@@ -236,13 +239,16 @@ class Loop:
         """A streamed run's recorded rows after `done` ticks: the last block measured, the last tick
         kept, rows as many as `recorded_ticks(done, every)` (the truncation to `done` in `finish`
         leaves them whole), and `t` of those ticks."""
+        # the last tick's row in the block; −1 where the run stopped right after a block was
+        # finished: its last row, which no completed tick overwrote
+        last = done - 1 - self.base
         if done > self.base:
             self._finished(done - self.base)
         rows = declared_arrays.recorded_ticks(done, self.every)
         out = {"t": self.scenario.times[rows]}
         for key, v in self.kept.items():
             if done and (done - 1) % self.every:
-                v[len(rows) - 1] = self.arrays[key][done - 1 - self.base]
+                v[len(rows) - 1] = self.arrays[key][last]
             out[key] = v[: len(rows)]
         return out
 

@@ -157,31 +157,47 @@ def _lphi() -> dict:
     return data
 
 
-def _until(scenario, ticks: int | None):
-    """The Result of `scenario` on the kinematic backend, stopped after `ticks` ticks (None: all)."""
+def _until(scenario, ticks: int | None, fail: bool = False):
+    """The Result of `scenario` on the kinematic backend, stopped after `ticks` ticks (None: all);
+    with `fail`, by its controller failing at tick `ticks` (after the loop finished a block there)."""
+    from mjformation.controllers.user import ControllerError
     from mjformation.simulate import Loop
 
     loop = Loop(scenario)
-    while loop.run(1 if ticks is not None else 100):
-        if ticks is not None and loop.k >= ticks:
-            break
+    if fail:
+        law = loop.controller
+
+        def failing(state, k):
+            if k == ticks:
+                raise ControllerError("stop")
+            return law(state, k)
+
+        loop.controller = failing
+    try:
+        while loop.run(1 if ticks is not None else 100):
+            if ticks is not None and loop.k >= ticks and not fail:
+                break
+    except ControllerError:
+        pass
     loop.close()
     return loop, loop.finish()
 
 
 @pytest.mark.parametrize("data", [_fleet(3), _fleet(70), _lphi()], ids=["3-robots", "70-robots", "lphi"])
-@pytest.mark.parametrize("stop", [None, 37], ids=["complete", "stopped"])
-def test_streamed_metrics_are_those_of_every_tick(monkeypatch, data, stop):
+@pytest.mark.parametrize("stop,fail", [(None, False), (37, False), (36, True)],
+                         ids=["complete", "stopped", "failed-after-a-block"])
+def test_streamed_metrics_are_those_of_every_tick(monkeypatch, data, stop, fail):
     """Without a channel, a filter or obstacles the loop accumulates the metrics block by block
     (blocks of 3 ticks here, so that they cut across the recorded ticks): the metrics of every
-    tick, also of a run stopped early, and the arrays those of every tick sliced."""
+    tick, also of a run stopped early (the last tick not a recorded one; or the controller failing
+    just after a block was finished), and the arrays those of every tick sliced."""
     from mjformation import metrics, simulate as sim
     from mjformation.scenario import from_dict
 
     monkeypatch.setattr(sim, "_BLOCK_BYTES", 3 * arrays.nbytes(arrays.series("always", {"N": len(data["robots"])}), 1))
-    loop, tenth = _until(from_dict({**data, "record_dt": 10 * DT}), stop)
+    loop, tenth = _until(from_dict({**data, "record_dt": 10 * DT}), stop, fail)
     assert loop._streamed and loop.block == 3 and loop._scratch is None
-    _, full = _until(from_dict(data), stop)
+    _, full = _until(from_dict(data), stop, fail)
     assert tenth.ticks_completed == full.ticks_completed == (stop or 121)
     assert tenth.metrics == metrics.compute(full)
     rows = arrays.recorded_ticks(full.ticks_completed, 10)
