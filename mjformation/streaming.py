@@ -213,13 +213,13 @@ def _closest_pairs(pose, k0, bound, order, best, who):
 
 class ClosestPairs:
     """The smallest centre distance between two robots over the ticks fed, with the pair (lowest
-    indices first) and the first tick at which it occurs; ticks after the first non-finite
-    position are not compared (a diverged run).
+    indices first) and the first tick at which it occurs.
 
     All pairs at once for fleets of up to 64 robots, in groups of ticks aligned to tick 0 (NumPy's
-    argmin over each group); for larger ones the grid search of `_closest_pairs`: O(N) a tick where
-    robots move less than a cell a tick, O(N log N) at worst, whatever the fleet's extent, instead
-    of O(N²)."""
+    argmin over each group: a group holding a NaN distance counts no pair); for larger ones the
+    grid search of `_closest_pairs`, which stops at the first tick with a non-finite position (a
+    diverged run): O(N) a tick where robots move less than a cell a tick, O(N log N) at worst,
+    whatever the fleet's extent, instead of O(N²)."""
 
     ALL_PAIRS = 64
 
