@@ -224,12 +224,14 @@ class Channel:
 
         return series("channel", {"E": self.E})
 
-    def record(self, k: int, out: dict) -> None:
+    def record(self, k: int, out: dict, row: int | None = None) -> None:
+        """Write tick k's link records into row `row` (default k) of the arrays `out`."""
         if self.ideal:
             return
-        out["link_arrived"][k] = self.arrived
-        out["link_age"][k] = (k - self.held_sent) * self.dt
-        out["link_delivered"][k] = self.delivered
+        row = k if row is None else row
+        out["link_arrived"][row] = self.arrived
+        out["link_age"][row] = (k - self.held_sent) * self.dt
+        out["link_delivered"][row] = self.delivered
 
 
 def make_channel(scenario) -> Channel:
@@ -245,16 +247,41 @@ def delivered_fraction(delivered: np.ndarray) -> float | None:
     return float(np.mean(d[due] == 1)) if due.any() else None
 
 
-def link_metrics(arrays: dict, names, src, dst) -> dict | None:
-    """Per link: delivered fraction of the messages due within the run, mean and max age (s)."""
-    if "link_age" not in arrays or len(arrays["link_age"]) == 0:
-        return None
-    delivered, age = arrays["link_delivered"], arrays["link_age"]
-    out = {}
-    for e, (s, r) in enumerate(zip(src, dst)):
-        out[f"{names[s]}->{names[r]}"] = {
-            "delivered_fraction": delivered_fraction(delivered[:, e]),
-            "mean_age": float(age[:, e].mean()),
-            "max_age": float(age[:, e].max()),
-        }
-    return out
+class LinkMetrics:
+    """metrics.json's `communication` (SPEC §7): per link, the delivered fraction of the messages
+    due within the run, the mean and the max age (s) of the message the receiver holds,
+    accumulated over blocks of consecutive ticks (`add`), to the last bit what the whole arrays
+    give: counts for the delivered fractions (NumPy's mean of 0/1 is exact), NumPy's
+    pairwise sum of each link's ages (`streaming.PairwiseSum`, one tree for all links over the
+    `ticks` planned: a run that stopped early sums its ticks as if the rest were 0) for the mean,
+    and the running maximum."""
+
+    def __init__(self, links: int, ticks: int):
+        from .streaming import PairwiseSum
+
+        self.k = 0
+        self.due = np.zeros(links, dtype=np.int64)
+        self.arrived = np.zeros(links, dtype=np.int64)
+        self.age_sum = PairwiseSum(ticks, lanes=links)
+        self.age_max = np.full(links, -np.inf)
+
+    def add(self, arrays) -> None:
+        """Feed the next ticks' `link_delivered` and `link_age` (rows, E)."""
+        delivered, age = arrays["link_delivered"], arrays["link_age"]
+        if len(age) == 0:
+            return
+        self.due += np.count_nonzero(delivered >= 0, axis=0)
+        self.arrived += np.count_nonzero(delivered == 1, axis=0)
+        self.age_sum.add(age)
+        if age.shape[1]:
+            self.age_max = np.maximum(self.age_max, age.max(axis=0))  # NaN stays, as in NumPy's max
+        self.k += len(age)
+
+    def entries(self, names, src, dst) -> dict:
+        """metrics.json's `communication`: {"S->R": {delivered_fraction, mean_age, max_age}}."""
+        mean = self.age_sum.total() / self.k
+        return {f"{names[s]}->{names[r]}": {
+            "delivered_fraction": float(self.arrived[e] / self.due[e]) if self.due[e] else None,
+            "mean_age": float(mean[e]),
+            "max_age": float(self.age_max[e]),
+        } for e, (s, r) in enumerate(zip(src, dst))}

@@ -12,7 +12,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from ._kernels import agreement_errors
-from .channel import link_metrics
+from .channel import LinkMetrics
 from .geometry import wrap
 from .obstacles import ObstacleSet, clearance_series
 from .safety import safety_metrics
@@ -78,8 +78,9 @@ class SeriesMetrics:
 
 
 class TickMetrics:
-    """The metrics every run has (saturation, control effort, minimum separation) and the
-    controller type's where they are SeriesMetrics, accumulated over blocks of consecutive ticks
+    """The metrics every run has (saturation, control effort, minimum separation), the controller
+    type's where they are SeriesMetrics and a communication model's (`channel.LinkMetrics`),
+    accumulated over blocks of consecutive ticks
     (`add`) and given by `entries` (the first entries of metrics.json, in their order).
 
     The values are those of the arrays of every tick at once, to the last bit, whatever the blocks:
@@ -97,6 +98,8 @@ class TickMetrics:
         kind = scenario.controller_type.metrics
         self.controller = kind if isinstance(kind, SeriesMetrics) else None
         self._series: dict[str, list] = {}
+        # a communication model's link records (`channel` arrays), planned for every tick of the run
+        self.links = LinkMetrics(len(scenario.links.src), scenario.ticks + 1) if scenario.communication else None
         self._applied_last = None  # the newest tick's command: held over the next interval, if there is one
 
     @staticmethod
@@ -105,7 +108,8 @@ class TickMetrics:
         return isinstance(scenario.controller_type.metrics, SeriesMetrics)
 
     def add(self, arrays: Mapping[str, np.ndarray]) -> None:
-        """Feed the next consecutive ticks: `pose`, `applied`, `vel`, `saturated` with one row a tick."""
+        """Feed the next consecutive ticks: `pose`, `applied`, `vel`, `saturated` (and a channel's
+        `link_delivered`, `link_age`) with one row a tick."""
         rows = len(arrays["pose"])
         if rows == 0:
             return
@@ -115,6 +119,8 @@ class TickMetrics:
         self.effort.add(arrays["applied"][:-1])
         self._applied_last = np.array(arrays["applied"][-1])
         self.pairs.add(arrays["pose"])
+        if self.links is not None:
+            self.links.add(arrays)
         if self.controller is not None:
             for key, value in self.controller.series(self.scenario, arrays).items():
                 self._series.setdefault(key, []).append(value)
@@ -137,6 +143,8 @@ class TickMetrics:
             out.update(self.controller.summary(sc, t, series))
         else:
             out.update(sc.controller_type.metrics(sc, arrays))
+        if self.links is not None:
+            out["communication"] = self.links.entries(names, sc.links.src, sc.links.dst)
         return out
 
 
@@ -162,9 +170,6 @@ def _compute(result, every_tick: TickMetrics | None, t: np.ndarray | None) -> di
         every_tick = TickMetrics(sc)
         every_tick.add(a)
     out = every_tick.entries(t, a)  # saturation, effort, separation and the controller type's (SPEC §7)
-    links = link_metrics(a, names, sc.links.src, sc.links.dst)
-    if links is not None:
-        out["communication"] = links
     out.update(physics_metrics(result))
     out.update(obstacle_metrics(result))
     guard = safety_metrics(a, names)

@@ -10,8 +10,8 @@ controlled and measured. Where every metric of the run can be accumulated tick b
 metrics every run has, and the controller type's where they are `metrics.SeriesMetrics`), the loop
 writes its ticks into a block of a few MB reused from block to block; each full block is added to
 the run's `metrics.TickMetrics` and its ticks 0, R, 2R, … are copied into the Result, which holds
-those and the last tick (`arrays.recorded_ticks`). Otherwise (a communication model, a safety
-filter, obstacles, the physics backend's records, a controller type's own metrics) every tick is
+those and the last tick (`arrays.recorded_ticks`). Otherwise (a safety filter, obstacles, the
+physics backend's records, a controller type's own metrics) every tick is
 written into files of a temporary directory mapped into memory (`_Scratch`, under TMPDIR), the
 metrics are computed from them at the end by the same functions as for any run, and the files are
 removed. Either way the metrics are exactly those of the run recorded at every tick.
@@ -185,7 +185,7 @@ class Loop:
                 applied, omega, sat = limiter(raw if safety is None else safety(k, state, raw), omega_prev)
                 log_tick(row, state.pose, state.vel, raw, applied, sat, pose, vel_log, cmd_log, applied_log, sat_log)
                 sim.record(row, a)
-                channel.record(row, a)
+                channel.record(k, a, row)
                 if safety is not None:
                     safety.record(row, a)
                 k += 1  # tick k − 1 is complete: kept even if the backend diverges integrating past it
@@ -255,10 +255,11 @@ class Loop:
 
 def _streams(scenario, series: dict) -> bool:
     """Whether a run's metrics can all be accumulated tick by tick (`metrics.TickMetrics`): it
-    records only the arrays every run has, in a world without obstacles, and its controller
-    type's metrics are SeriesMetrics."""
-    always = declared_arrays.series("always", declared_arrays.sizes_of(scenario))
-    return set(series) == set(always) and not scenario.obstacles and TickMetrics.streams(scenario)
+    records only the arrays every run has and a channel's, in a world without obstacles, and its
+    controller type's metrics are SeriesMetrics."""
+    sizes = declared_arrays.sizes_of(scenario)
+    streamed = {**declared_arrays.series("always", sizes), **declared_arrays.series("channel", sizes)}
+    return set(series) <= set(streamed) and not scenario.obstacles and TickMetrics.streams(scenario)
 
 
 class _Scratch:

@@ -4,7 +4,8 @@ A run that records only every R-th tick (`record_dt`) still measures every tick:
 accumulated while it runs, from blocks of ticks that are then dropped. Each reduction here gives
 exactly, bit for bit, what the same reduction over the whole array at once gives, whatever the
 blocks:
-  PairwiseSum    NumPy's `np.sum` of a float64 array (its pairwise summation, emulated in order);
+  PairwiseSum    NumPy's `np.sum` of a float64 array, or of each column of one (its pairwise
+                 summation, emulated in order);
   ClosestPairs   the closest pair of robots over all ticks (a grid search carried from tick to tick).
 """
 
@@ -20,56 +21,67 @@ _STACK = 256  # tasks and partial sums pending: twice the depth of the tree (log
 
 
 @numba.njit(cache=True, nogil=True)
-def _leaf(x, off, n, square):
-    """NumPy's pairwise_sum of x[off : off + n], n ≤ 128 (squared if `square`): fewer than 8 in
-    sequence from 0.0, else eight lanes over the multiples of 8, combined as
-    ((0+1)+(2+3))+((4+5)+(6+7)), then the rest in sequence."""
+def _leaf(x, off, n, square, r, out):
+    """NumPy's pairwise_sum of rows off … off + n − 1 of x (m, L), n ≤ 128, for each of the L
+    columns into out (L,), squared if `square`: fewer than 8 rows in sequence from 0.0, else eight
+    lanes over the multiples of 8, combined as ((0+1)+(2+3))+((4+5)+(6+7)), then the rest in
+    sequence. r (8, L) is scratch."""
+    L = x.shape[1]
     if n < 8:
-        res = 0.0
+        out[:] = 0.0
         for i in range(n):
-            v = x[off + i]
-            res += v * v if square else v
-        return res
-    r = np.empty(8)
+            for c in range(L):
+                v = x[off + i, c]
+                out[c] += v * v if square else v
+        return
     for j in range(8):
-        v = x[off + j]
-        r[j] = v * v if square else v
+        for c in range(L):
+            v = x[off + j, c]
+            r[j, c] = v * v if square else v
     i = 8
     while i < n - n % 8:
         for j in range(8):
-            v = x[off + i + j]
-            r[j] += v * v if square else v
+            for c in range(L):
+                v = x[off + i + j, c]
+                r[j, c] += v * v if square else v
         i += 8
-    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    for c in range(L):
+        out[c] = ((r[0, c] + r[1, c]) + (r[2, c] + r[3, c])) + ((r[4, c] + r[5, c]) + (r[6, c] + r[7, c]))
     while i < n:
-        v = x[off + i]
-        res += v * v if square else v
+        for c in range(L):
+            v = x[off + i, c]
+            out[c] += v * v if square else v
         i += 1
-    return res
 
 
 @numba.njit(cache=True, nogil=True)
 def _pairwise_feed(chunk, square, final, tasks, vals, carry, state):
-    """Advance the pairwise sum by the elements of `chunk` (squared if `square`); with `final`,
-    every element not fed yet is 0. state = [tasks pending, sums pending, carry start, carry count].
+    """Advance the pairwise sums of the L columns by the rows of `chunk` (m, L) (squared if
+    `square`); with `final`, every row not fed yet is 0. vals (STACK, L) holds the partial sums,
+    carry (128, L) the rows a leaf waits for, state = [tasks pending, sums pending, carry start,
+    carry count].
 
-    The tree is NumPy's: a node of n > 128 elements is the sum of its first n2 = ⌊n/2⌋ − (⌊n/2⌋ mod 8)
-    and of the rest. It is walked depth first, left to right, with an explicit stack of tasks
-    (kind 0: sum a node (off, n); kind 1: add the two partial sums on top); a leaf waits until its
-    elements have arrived, which are kept (`carry`, fewer than 128) from one chunk to the next."""
+    The tree is NumPy's, the same for every column: a node of n > 128 rows is the sum of its first
+    n2 = ⌊n/2⌋ − (⌊n/2⌋ mod 8) and of the rest. It is walked depth first, left to right, with an
+    explicit stack of tasks (kind 0: sum a node (off, n); kind 1: add the two partial sums on top);
+    a leaf waits until its rows have arrived, which are kept (fewer than 128) from one chunk to the
+    next."""
     nt, nv, carry_start, carry_count = state[0], state[1], state[2], state[3]
-    leaf = np.empty(_LEAF)
+    L = chunk.shape[1]
+    leaf = np.empty((_LEAF, L))
+    r = np.empty((8, L))
     chunk_start = carry_start + carry_count
-    have = chunk_start + len(chunk)
+    have = chunk_start + chunk.shape[0]
     while nt > 0:
         kind, off, n = tasks[nt - 1, 0], tasks[nt - 1, 1], tasks[nt - 1, 2]
         if kind == 1:
             nt -= 1
             nv -= 1
-            vals[nv - 1] = vals[nv - 1] + vals[nv]
+            for c in range(L):
+                vals[nv - 1, c] = vals[nv - 1, c] + vals[nv, c]
         elif final and off >= have:  # beyond the data: a sum of zeros
             nt -= 1
-            vals[nv] = 0.0
+            vals[nv, :] = 0.0
             nv += 1
         elif n > _LEAF:
             n2 = n // 2
@@ -80,27 +92,28 @@ def _pairwise_feed(chunk, square, final, tasks, vals, carry, state):
             nt += 2
         elif off >= chunk_start and off + n <= have:  # a leaf within the chunk
             nt -= 1
-            vals[nv] = _leaf(chunk, off - chunk_start, n, square)
+            _leaf(chunk, off - chunk_start, n, square, r, vals[nv])
             nv += 1
-        elif final or off + n <= have:  # a leaf across the carried elements, the chunk and the end
+        elif final or off + n <= have:  # a leaf across the carried rows, the chunk and the end
             nt -= 1
             for p in range(off, off + n):
                 if p >= have:
-                    leaf[p - off] = 0.0
+                    leaf[p - off, :] = 0.0
+                elif p < chunk_start:
+                    leaf[p - off, :] = carry[p - carry_start]
                 else:
-                    leaf[p - off] = carry[p - carry_start] if p < chunk_start else chunk[p - chunk_start]
-            vals[nv] = _leaf(leaf, 0, n, square)
+                    leaf[p - off, :] = chunk[p - chunk_start]
+            _leaf(leaf, 0, n, square, r, vals[nv])
             nv += 1
         else:
             break
-    if nt > 0:  # keep the elements of the leaf waiting, from its first one
+    if nt > 0:  # keep the rows of the leaf waiting, from its first one
         off = tasks[nt - 1, 1]
-        keep = np.empty(have - off)
+        keep = np.empty((have - off, L))
         for p in range(off, have):
-            x = carry[p - carry_start] if p < chunk_start else chunk[p - chunk_start]
-            keep[p - off] = x
-        carry[: len(keep)] = keep
-        carry_start, carry_count = off, len(keep)
+            keep[p - off, :] = carry[p - carry_start] if p < chunk_start else chunk[p - chunk_start]
+        carry[: have - off] = keep
+        carry_start, carry_count = off, have - off
     else:
         carry_start, carry_count = have, 0
     state[0], state[1], state[2], state[3] = nt, nv, carry_start, carry_count
@@ -109,30 +122,36 @@ def _pairwise_feed(chunk, square, final, tasks, vals, carry, state):
 class PairwiseSum:
     """np.sum(x) (or np.sum(x**2) with `square`) of a float64 array of `size` elements given in
     order, in chunks of any lengths: the same value to the last bit, computed as the elements arrive
-    (NumPy sums a contiguous array pairwise, over a tree fixed by its size). Fewer elements than
-    `size` sum as if the rest were zeros: the sum of what arrived, over the tree of `size`."""
+    (NumPy sums an array pairwise, over a tree fixed by its size). With `lanes` = L, L such sums at
+    once, of the columns of rows (m, L) fed in order: x[:, c].sum() for each column c. Fewer
+    elements (rows) than `size` sum as if the rest were zeros: the sum of what arrived, over the
+    tree of `size`."""
 
-    def __init__(self, size: int, square: bool = False):
-        self.size, self.square = int(size), bool(square)
+    def __init__(self, size: int, square: bool = False, lanes: int | None = None):
+        self.size, self.square, self.lanes = int(size), bool(square), lanes
+        width = 1 if lanes is None else int(lanes)
         self._tasks = np.zeros((_STACK, 3), dtype=np.int64)
         self._tasks[0] = (0, 0, self.size)
-        self._vals = np.zeros(_STACK)
-        self._carry = np.zeros(_LEAF)
+        self._vals = np.zeros((_STACK, width))
+        self._carry = np.zeros((_LEAF, width))
         self._state = np.array([1, 0, 0, 0], dtype=np.int64)
         self.fed = 0
 
     def add(self, values: np.ndarray) -> None:
-        """Feed the next elements (any shape, read in C order; float64)."""
-        flat = np.ascontiguousarray(values, dtype=np.float64).reshape(-1)
-        take = min(len(flat), self.size - self.fed)
+        """Feed the next elements: any shape, read in C order (float64); with `lanes`, rows (m, L)."""
+        rows = np.ascontiguousarray(values, dtype=np.float64).reshape(-1, 1 if self.lanes is None else self.lanes)
+        take = min(len(rows), self.size - self.fed)
         if take > 0:
-            _pairwise_feed(flat[:take], self.square, False, self._tasks, self._vals, self._carry, self._state)
+            _pairwise_feed(rows[:take], self.square, False, self._tasks, self._vals, self._carry, self._state)
             self.fed += take
 
-    def total(self) -> float:
-        """The sum: np.sum of the elements fed followed by zeros up to `size` (call once, at the end)."""
-        _pairwise_feed(np.zeros(0), self.square, True, self._tasks, self._vals, self._carry, self._state)
-        return float(0.0 + self._vals[0])
+    def total(self):
+        """The sum (with `lanes`, the (L,) sums): np.sum of the elements fed followed by zeros up to
+        `size` (call once, at the end)."""
+        _pairwise_feed(np.zeros((0, self._vals.shape[1])), self.square, True, self._tasks, self._vals, self._carry,
+                       self._state)
+        sums = 0.0 + self._vals[0]
+        return float(sums[0]) if self.lanes is None else sums
 
 
 @numba.njit(cache=True, nogil=True)

@@ -183,18 +183,26 @@ def _until(scenario, ticks: int | None, fail: bool = False):
     return loop, loop.finish()
 
 
-@pytest.mark.parametrize("data", [_fleet(3), _fleet(70), _lphi()], ids=["3-robots", "70-robots", "lphi"])
+def _radio(data: dict) -> dict:
+    return {**data, "communication": {"delay": 0.02, "jitter": 0.01, "loss": 0.3}}
+
+
+@pytest.mark.parametrize("data", [_fleet(3), _fleet(70), _lphi(), _radio(_fleet(5)), _radio(_lphi())],
+                         ids=["3-robots", "70-robots", "lphi", "radio", "lphi-radio"])
 @pytest.mark.parametrize("stop,fail", [(None, False), (37, False), (36, True)],
                          ids=["complete", "stopped", "failed-after-a-block"])
 def test_streamed_metrics_are_those_of_every_tick(monkeypatch, data, stop, fail):
     """Without a channel, a filter or obstacles the loop accumulates the metrics block by block
     (blocks of 3 ticks here, so that they cut across the recorded ticks): the metrics of every
     tick, also of a run stopped early (the last tick not a recorded one; or the controller failing
-    just after a block was finished), and the arrays those of every tick sliced."""
+    just after a block was finished), and the arrays those of every tick sliced; with a radio too,
+    whose link metrics are accumulated alike."""
     from mjformation import metrics, simulate as sim
     from mjformation.scenario import from_dict
 
-    monkeypatch.setattr(sim, "_BLOCK_BYTES", 3 * arrays.nbytes(arrays.series("always", {"N": len(data["robots"])}), 1))
+    sizes = arrays.sizes_of(from_dict(data))
+    tick = {**arrays.series("always", sizes), **(arrays.series("channel", sizes) if "communication" in data else {})}
+    monkeypatch.setattr(sim, "_BLOCK_BYTES", 3 * arrays.nbytes(tick, 1))
     loop, tenth = _until(from_dict({**data, "record_dt": 10 * DT}), stop, fail)
     assert loop._streamed and loop.block == 3 and loop._scratch is None
     _, full = _until(from_dict(data), stop, fail)
@@ -205,8 +213,9 @@ def test_streamed_metrics_are_those_of_every_tick(monkeypatch, data, stop, fail)
         assert np.array_equal(tenth.arrays[key], value if key == "names" else value[rows]), key
 
 
-def test_a_run_with_a_channel_keeps_every_tick_for_its_metrics():
-    """A communication model's metrics read every tick's link arrays: that run is not streamed."""
+def test_a_run_with_a_safety_filter_or_obstacles_keeps_every_tick_for_its_metrics():
+    """The safety filter's and the obstacles' metrics read every tick's arrays: such a run is not
+    streamed."""
     from mjformation.simulate import Loop
     from mjformation.scenario import from_dict
 

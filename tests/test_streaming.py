@@ -97,3 +97,14 @@ def test_the_compiled_agreement_errors_are_numpys():
     got_h, got_v = np.empty(T), np.empty(T)
     agreement_errors(pose, vel, lead, got_h, got_v)
     assert np.array_equal(got_h, want_h, equal_nan=True) and np.array_equal(got_v, want_v, equal_nan=True)
+
+
+@pytest.mark.parametrize("rows", [1, 100, 129, 3001])
+def test_pairwise_sums_of_columns_are_numpys_column_sums(rows):
+    rng = np.random.default_rng(rows)
+    x = rng.normal(0.0, 1e3, (rows, 5)) * rng.choice([1e-8, 1.0, 1e8], (rows, 5))
+    s = PairwiseSum(rows, lanes=5)
+    for part in _blocks(x, 4, rng):
+        s.add(part)
+    want = np.array([x[:, c].sum() for c in range(5)])
+    assert np.array_equal(s.total(), want)
