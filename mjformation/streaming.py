@@ -139,7 +139,8 @@ class PairwiseSum:
 
     def add(self, values: np.ndarray) -> None:
         """Feed the next elements: any shape, read in C order (float64); with `lanes`, rows (m, L)."""
-        rows = np.ascontiguousarray(values, dtype=np.float64).reshape(-1, 1 if self.lanes is None else self.lanes)
+        rows = np.ascontiguousarray(values, dtype=np.float64)
+        rows = rows.reshape(-1, 1) if self.lanes is None else rows.reshape(len(rows), self.lanes)
         take = min(len(rows), self.size - self.fed)
         if take > 0:
             _pairwise_feed(rows[:take], self.square, False, self._tasks, self._vals, self._carry, self._state)
