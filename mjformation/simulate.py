@@ -125,7 +125,9 @@ class Loop:
         series = declared_arrays.series("always", declared_arrays.sizes_of(scenario))
         self.every = scenario.record_every
         rows = len(declared_arrays.recorded_ticks(T + 1, self.every))
-        _check_memory(scenario, series, rows)  # a lower bound, before a physics world takes a minute to build
+        physics = getattr(backend, "name", backend) == "physics"
+        # a lower bound, before a physics world takes a minute to build
+        _check_memory(scenario, series, rows, _mjdata(scenario) if physics else None)
         self.sim = backend if isinstance(backend, Backend) else make_backend(backend, scenario)
         self.channel = make_channel(scenario)
         self.controller = make_controller(scenario, self.channel)
@@ -136,7 +138,7 @@ class Loop:
         series.update(self.channel.series())
         if self.safety is not None:
             series.update(self.safety.series())
-        _check_memory(scenario, series, rows)
+        _check_memory(scenario, series, rows, _mjdata(scenario, self.sim.model) if physics else None)
         self._scratch = _Scratch(series, T + 1) if self.every > 1 else None
         self.arrays = arrays = {"t": scenario.times.copy(), "names": np.array(scenario.names)}
         for name, (shape, dtype) in series.items():
@@ -228,19 +230,29 @@ class _Scratch:
         self._finalizer()
 
 
-def _check_memory(scenario, series: dict, rows: int) -> None:
-    """Refuse a run whose result arrays (`rows` recorded ticks) cannot fit in memory (invalid
-    input, before allocating)."""
+def _mjdata(scenario, model=None) -> tuple[int, int | None]:
+    from .world import mjdata_memory
+
+    return mjdata_memory(scenario, model)
+
+
+def _check_memory(scenario, series: dict, rows: int, mjdata: tuple[int, int | None] | None = None) -> None:
+    """Refuse a run whose result arrays (`rows` recorded ticks) and MuJoCo's MjData (`mjdata`:
+    bytes touched, address space reserved) cannot fit in memory (invalid input, before allocating)."""
     need = declared_arrays.nbytes(series, rows)
+    touched, reserved = mjdata if mjdata is not None else (0, None)
     try:
         have = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
     except (ValueError, OSError, AttributeError):
         return
-    if need > 0.8 * have:
-        raise ScenarioError(
-            "duration", f"the result arrays of {rows:,} ticks × {len(scenario.robots):,} robots would need "
-            f"{need / 2**30:.1f} GiB, more than 80 % of this machine's {have / 2**30:.1f} GiB"
-        )
+    what = f"the result arrays of {rows:,} ticks × {len(scenario.robots):,} robots would need {need / 2**30:.1f} GiB"
+    if mjdata is not None:
+        what += f" and MuJoCo's MjData {touched / 2**30:.1f} GiB"
+    if need + touched > 0.8 * have:
+        raise ScenarioError("duration", f"{what}, more than 80 % of this machine's {have / 2**30:.1f} GiB")
+    if reserved is not None and reserved > have:
+        raise ScenarioError("robots", f"MuJoCo's MjData of {len(scenario.robots):,} robots reserves {reserved / 2**30:.1f} GiB "
+                            f"at once, more than this machine's {have / 2**30:.1f} GiB")
 
 
 def _check_command(raw, n: int, k: int, scenario) -> np.ndarray:

@@ -71,18 +71,26 @@ BODY_HEIGHT = {"p3dx": 0.237, "burger": 0.192, "gritsbot": 0.07}  # top of the c
 DEFAULT_BODY_HEIGHT = 0.2
 HEADING_MARK = (0.04, 0.02, 0.004)  # half sizes × (L/0.455, W/0.381, 1) of the marker box
 
-# --- MjData arena (the memory MuJoCo preallocates for contacts, constraints and scratch) -------
+# --- MjData memory: its buffer and its arena (contacts, constraints and scratch) ---------------
 # MuJoCo sizes the arena by a heuristic quadratic in the degrees of freedom: 78 MB for 100 robots,
-# 2.9 GB for 1,000, 10.6 GB for 2,000 (virtual memory, mostly never touched), and allocating the
+# 2.9 GB for 1,000, 10.6 GB for 2,000 (address space, mostly never touched), and allocating the
 # 264 GB it asks for 10,000 robots fails ("Could not allocate memory", already in the compiler).
 # What a step uses grows with the bodies too — the broadphase takes scratch of about 4 bytes per
-# pair of bodies (35 MB at 1,000 robots, 138 MB at 2,000 measured by maxuse_arena) — so fleets
-# above ARENA_FLEET get an explicit arena of ARENA_PER_BODY_PAIR bytes per pair of bodies plus
-# ARENA_PER_ROBOT per robot, a 3× margin over the measured use. Fleets up to ARENA_FLEET keep
-# MuJoCo's default, so their compiled models are unchanged.
+# pair of bodies (ARENA_USE_PER_BODY_PAIR; 35 MB at 1,000 robots, 138 MB at 2,000, measured by
+# maxuse_arena), contacts and constraint rows about 4 kB per robot — so fleets above ARENA_FLEET
+# get an explicit arena of ARENA_PER_BODY_PAIR bytes per pair of bodies plus ARENA_PER_ROBOT per
+# robot, a 3× margin over the measured use. Fleets up to ARENA_FLEET keep MuJoCo's default, so
+# their compiled models are unchanged. The MjData buffer (state, Jacobians' rows, ...) is at most
+# DATA_FIXED + DATA_PER_ROBOT bytes a robot (MjData.nbuffer: 2.1 kB + 8,961 B a robot, fitted at
+# 100 and 300 robots).
 ARENA_FLEET = 1_000
-ARENA_PER_BODY_PAIR = 12
+ARENA_USE_PER_BODY_PAIR = 4
+ARENA_USE_PER_ROBOT = 4_000
+ARENA_PER_BODY_PAIR = 3 * ARENA_USE_PER_BODY_PAIR
 ARENA_PER_ROBOT = 200_000
+DATA_PER_ROBOT = 9_000
+DATA_FIXED = 8_192
+BODIES_PER_ROBOT = 3  # chassis and two wheels
 
 # --- contact ---------------------------------------------------------------------------------
 WHEEL_FRICTION_TORSION = 0.005
@@ -136,6 +144,39 @@ def _yaw_quat(theta: float) -> list[float]:
     return [math.cos(theta / 2.0), 0.0, 0.0, math.sin(theta / 2.0)]
 
 
+def _normalized(q: np.ndarray) -> np.ndarray:
+    """Rows of `q` (M, 4) normalized as MuJoCo's compiler does (mjuu_normvec): the squares summed
+    in order, and rows within 1e-14 of unit norm left as they are."""
+    norm = np.sqrt(((q[:, 0] * q[:, 0] + q[:, 1] * q[:, 1]) + q[:, 2] * q[:, 2]) + q[:, 3] * q[:, 3])
+    scale = np.abs(norm - 1.0) > 1e-14
+    q = q.copy()
+    q[scale] /= norm[scale, None]
+    return q
+
+
+def chassis_frames(scenario) -> tuple[np.ndarray, np.ndarray]:
+    """Position (N, 3) and orientation (N, 4) of every chassis body in the compiled world, computed
+    as MuJoCo's compiler composes a body (0, 0, r_real) in its <frame> at the start pose (x, y, θ)
+    (mjuu_frameaccum: the frame's quaternion normalized, the body position rotated by it and
+    added, the quaternions multiplied and normalized), so that they are the compiled numbers."""
+    poses = _start_poses(scenario)
+    rr = np.array([p.r_real for p in robot_physics_of(scenario)])
+    q = _normalized(np.array([_yaw_quat(float(theta)) for theta in poses[:, 2]]).reshape(-1, 4))
+    w, x, y, z = q.T
+    # the rotation matrix (mjuu_quat2mat) times (0, 0, r_real) (mjuu_mulvecmat), row by row
+    mat = [[w * w + x * x - y * y - z * z, 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
+           [2.0 * (x * y + w * z), w * w - x * x + y * y - z * z, 2.0 * (y * z - w * x)],
+           [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), w * w - x * x - y * y + z * z]]
+    identity = (w == 1.0) & (x == 0.0) & (y == 0.0) & (z == 0.0)
+    mat = [[np.where(identity, float(i == j), mat[i][j]) for j in range(3)] for i in range(3)]
+    origin = (poses[:, 0], poses[:, 1], np.zeros(len(rr)))
+    pos = np.column_stack([o + ((row[0] * 0.0 + row[1] * 0.0) + row[2] * rr) for o, row in zip(origin, mat)])
+    # q ⊗ (1, 0, 0, 0) as mjuu_mulquat writes it, then normalized again
+    prod = np.column_stack([w * 1.0 - x * 0.0 - y * 0.0 - z * 0.0, w * 0.0 + x * 1.0 + y * 0.0 - z * 0.0,
+                            w * 0.0 - x * 0.0 + y * 1.0 + z * 0.0, w * 0.0 + x * 0.0 - y * 0.0 + z * 1.0])
+    return pos, _normalized(prod)
+
+
 def _num(values) -> str:
     """Numbers as MJCF text that MuJoCo's parser reads back to the same doubles (shortest repr)."""
     return " ".join(repr(float(v)) for v in values)
@@ -174,39 +215,56 @@ class _RobotTemplate:
         return text([body]), text(acts), text(sensors)
 
 
+def _chassis_box(p: RobotPhysics) -> tuple[float, float]:
+    """Half height of the chassis box (the footprint, from CLEARANCE·r above the floor to the body
+    height) and its centre's height above the axle."""
+    z_bottom = CLEARANCE * p.r
+    z_top = max(BODY_HEIGHT.get(p.preset.name, DEFAULT_BODY_HEIGHT), z_bottom + 0.05)
+    return 0.5 * (z_top - z_bottom), 0.5 * (z_top + z_bottom) - p.r_real
+
+
+def _caster(p: RobotPhysics) -> tuple[float, float]:
+    """Radius of the caster sphere and its x in the chassis frame (inside the footprint's rear edge)."""
+    rc = CASTER_RADIUS * p.r_real
+    return rc, -(p.preset.length / 2.0 - rc - CASTER_INSET)
+
+
+def chassis_inertial(p: RobotPhysics) -> tuple[list[float], float, list[float]]:
+    """The chassis body's inertial (position, mass, diagonal inertia), payload included: the CoM
+    placed so that the whole robot's CoM is at CASTER_LOAD·x_caster, the inertia a solid box's."""
+    m_wheel = WHEEL_MASS_FRACTION * p.preset.mass
+    m_chassis = p.mass - 2.0 * m_wheel
+    hz, box_z = _chassis_box(p)
+    x_com = CASTER_LOAD * _caster(p)[1] * (m_chassis + 2.0 * m_wheel) / m_chassis
+    hx, hy = p.preset.length / 2.0, p.preset.width / 2.0
+    return ([x_com, 0.0, box_z], m_chassis,
+            [m_chassis / 3.0 * (hy**2 + hz**2), m_chassis / 3.0 * (hx**2 + hz**2), m_chassis / 3.0 * (hx**2 + hy**2)])
+
+
 def _shape_robot(named: dict, chassis_el, p: RobotPhysics, mu: float) -> None:
     """Rescale the robot template's elements in place to the robot `p` with wheel friction `mu`.
 
     `named` maps (tag, template name) to the element; inertials are the unnamed <inertial> child
     of their body."""
     pre = p.preset
-    r, rr, b, L, W = p.r, p.r_real, p.b, pre.length, pre.width
+    rr, b, L, W = p.r_real, p.b, pre.length, pre.width
     m_wheel = WHEEL_MASS_FRACTION * pre.mass
-    m_chassis = p.mass - 2.0 * m_wheel
     geom = lambda name: named[("geom", name)]  # noqa: E731
-    # chassis box: the footprint, from CLEARANCE·r above the floor to the body height
-    z_bottom = CLEARANCE * r
-    z_top = max(BODY_HEIGHT.get(pre.name, DEFAULT_BODY_HEIGHT), z_bottom + 0.05)
-    hz = 0.5 * (z_top - z_bottom)
-    box_z = 0.5 * (z_top + z_bottom) - rr  # relative to the axle
+    hz, box_z = _chassis_box(p)
     chassis_el.set("pos", _num([0.0, 0.0, rr]))
     geom("chassis").set("size", _num([L / 2.0, W / 2.0, hz]))
     geom("chassis").set("pos", _num([0.0, 0.0, box_z]))
     mark_size = [HEADING_MARK[0] * L / 0.455, HEADING_MARK[1] * W / 0.381, HEADING_MARK[2]]
     geom("heading").set("size", _num(mark_size))
     geom("heading").set("pos", _num([L / 2.0 - 1.2 * mark_size[0], 0.0, box_z + hz + mark_size[2]]))
-    rc = CASTER_RADIUS * rr
-    x_caster = -(L / 2.0 - rc - CASTER_INSET)
+    rc, x_caster = _caster(p)
     geom("caster").set("size", _num([rc]))
     geom("caster").set("pos", _num([x_caster, 0.0, rc - rr]))
-    # chassis inertial: CoM so that the whole robot's CoM is at CASTER_LOAD·x_caster; box inertia
-    x_com = CASTER_LOAD * x_caster * (m_chassis + 2.0 * m_wheel) / m_chassis
-    hx, hy = L / 2.0, W / 2.0
+    ipos, mass, inertia = chassis_inertial(p)
     inertial = chassis_el.find("inertial")
-    inertial.set("pos", _num([x_com, 0.0, box_z]))
-    inertial.set("mass", _num([m_chassis]))
-    inertial.set("diaginertia", _num([m_chassis / 3.0 * (hy**2 + hz**2), m_chassis / 3.0 * (hx**2 + hz**2),
-                                      m_chassis / 3.0 * (hx**2 + hy**2)]))
+    inertial.set("pos", _num(ipos))
+    inertial.set("mass", _num([mass]))
+    inertial.set("diaginertia", _num(inertia))
     i_axle = 0.5 * m_wheel * rr**2
     for side, y in (("right", -b / 2.0), ("left", b / 2.0)):
         body = named[("body", f"wheel_{side}")]
@@ -249,18 +307,25 @@ def _add_patches(spec: mujoco.MjSpec, patches) -> None:
         g.rgba = list(PATCH_RGBA)
 
 
-def _place_cameras(spec: mujoco.MjSpec, poses: np.ndarray) -> None:
-    """Point the arena's cameras at the fleet's starting area."""
+def _start_poses(scenario) -> np.ndarray:
+    return np.array([[float(c) for c in rb.pose] for rb in scenario.robots]).reshape(-1, 3)
+
+
+def camera_positions(poses: np.ndarray) -> dict[str, list[float]]:
+    """Positions of the arena's cameras ("top", "perspective") over the fleet's starting area."""
     lo, hi = poses[:, :2].min(axis=0) - 2.0, poses[:, :2].max(axis=0) + 2.0
-    cx, cy = (lo + hi) / 2.0
+    cx, cy = (float(c) for c in (lo + hi) / 2.0)
     extent = float(max(hi[0] - lo[0], (hi[1] - lo[1]) * 16.0 / 9.0, 4.0))
     height = extent / 2.0 / math.tan(math.radians(45.0) / 2.0) * 9.0 / 16.0 + 1.0
-    top = spec.camera("top")
-    if top is not None:
-        top.pos = [cx, cy, height]
-    persp = spec.camera("perspective")
-    if persp is not None:
-        persp.pos = [cx, cy - 0.75 * height, 0.6 * height]
+    return {"top": [cx, cy, height], "perspective": [cx, cy - 0.75 * height, 0.6 * height]}
+
+
+def _place_cameras(spec: mujoco.MjSpec, poses: np.ndarray) -> None:
+    """Point the arena's cameras at the fleet's starting area."""
+    for name, pos in camera_positions(poses).items():
+        camera = spec.camera(name)
+        if camera is not None:
+            camera.pos = pos
 
 
 def fleet_mjcf(scenario) -> tuple[str, str, str]:
@@ -324,15 +389,36 @@ def build_world(scenario) -> mujoco.MjSpec:
     world.option.timestep = timestep
     n = len(scenario.robots)
     if n > ARENA_FLEET:
-        nbody = 1 + 3 * n
-        world.memory = ARENA_PER_BODY_PAIR * nbody * nbody + ARENA_PER_ROBOT * n
+        world.memory = _explicit_arena(n)
     world.geom("floor").friction = [mu, WHEEL_FRICTION_TORSION, WHEEL_FRICTION_ROLLING]
     _add_patches(world, phys.patches)
     geoms.add_obstacles(world, scenario.obstacles or ())
-    poses = np.array([[float(c) for c in rb.pose] for rb in scenario.robots]).reshape(-1, 3)
+    poses = _start_poses(scenario)
     if len(poses):
         _place_cameras(world, poses)
     return world
+
+
+def _explicit_arena(n: int) -> int:
+    nbody = 1 + BODIES_PER_ROBOT * n
+    return ARENA_PER_BODY_PAIR * nbody * nbody + ARENA_PER_ROBOT * n
+
+
+def mjdata_memory(scenario, model: mujoco.MjModel | None = None) -> tuple[int, int | None]:
+    """Bytes an MjData of the scenario's world is expected to touch, and the address space it
+    reserves (None when not known: MuJoCo's default arena of a world not yet compiled).
+
+    Touched: its buffer (DATA_FIXED + DATA_PER_ROBOT a robot) and the part of its arena a step uses
+    (ARENA_USE_PER_BODY_PAIR per pair of bodies, ARENA_USE_PER_ROBOT a robot; at most the arena).
+    Reserved: the buffer and the whole arena, which MuJoCo allocates at once (`model.narena` of a
+    compiled world; before compiling, the explicit arena of a fleet above ARENA_FLEET)."""
+    n = len(scenario.robots)
+    nbody = 1 + BODIES_PER_ROBOT * n
+    buffer = DATA_FIXED + DATA_PER_ROBOT * n
+    arena = int(model.narena) if model is not None else _explicit_arena(n) if n > ARENA_FLEET else None
+    use = ARENA_USE_PER_BODY_PAIR * nbody * nbody + ARENA_USE_PER_ROBOT * n
+    touched = buffer + (use if arena is None else min(use, arena))
+    return touched, (None if arena is None else buffer + arena)
 
 
 def robot_physics_of(scenario) -> list[RobotPhysics]:
@@ -455,13 +541,13 @@ class WorldIndex:
 
 def structure_of(scenario) -> dict:
     """Everything the compiled structure of the scenario's world depends on, as plain data; what
-    is left out (`write_parameters`) the compiler only copies into the model."""
+    is left out (`write_parameters`) is written into a compiled model as the compiler stores it."""
     phys = scenario.physics
     robots = []
     for p, rb in zip(robot_physics_of(scenario), scenario.robots):
         pre = p.preset
-        robots.append([rb.name, [float(c) for c in rb.pose], pre.name, pre.wheel_radius, pre.track, pre.mass,
-                       pre.length, pre.width, p.r_real, p.mass, p.armature])
+        robots.append([rb.name, pre.name, pre.wheel_radius, pre.track, pre.mass, pre.length, pre.width, p.r_real,
+                       p.armature])
     return {
         "robots": robots,
         "timestep": float(phys.timestep),
@@ -482,8 +568,11 @@ def fits(model: mujoco.MjModel, scenario) -> bool:
 
 def write_parameters(model: mujoco.MjModel, scenario) -> None:
     """Write into a compiled world the parameters that change no structure, exactly as the compiler
-    stores them: the friction of the floor, the wheels and the patches, and each wheel motor's gains
-    (gainprm kp; biasprm 0, −kp, −kv), speed range ±ω_max and torque range ±τ_max."""
+    stores them: the friction of the floor, the wheels and the patches; each wheel motor's gains
+    (gainprm kp; biasprm 0, −kp, −kv), speed range ±ω_max and torque range ±τ_max; and, where they
+    differ from the model's, the start poses (chassis body frames, qpos0 and qpos_spring of the
+    freejoints, the cameras over the fleet) and the chassis inertials (payloads), after which the
+    constants the compiler derives from them are computed again (`setconst.recompute`)."""
     phys = scenario.physics
     mu = float(phys.friction)
     geom = lambda name: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)  # noqa: E731
@@ -505,3 +594,34 @@ def write_parameters(model: mujoco.MjModel, scenario) -> None:
     model.actuator_biasprm[act, 2] = -kv
     model.actuator_ctrlrange[act] = np.column_stack([-omega_max, omega_max])
     model.actuator_forcerange[act] = np.column_stack([-torque, torque])
+    if _write_bodies(model, scenario, ix, params):
+        from .setconst import recompute
+
+        recompute(model)
+
+
+def _write_bodies(model: mujoco.MjModel, scenario, ix: WorldIndex, params) -> bool:
+    """Write the start poses and the chassis inertials into `model`; whether any number changed."""
+    pos, quat = chassis_frames(scenario)
+    inertials = [chassis_inertial(p) for p in params]
+    body = ix.chassis
+    qpos = np.column_stack([pos, quat])
+    new = {
+        "body_pos": (body, pos), "body_quat": (body, quat),
+        "qpos0": (ix.free_q, qpos), "qpos_spring": (ix.free_q, qpos),
+        "body_ipos": (body, np.array([i[0] for i in inertials]).reshape(-1, 3)),
+        "body_mass": (body, np.array([i[1] for i in inertials])),
+        "body_inertia": (body, np.array([i[2] for i in inertials]).reshape(-1, 3)),
+    }
+    cameras = camera_positions(_start_poses(scenario)) if len(params) else {}
+    cam = [(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, name), p) for name, p in cameras.items()]
+    cam = [(i, p) for i, p in cam if i >= 0]
+    if cam:
+        new["cam_pos"] = (np.array([i for i, _ in cam]), np.array([p for _, p in cam]))
+    changed = False
+    for field, (rows, values) in new.items():
+        array = getattr(model, field)
+        if not np.array_equal(array[rows], values):
+            array[rows] = values
+            changed = True
+    return changed

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import mujoco
 import numpy as np
 import pytest
@@ -19,6 +21,10 @@ def _bytes(model: mujoco.MjModel) -> bytes:
 
 
 def _mixed(friction=0.7, kv_timestep=0.005, patch_mu=0.1, n=9):
+    return scenario_mod.from_dict(_mixed_data(friction, kv_timestep, patch_mu, n))
+
+
+def _mixed_data(friction=0.7, kv_timestep=0.005, patch_mu=0.1, n=9) -> dict:
     """Three presets, an override of every kind, a patch and an obstacle: every part of the world."""
     robots = [{"name": f"R{i}", "pose": [1.5 * (i % 3), 1.5 * (i // 3), 0.4 * i], "robot": ["p3dx", "burger", "gritsbot"][i % 3]}
               for i in range(n)]
@@ -29,13 +35,42 @@ def _mixed(friction=0.7, kv_timestep=0.005, patch_mu=0.1, n=9):
                        "overrides": {"R4": {"payload": 0.3, "wheel_radius_error": 0.03, "motor_torque": 0.05}},
                        "patches": [{"center": [1, 1], "size": [2, 1], "friction": patch_mu}]}
     data["obstacles"] = [{"name": "pillar", "shape": "cylinder", "center": [8.0, 8.0], "radius": 0.3}]
-    return scenario_mod.from_dict(data)
+    return data
 
 
 @pytest.fixture
 def cache(tmp_path, monkeypatch):
     monkeypatch.setenv(worldcache.ENV, str(tmp_path / "cache"))
     return tmp_path / "cache"
+
+
+def _arrays(model: mujoco.MjModel) -> dict[str, np.ndarray]:
+    """Every array of an MjModel, and its statistics, by name."""
+    out = {name: getattr(model, name) for name in dir(model)
+           if not name.startswith("_") and isinstance(getattr(model, name, None), np.ndarray)}
+    out.update({f"stat.{k}": np.asarray(getattr(model.stat, k))
+                for k in ("center", "extent", "meaninertia", "meanmass", "meansize")})
+    return out
+
+
+def _assert_same_model(model: mujoco.MjModel, fresh: mujoco.MjModel) -> None:
+    mine, theirs = _arrays(model), _arrays(fresh)
+    differ = [k for k in theirs if not (mine[k].shape == theirs[k].shape and np.array_equal(mine[k], theirs[k]))]
+    assert not differ, f"arrays that differ from a fresh compile: {differ}"
+    assert _bytes(model) == _bytes(fresh)  # and everything else (options, sizes, names)
+
+
+def _moved(data: dict, seed: int) -> dict:
+    """The scenario data with every start pose moved and turned, and a payload on the first robot."""
+    rng = np.random.default_rng(seed)
+    poses = [rb.pose for rb in scenario_mod.from_dict(data).robots]  # numbers, where the file writes pi/3
+    data = copy.deepcopy(data)
+    for rb, pose in zip(data["robots"], poses):
+        x, y, theta = (float(c) for c in pose)
+        rb["pose"] = [x + rng.normal(0.0, 2.0), y + rng.normal(0.0, 2.0), theta + rng.uniform(-3.0, 3.0)]
+    overrides = data.setdefault("physics", {}).setdefault("overrides", {})
+    overrides.setdefault(data["robots"][0]["name"], {})["payload"] = float(rng.uniform(0.1, 2.0))
+    return data
 
 
 def test_cached_and_fresh_models_are_byte_identical(cache):
@@ -57,6 +92,44 @@ def test_parameters_that_change_no_structure_share_one_compiled_world(cache):
     assert _bytes(model) == _bytes(world.build_world(other).compile())
     moved = _mixed(n=10)  # another structure: its own entry
     assert not worldcache.compiled_world(moved)[1] and len(list(cache.glob("*.mjb"))) == 2
+
+
+PAPER = ["paper_example1_consensus", "paper_example2_consensus", "paper_example2_lphi", "paper_example2_lphi_apart",
+         "paper_example2_lphi_safe"]
+
+
+@pytest.mark.parametrize("name", PAPER + ["studies/heavy_payload", "studies/wheel_radius_error",
+                                          "studies/obstacle_field_consensus"])
+def test_new_poses_and_payloads_written_into_a_cached_world_equal_a_fresh_compile(cache, scenario_dict, name):
+    """Start poses and payloads are written into the loaded model and MuJoCo's derived constants
+    computed again (mj_setConst, the statistics): every array equals the compiler's."""
+    data = scenario_dict(name)
+    _assert_same_model(worldcache.compiled_world(scenario_mod.from_dict(data))[0],
+                       world.build_world(scenario_mod.from_dict(data)).compile())
+    for seed in (1, 2):
+        sc = scenario_mod.from_dict(_moved(data, seed))
+        model, hit = worldcache.compiled_world(sc)
+        assert hit
+        _assert_same_model(model, world.build_world(sc).compile())
+    assert len(list(cache.glob("*.mjb"))) == 1
+
+
+def test_a_sweep_over_start_poses_and_payloads_compiles_once(cache):
+    data = _mixed_data()
+    before = worldcache.compiles
+    hits = [worldcache.compiled_world(scenario_mod.from_dict(_moved(data, seed)))[1] for seed in range(4)]
+    assert hits == [False, True, True, True] and worldcache.compiles - before == 1
+    assert len(list(cache.glob("*.mjb"))) == 1
+
+
+def test_a_rerun_of_the_cached_poses_writes_nothing_that_needs_new_constants(cache, monkeypatch):
+    """The same world again: no pose or mass differs from the stored one, so mj_setConst is not run."""
+    sc = _mixed()
+    worldcache.compiled_world(sc)
+    from mjformation import setconst
+
+    monkeypatch.setattr(setconst, "recompute", lambda model: pytest.fail("recomputed an unchanged world"))
+    assert worldcache.compiled_world(sc)[1]
 
 
 def test_a_corrupt_or_foreign_entry_is_compiled_again(cache):
@@ -170,3 +243,72 @@ def test_a_run_is_the_same_from_a_fresh_compile_and_from_the_cache(cache, monkey
     assert backend.from_cache
     cached = api.run(sc, backend="physics", write=False).result.arrays
     assert all(np.array_equal(fresh[k], cached[k]) for k in fresh if k != "names")
+
+
+def test_a_series_of_trials_in_one_robotarium_arena_compiles_it_once(cache):
+    """Walls, obstacle segments and sensors are part of the cached world; start poses are written in."""
+    from mjformation.robotarium.arena import Arena
+
+    arena = Arena.of(True, [[[0.0, 0.0], [0.5, 0.2]]], True)
+    data = _mixed_data(n=5)
+    before = worldcache.compiles
+    for seed in range(3):
+        sc = scenario_mod.from_dict(_moved(data, seed))
+        model, hit = worldcache.compiled_world(sc, arena)
+        assert hit == (seed > 0)
+        _assert_same_model(model, worldcache.compose(sc, arena).compile())
+    assert worldcache.compiles - before == 1
+    worldcache.compiled_world(scenario_mod.from_dict(data), Arena.of(False, None, True))  # another arena
+    worldcache.compiled_world(scenario_mod.from_dict(data))  # no arena
+    assert worldcache.compiles - before == 3 and len(list(cache.glob("*.mjb"))) == 3
+
+
+def _robotarium_trial(ic):
+    from mjformation.robotarium import Robotarium
+
+    r = Robotarium(number_of_robots=2, show_figure=False, backend="physics", arena="walls", initial_conditions=ic)
+    poses = []
+    for _ in range(10):
+        poses.append(r.get_poses().copy())
+        r.set_velocities(np.arange(2), np.array([[0.2, 0.1], [0.0, 0.5]]))
+        r.step()
+    return np.array(poses), r.session.loop.sim.from_cache
+
+
+def test_robotarium_trials_load_the_arena_and_run_as_from_a_fresh_compile(cache, monkeypatch):
+    first, hit = _robotarium_trial(np.array([[0.0, 0.5], [0.0, 0.0], [0.0, 0.0]]))
+    moved = np.array([[-0.3, 0.6], [0.2, -0.1], [1.0, -2.0]])
+    second, hit2 = _robotarium_trial(moved)
+    assert (hit, hit2) == (False, True)
+    monkeypatch.setenv(worldcache.ENV, "off")
+    fresh, _ = _robotarium_trial(moved)
+    assert np.array_equal(second, fresh) and not np.array_equal(first, second)
+
+
+def test_the_memory_check_counts_what_mujocos_mjdata_reserves_and_touches(monkeypatch):
+    """Above ARENA_FLEET robots the arena is explicit, so a world MuJoCo could not allocate is
+    refused before it is compiled; a compiled world's estimate uses its own arena."""
+    from mjformation import simulate as sim
+
+    n = world.ARENA_FLEET + 1
+    data = small_consensus()
+    data["robots"] = [{"name": f"R{i}", "pose": [2.0 * (i % 40), 2.0 * (i // 40), 0]} for i in range(n)]
+    data["leader"]["robot"] = "R0"
+    data["graph"] = {"edges": [["R0", f"R{i}"] for i in range(1, n)]}
+    big = scenario_mod.from_dict(data)
+    touched, reserved = world.mjdata_memory(big)
+    nbody = 1 + 3 * n
+    buffer = world.DATA_FIXED + world.DATA_PER_ROBOT * n
+    assert reserved == buffer + world.ARENA_PER_BODY_PAIR * nbody**2 + world.ARENA_PER_ROBOT * n
+    assert touched == buffer + world.ARENA_USE_PER_BODY_PAIR * nbody**2 + world.ARENA_USE_PER_ROBOT * n
+    have = reserved - 1  # room for the touched part and the arrays, not for the reservation
+    monkeypatch.setattr(sim.os, "sysconf", lambda name: {"SC_PHYS_PAGES": 1, "SC_PAGE_SIZE": have}[name])
+    monkeypatch.setattr(sim, "make_backend", lambda *a: pytest.fail("built the world of a refused run"))
+    with pytest.raises(ScenarioError, match=r"^robots: MuJoCo's MjData of 1,001 robots reserves 0\.\d GiB at once"):
+        sim.Loop(big, "physics")
+    small = _mixed()
+    model = world.build_world(small).compile()
+    touched, reserved = world.mjdata_memory(small, model)
+    buffer = world.DATA_FIXED + world.DATA_PER_ROBOT * 9
+    assert reserved == buffer + model.narena and touched < reserved
+    assert mujoco.MjData(model).nbuffer <= buffer

@@ -72,8 +72,7 @@ import mujoco
 import numpy as np
 
 from mjformation import arrays, geoms
-from mjformation.world import build_world
-from mjformation.worldcache import compiled_world
+from mjformation.worldcache import compiled_world, compose
 
 from .. import _kernels
 from .base import Backend, Diverged, FleetState
@@ -112,20 +111,18 @@ class PhysicsBackend(Backend):
 
     name = "physics"
 
-    def __init__(self, scenario, spec: mujoco.MjSpec | None = None):
-        """`spec`: the scenario's world as `build_world(scenario)` composed it, with additions that
-        change no robot (walls, sensors); default: build_world(scenario)."""
+    def __init__(self, scenario, arena=None):
+        """`arena`: what a Robotarium run adds to the scenario's world (`robotarium.arena.Arena`:
+        walls, sensors; it changes no robot), or None."""
         phys = scenario.physics
         self.dt = float(scenario.control_dt)
         self.nstep = steps_per_tick(self.dt, float(phys.timestep))
         self.names = [r.name for r in scenario.robots]
         self.n = n = len(self.names)
-        self._scenario = scenario
-        self._spec = spec
-        if spec is None:  # the scenario's own world: compiled once, then loaded from the cache
-            self.model, self.from_cache = compiled_world(scenario)
-        else:
-            self.model, self.from_cache = spec.compile(), False
+        self._scenario, self._arena = scenario, arena
+        self._spec = None
+        # compiled once, then loaded from the cache with the scenario's parameters written in
+        self.model, self.from_cache = compiled_world(scenario, arena)
         m = self.model
         self.data = d = mujoco.MjData(m)
         self.threads = use_threads(d, phys.threads)
@@ -283,9 +280,9 @@ class PhysicsBackend(Backend):
 
     @property
     def spec(self) -> mujoco.MjSpec:
-        """The world as an MjSpec (composed on first use when the model came from the cache)."""
+        """The world as an MjSpec (composed on first use: the model may come from the cache)."""
         if self._spec is None:
-            self._spec = build_world(self._scenario)
+            self._spec = compose(self._scenario, self._arena)
         return self._spec
 
     def export_mjcf(self, path) -> None:

@@ -10,7 +10,8 @@
     accelerometer, a magnetometer (the world's field set to the one rps's robots read) and a
     framequat sensor; with distance sensors, 7 sites "<name>/range<j>" at rps's sensor
     positions (0.03 m above the floor), each with a MuJoCo rangefinder along its z axis.
-`Readout` holds the sensordata addresses of a compiled world and reads them for all robots.
+`Arena` is what decorate adds, as the plain data that names a decorated world in the compiled-world
+cache. `Readout` holds the sensordata addresses of a compiled world and reads them for all robots.
 MuJoCo evaluates sensors at the start of each mj_step, so after a control tick's
 mj_step(m, d, nstep) they describe the state one physics step (1.65 ms) before the tick.
 """
@@ -18,6 +19,7 @@ mj_step(m, d, nstep) they describe the state one physics step (1.65 ms) before t
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -42,14 +44,20 @@ def boundary_segments(arena=ARENA) -> np.ndarray:
     return np.stack([corners, np.roll(corners, -1, axis=0)], axis=1)
 
 
+def _check_segment(name: str, a: np.ndarray, b: np.ndarray) -> float:
+    """The length of segment a→b; a ValueError naming it if its end points coincide."""
+    length = float(np.hypot(*(b - a)))
+    if length <= 0:
+        raise ValueError(f"{name}: a segment needs two distinct end points, got {a.tolist()} twice")
+    return length
+
+
 def _segment_box(spec: mujoco.MjSpec, name: str, a, b, thickness: float, height: float,
                  outward: float, rgba, collides: bool) -> None:
     """A box along segment a→b of the given thickness, shifted `outward` (m) to the segment's right."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     d = b - a
-    length = float(np.hypot(*d))
-    if length <= 0:
-        raise ValueError(f"{name}: a segment needs two distinct end points, got {a.tolist()} twice")
+    length = _check_segment(name, a, b)
     angle = math.atan2(d[1], d[0])
     normal = np.array([d[1], -d[0]]) / length  # to the right of a→b
     centre = (a + b) / 2.0 + outward * normal
@@ -118,6 +126,36 @@ def decorate(spec: mujoco.MjSpec, names, wheel_radius, *, walls: bool, obstacles
                 site = f"{name}/range{j}"
                 _site(spec, body, site, (sx + CENTER_OFFSET, sy, SENSOR_HEIGHT - r), _ray_quat(heading))
                 _sensor(spec, S.mjSENS_RANGEFINDER, site, site)
+
+
+@dataclass(frozen=True)
+class Arena:
+    """What `decorate` adds to a scenario's composed world, as plain data: with the scenario, it
+    names the compiled decorated world, so that a series of trials in one arena compiles it once
+    (`mjformation.worldcache.compiled_world(scenario, arena)`). The robots' sites and sensors follow
+    from the scenario's robots (their names and nominal wheel radii, part of its structure)."""
+
+    walls: bool
+    obstacles: tuple = ()  # rps's segments ((x0, y0), (x1, y1)), sensed only
+    distance_sensors: bool = False
+    SOURCES = ("robotarium/arena.py", "robotarium/constants.py")  # the code the decorated world is made by
+
+    @classmethod
+    def of(cls, walls: bool, obstacles, distance_sensors: bool) -> "Arena":
+        segments = np.asarray(obstacles if obstacles is not None else np.zeros((0, 2, 2)), dtype=float).reshape(-1, 2, 2)
+        for k, (a, b) in enumerate(segments):
+            _check_segment(f"obstacle{k}", a, b)
+        return cls(bool(walls), tuple(tuple(map(tuple, s.tolist())) for s in segments), bool(distance_sensors))
+
+    def key(self) -> dict:
+        return {"walls": self.walls, "obstacles": [[list(a), list(b)] for a, b in self.obstacles],
+                "distance_sensors": self.distance_sensors}
+
+    def apply(self, spec: mujoco.MjSpec, scenario) -> None:
+        """Decorate `spec`, the composed world of `scenario`."""
+        decorate(spec, [r.name for r in scenario.robots], [r.preset.wheel_radius for r in scenario.robots],
+                 walls=self.walls, obstacles=np.array(self.obstacles, dtype=float).reshape(-1, 2, 2),
+                 distance_sensors=self.distance_sensors)
 
 
 class Readout:

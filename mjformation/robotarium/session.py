@@ -209,21 +209,18 @@ class Session:
         from ..backends.physics import PhysicsBackend
         from .arena import Readout
 
-        sim = PhysicsBackend(sc, self._physics_world(sc))
+        sim = PhysicsBackend(sc, arena=self._physics_world(sc))
         self.readout = Readout(sim.model, self.names, self.distance_sensors)
         return sim
 
     def _physics_world(self, sc):
-        """The decorated MuJoCo world of the run, after the physics backend's checks (which refuse
-        overlapping starts and obstacles on a start footprint)."""
-        from ..world import build_world
-        from .arena import decorate
+        """What the run's MuJoCo world adds to the scenario's (`arena.Arena`: walls, obstacles,
+        sensors), after the physics backend's checks (which refuse overlapping starts and obstacles
+        on a start footprint)."""
+        from .arena import Arena
 
         sc.check_for_physics()
-        spec = build_world(sc)
-        decorate(spec, self.names, [r.preset.wheel_radius for r in sc.robots], walls=self.settings.arena == "walls",
-                 obstacles=self.obstacles, distance_sensors=self.distance_sensors)
-        return spec
+        return Arena.of(self.settings.arena == "walls", self.obstacles, self.distance_sensors)
 
     def _command(self, state, k: int) -> np.ndarray:
         return self._cmd
