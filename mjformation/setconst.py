@@ -1,18 +1,18 @@
-"""The constants MuJoCo's compiler derives from a model, recomputed after the model was edited.
+"""The constants MuJoCo's compiler derives from a model, computed again after the model was edited.
 
 A compiled world whose start poses or masses are written into its `MjModel` (`world.write_parameters`)
-needs what the compiler derived from them computed again: `mujoco.mj_setConst` recomputes the
-quantities that depend on qpos0 and the masses (body_subtreemass, dof_M0, body_invweight0,
-dof_invweight0, actuator_acc0, dof_length, the cameras' and lights' offsets), with the same code
-the compiler runs, so they come out bit for bit. MuJoCo 4.2's `mj_setConst` leaves the model
-statistics (`m.stat`) alone: the compiler computes them itself, after mj_setConst, from the state
-at qpos0. `statistics` computes them the same way (bounding box, body sizes, mean mass and mean
-inertia, each sum in MuJoCo's order), so that the edited model equals a fresh compile.
-`m.stat.meaninertia` scales the constraint solver's tolerance, so it changes results; the others
-are the viewer's and the renderer's scales.
-
-`mj_setConst` is not linear: it solves M x = J' with dense vectors of length nv for every body,
-joint and actuator, O(nbody · nv), about 2 s of CPU for 1,000 robots (most of a first compile).
+needs what the compiler derived from them computed again: body_subtreemass, dof_M0,
+body_invweight0, dof_invweight0, actuator_acc0, dof_length, the bodies' bounding-volume boxes, the
+cameras' and lights' offsets, and the model statistics (`m.stat`). `mujoco.mj_setConst` computes
+the first ones with the compiler's own code, so they come out bit for bit, but it is not linear:
+it solves M x = J' with dense vectors of length nv for every body, joint and actuator,
+O(nbody · nv), about 2 s of CPU for 1,000 robots and minutes for 10,000 (most of a first compile).
+So each robot's are derived on a probe world of that robot alone (`Probe`, below: the same numbers
+in O(1) a robot), and the world's own by `world_constants`. MuJoCo 4.2's `mj_setConst` leaves
+`m.stat` alone (the compiler computes it itself, after mj_setConst, from the state at qpos0);
+`statistics` computes it the same way (bounding box, body sizes, mean mass and mean inertia, each
+sum in MuJoCo's order). `m.stat.meaninertia` scales the constraint solver's tolerance, so it
+changes results; the others are the viewer's and the renderer's scales.
 """
 
 from __future__ import annotations
@@ -81,8 +81,67 @@ def statistics(m: mujoco.MjModel, d: mujoco.MjData) -> None:
         m.stat.meaninertia = _in_order(d.M[m.M_rowadr + m.M_rownnz - 1]) / m.nv
 
 
-def recompute(m: mujoco.MjModel) -> None:
-    """Derive every constant of an edited model again, as MuJoCo's compiler does."""
+# --- one robot at a time ------------------------------------------------------------------------
+# In a world of separate robots every robot is its own kinematic tree, and what mj_setConst
+# derives for a robot's bodies, dofs and actuators is computed from that tree alone: the
+# composite inertia, the mass matrix and its factor are block diagonal, a solve M x = J' with J'
+# zero outside the block is zero outside it, and the dot products over nv add exact zeros (the
+# blocks start at a multiple of 8 dofs, so a vectorised sum groups the terms alike). So a probe —
+# a world of that one robot — with the robot's pose and masses written in gives the robot's
+# derived constants, in O(1) a robot instead of O(nbody · nv). The world's own quantities (the
+# world body's subtree mass, the cameras' and lights' offsets, the statistics) are sums and
+# differences over the whole world, computed here in MuJoCo's order.
+PER_BODY = ("body_subtreemass", "body_invweight0")
+PER_DOF = ("dof_M0", "dof_invweight0", "dof_length")
+PER_ACTUATOR = ("actuator_acc0", "actuator_length0")
+
+
+class Probe:
+    """A compiled world of one robot (its bodies from 1, dofs and actuators from 0), to derive the
+    constants of a robot of the same structure."""
+
+    def __init__(self, model: mujoco.MjModel):
+        self.model = model
+        self.data = mujoco.MjData(model)
+        self.nbody, self.nv, self.nu = model.nbody - 1, model.nv, model.nu
+
+    def derive(self, m: mujoco.MjModel, body: int, dof: int, actuator: int) -> None:
+        """mj_setConst on the probe (its inputs already written), and the robot's derived
+        constants copied into `m` at its first body, dof and actuator."""
+        p = self.model
+        mujoco.mj_setConst(p, self.data)
+        for name in PER_BODY:
+            getattr(m, name)[body:body + self.nbody] = getattr(p, name)[1:]
+        for name in PER_DOF:
+            getattr(m, name)[dof:dof + self.nv] = getattr(p, name)
+        for name in PER_ACTUATOR:
+            getattr(m, name)[actuator:actuator + self.nu] = getattr(p, name)
+        # the bodies' bounding-volume boxes, which are around the inertial frame (a payload moves it)
+        for b in range(1, p.nbody):
+            n, mine, theirs = p.body_bvhnum[b], p.body_bvhadr[b], m.body_bvhadr[body + b - 1]
+            m.bvh_aabb[theirs:theirs + n] = p.bvh_aabb[mine:mine + n]
+
+
+def world_constants(m: mujoco.MjModel) -> None:
+    """The derived constants of the world as a whole, after every robot's (`Probe.derive`): the
+    world body's subtree mass, the cameras' and lights' offsets at qpos0, and the statistics."""
+    children = np.flatnonzero(m.body_parentid == 0)[1:][::-1]  # mj_setConst adds them from the last
+    m.body_subtreemass[0] = _in_order(np.concatenate([[m.body_mass[0]], m.body_subtreemass[children]]))
     d = mujoco.MjData(m)
-    mujoco.mj_setConst(m, d)
+    d.qpos[:] = m.qpos0
+    modes = m.cam_mode.copy(), m.light_mode.copy()
+    m.cam_mode[:] = mujoco.mjtCamLight.mjCAMLIGHT_FIXED
+    m.light_mode[:] = mujoco.mjtCamLight.mjCAMLIGHT_FIXED
+    try:
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_camlight(m, d)
+    finally:
+        m.cam_mode[:], m.light_mode[:] = modes
+    for kind, xpos in (("cam", d.cam_xpos), ("light", d.light_xpos)):
+        body, target = getattr(m, f"{kind}_bodyid"), getattr(m, f"{kind}_targetbodyid")
+        getattr(m, f"{kind}_pos0")[:] = xpos - d.xpos[body]
+        getattr(m, f"{kind}_poscom0")[:] = xpos - d.subtree_com[np.where(target >= 0, target, body)]
+    m.cam_mat0[:] = d.cam_xmat
+    m.light_dir0[:] = d.light_xdir
     statistics(m, d)

@@ -10,7 +10,10 @@ the world it attaches to, so attaching robots one by one is quadratic). Numbers 
 their shortest round-trip form, so the compiled model is the one the MjSpec API would build.
 `export_mjcf` writes the composed world as one MJCF file that `mujoco.MjModel.from_xml_path` and
 MuJoCo's viewer open. `structure_of`, `fits` and `write_parameters` split a world into what its
-compiled structure depends on and what the compiler only copies, for `mjformation.worldcache`.
+compiled structure depends on and what can be written into a compiled model as the compiler would
+store it (friction, motor gains, start poses, payloads; `mjformation.setconst` derives what the
+compiler derives from them), for `mjformation.worldcache`. `mjdata_memory` estimates the memory
+an MjData of the world touches and reserves, for the check before a run.
 `WorldIndex` is built once from the compiled model: it holds, as numpy index arrays with one row
 per robot, every address the physics backend reads or writes, so that the state of all N robots
 is a handful of fancy-index operations (dm_control style named accessors are on top).
@@ -572,7 +575,7 @@ def write_parameters(model: mujoco.MjModel, scenario) -> None:
     (gainprm kp; biasprm 0, −kp, −kv), speed range ±ω_max and torque range ±τ_max; and, where they
     differ from the model's, the start poses (chassis body frames, qpos0 and qpos_spring of the
     freejoints, the cameras over the fleet) and the chassis inertials (payloads), after which the
-    constants the compiler derives from them are computed again (`setconst.recompute`)."""
+    constants the compiler derives from them are computed again (`_derive_constants`)."""
     phys = scenario.physics
     mu = float(phys.friction)
     geom = lambda name: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)  # noqa: E731
@@ -594,14 +597,39 @@ def write_parameters(model: mujoco.MjModel, scenario) -> None:
     model.actuator_biasprm[act, 2] = -kv
     model.actuator_ctrlrange[act] = np.column_stack([-omega_max, omega_max])
     model.actuator_forcerange[act] = np.column_stack([-torque, torque])
-    if _write_bodies(model, scenario, ix, params):
-        from .setconst import recompute
+    moved = _write_bodies(model, scenario, ix, params)
+    if moved is not None:
+        _derive_constants(model, scenario, ix, params, moved)
 
-        recompute(model)
+
+def _derive_constants(model: mujoco.MjModel, scenario, ix: WorldIndex, params, moved: np.ndarray) -> None:
+    """The constants MuJoCo's compiler derives, computed again after `_write_bodies`: for each robot
+    in `moved` from a probe world of that robot alone (`setconst.Probe`), then the world's own."""
+    from types import SimpleNamespace
+
+    from .setconst import Probe, world_constants
+
+    probes: dict[RobotPhysics, Probe] = {}
+    for i in moved:
+        rb, p = scenario.robots[i], params[i]
+        key = replace(p, name="", mass=0.0, payload=0.0)
+        if key not in probes:  # one robot of this structure, alone in the arena
+            alone = SimpleNamespace(physics=scenario.physics, control_dt=scenario.control_dt, robots=[rb],
+                                    obstacles=None)
+            probes[key] = Probe(build_world(alone).compile())
+        probe = probes[key]
+        pm, root = probe.model, ix.chassis[i]
+        for name in ("body_pos", "body_quat", "body_ipos", "body_mass", "body_inertia"):
+            getattr(pm, name)[1] = getattr(model, name)[root]
+        pm.qpos0[:7] = model.qpos0[ix.free_q[i]]
+        pm.qpos_spring[:7] = model.qpos_spring[ix.free_q[i]]
+        probe.derive(model, root, ix.free_v[i, 0], ix.actuator[i, 0])
+    world_constants(model)
 
 
-def _write_bodies(model: mujoco.MjModel, scenario, ix: WorldIndex, params) -> bool:
-    """Write the start poses and the chassis inertials into `model`; whether any number changed."""
+def _write_bodies(model: mujoco.MjModel, scenario, ix: WorldIndex, params) -> np.ndarray | None:
+    """Write the start poses and the chassis inertials into `model`: the robots whose numbers
+    changed (an index array), or None when no number changed."""
     pos, quat = chassis_frames(scenario)
     inertials = [chassis_inertial(p) for p in params]
     body = ix.chassis
@@ -613,15 +641,17 @@ def _write_bodies(model: mujoco.MjModel, scenario, ix: WorldIndex, params) -> bo
         "body_mass": (body, np.array([i[1] for i in inertials])),
         "body_inertia": (body, np.array([i[2] for i in inertials]).reshape(-1, 3)),
     }
-    cameras = camera_positions(_start_poses(scenario)) if len(params) else {}
-    cam = [(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, name), p) for name, p in cameras.items()]
-    cam = [(i, p) for i, p in cam if i >= 0]
-    if cam:
-        new["cam_pos"] = (np.array([i for i, _ in cam]), np.array([p for _, p in cam]))
-    changed = False
+    moved = np.zeros(len(params), dtype=bool)
     for field, (rows, values) in new.items():
         array = getattr(model, field)
-        if not np.array_equal(array[rows], values):
-            array[rows] = values
-            changed = True
-    return changed
+        differs = (array[rows] != values).reshape(len(params), -1).any(axis=1)
+        array[rows[differs]] = values[differs]
+        moved |= differs
+    cameras = camera_positions(_start_poses(scenario)) if len(params) else {}
+    camera_moved = False
+    for name, place in cameras.items():
+        i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, name)
+        if i >= 0 and not np.array_equal(model.cam_pos[i], place):
+            model.cam_pos[i] = place
+            camera_moved = True
+    return np.flatnonzero(moved) if moved.any() or camera_moved else None

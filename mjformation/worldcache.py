@@ -7,7 +7,7 @@ looks the world up by a digest of what its compiled structure is made of and com
 the entry is missing, unreadable or of another shape; then it writes the parameters that change no
 structure into the model (`world.write_parameters`: floor, wheel and patch friction, the wheel
 motors' gains, torque and speed limits, the start poses and the payloads, the last two followed by
-MuJoCo's derived constants, `setconst.recompute`). So a sweep over friction, gains, start poses or
+the constants MuJoCo derives from them, `mjformation.setconst`). So a sweep over friction, gains, start poses or
 payloads compiles its world once, and the model is the same, bit for bit, whichever path built it.
 `arena` (`robotarium.arena.Arena`) is what a Robotarium run adds to the world (walls, obstacle
 segments, sensors); a series of trials in one arena compiles it once.

@@ -122,14 +122,26 @@ def test_a_sweep_over_start_poses_and_payloads_compiles_once(cache):
     assert len(list(cache.glob("*.mjb"))) == 1
 
 
-def test_a_rerun_of_the_cached_poses_writes_nothing_that_needs_new_constants(cache, monkeypatch):
-    """The same world again: no pose or mass differs from the stored one, so mj_setConst is not run."""
+def test_a_rerun_of_the_cached_poses_derives_no_constants_again(cache, monkeypatch):
+    """The same world again: no pose or mass differs from the stored one, so nothing is derived."""
     sc = _mixed()
     worldcache.compiled_world(sc)
-    from mjformation import setconst
-
-    monkeypatch.setattr(setconst, "recompute", lambda model: pytest.fail("recomputed an unchanged world"))
+    monkeypatch.setattr(world, "_derive_constants", lambda *a: pytest.fail("derived an unchanged world again"))
     assert worldcache.compiled_world(sc)[1]
+
+
+def test_only_the_moved_robots_are_derived_again(cache, monkeypatch):
+    data = _mixed_data()
+    worldcache.compiled_world(scenario_mod.from_dict(data))
+    data["robots"][3]["pose"] = [7.0, -2.0, 1.0]
+    seen = []
+    real = world._derive_constants
+    monkeypatch.setattr(world, "_derive_constants", lambda m, sc, ix, params, moved: (seen.append(list(moved)),
+                                                                                      real(m, sc, ix, params, moved)))
+    sc = scenario_mod.from_dict(data)
+    model, hit = worldcache.compiled_world(sc)
+    assert hit and seen == [[3]]
+    _assert_same_model(model, world.build_world(sc).compile())
 
 
 def test_a_corrupt_or_foreign_entry_is_compiled_again(cache):
