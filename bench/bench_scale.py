@@ -11,6 +11,9 @@ memory (`ru_maxrss`) is that measurement's alone and no cache or warm-up leaks b
                       `spec.compile()` with an empty cache: what a first run pays
   cached load         `worldcache.compiled_world` on a filled cache (load the .mjb, write the
                       parameters): what every later run, sweep point or trial of that world pays
+  sweep               a sweep over start poses (--sweep-points worlds, every robot moved and
+                      turned at each point) through `worldcache.compiled_world` on an empty cache:
+                      compiles (cache entries made) and CPU seconds, first point and later ones
   run 1 tick          `python -m mjformation run SCENARIO --backend physics` of one tick, end to
                       end (interpreter start, imports, scenario, cached world, writing the run)
   µs / robot-step     the full run loop (`simulate.Loop`: controller, limits, logging, backend),
@@ -165,6 +168,34 @@ def one_parts(n: int, with_index: bool) -> dict:
     return out
 
 
+def one_sweep(n: int, points: int) -> dict:
+    """A sweep over start poses: `points` worlds of the same fleet, each robot moved and turned a
+    little more at each point, through `worldcache.compiled_world` on an empty cache. Compiles =
+    entries the sweep left in the cache (one per compile, whatever the build of mjformation)."""
+    from mjformation import scenario as scenario_mod, worldcache
+
+    with tempfile.TemporaryDirectory() as cache:
+        os.environ[worldcache.ENV] = cache
+        data = _scenario(n, 0.005, 0.01, 1).to_dict()
+        worlds = []
+        for k in range(points):
+            for i, rb in enumerate(data["robots"]):
+                x, y, theta = rb["pose"]
+                rb["pose"] = [x + 0.01 * math.cos(i + k), y + 0.01 * math.sin(i + k), theta + 0.05]
+            worlds.append(scenario_mod.from_dict(data))
+        c0, t0 = time.process_time(), time.perf_counter()
+        per_point = []
+        for sc in worlds:
+            c = time.process_time()
+            worldcache.compiled_world(sc)
+            per_point.append(time.process_time() - c)
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        compiles = len(list(Path(cache).glob("*.mjb")))
+    return {"points": points, "compiles": compiles, "sweep_cpu": cpu, "sweep_s": wall,
+            "first_point_cpu": per_point[0], "later_point_cpu": sum(per_point[1:]) / max(1, points - 1),
+            "peak_mb": _peak_mb()}
+
+
 def one_run_tick(n: int, cache: str) -> dict:
     """`mjformation run` of one tick, twice: the first fills the cache, the second is timed."""
     from mjformation import scenario as scenario_mod
@@ -205,7 +236,8 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--timesteps", type=float, nargs="+", default=[0.002, 0.005])
     ap.add_argument("--record-dt", type=float, default=None)
-    ap.add_argument("--skip", nargs="*", default=[], choices=["compose", "run", "step", "parts"])
+    ap.add_argument("--skip", nargs="*", default=[], choices=["compose", "sweep", "run", "step", "parts"])
+    ap.add_argument("--sweep-points", type=int, default=10, help="worlds in the sweep over start poses")
     ap.add_argument("--physics-max", type=int, default=10**9,
                     help="measure the physics backend (and the world index) only up to this N: the first "
                          "compile of a world is quadratic in MuJoCo (minutes of CPU at 10,000 robots)")
@@ -213,7 +245,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.one:
         kind, *rest = json.loads(args.one)
-        print(json.dumps({"compose": one_compose, "step": one_step, "parts": one_parts, "run": one_run_tick}[kind](*rest)))
+        print(json.dumps({"compose": one_compose, "step": one_step, "parts": one_parts, "run": one_run_tick,
+                          "sweep": one_sweep}[kind](*rest)))
         return 0
     if args.record_dt is not None:
         from mjformation.scenario import Scenario
@@ -230,6 +263,8 @@ def main(argv=None) -> int:
         physics = n <= args.physics_max
         if "compose" not in args.skip and physics:
             print(f"N={n:>6} physics  compose {_fmt(measure('compose', n))}", flush=True)
+        if "sweep" not in args.skip and physics:
+            print(f"N={n:>6} physics  sweep {_fmt(measure('sweep', n, args.sweep_points))}", flush=True)
         if "run" not in args.skip and physics:
             print(f"N={n:>6} physics  run 1 tick {_fmt(measure('run', n, cache))}", flush=True)
         if "step" not in args.skip:

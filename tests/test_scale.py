@@ -324,3 +324,24 @@ def test_the_memory_check_counts_what_mujocos_mjdata_reserves_and_touches(monkey
     buffer = world.DATA_FIXED + world.DATA_PER_ROBOT * 9
     assert reserved == buffer + model.narena and touched < reserved
     assert mujoco.MjData(model).nbuffer <= buffer
+
+
+def test_chassis_frames_and_inertials_are_the_compilers_numbers():
+    """The start poses and payloads written into a loaded world are the numbers MuJoCo's compiler
+    stores for them (frames composed, quaternions normalized), for turns all round and far off."""
+    rng = np.random.default_rng(3)
+    data = _mixed_data(n=30)
+    for rb in data["robots"]:
+        rb["pose"] = [float(rng.uniform(-500, 500)), float(rng.uniform(-500, 500)), float(rng.uniform(-3.2, 3.2))]
+    data["robots"][0]["pose"] = [0.0, 0.0, 0.0]
+    data["physics"]["overrides"] = {"R2": {"payload": 0.7}, "R4": {"payload": 3.3, "wheel_radius_error": -0.02}}
+    sc = scenario_mod.from_dict(data)
+    model = world.build_world(sc).compile()
+    ix = world.WorldIndex(model, sc.names)
+    pos, quat = world.chassis_frames(sc)
+    assert np.array_equal(model.body_pos[ix.chassis], pos) and np.array_equal(model.body_quat[ix.chassis], quat)
+    assert np.array_equal(model.qpos0[ix.free_q], np.column_stack([pos, quat]))
+    for i, p in enumerate(world.robot_physics_of(sc)):
+        ipos, mass, inertia = world.chassis_inertial(p)
+        assert (list(model.body_ipos[ix.chassis[i]]), model.body_mass[ix.chassis[i]],
+                list(model.body_inertia[ix.chassis[i]])) == (ipos, mass, inertia)
