@@ -345,3 +345,23 @@ def test_chassis_frames_and_inertials_are_the_compilers_numbers():
         ipos, mass, inertia = world.chassis_inertial(p)
         assert (list(model.body_ipos[ix.chassis[i]]), model.body_mass[ix.chassis[i]],
                 list(model.body_inertia[ix.chassis[i]])) == (ipos, mass, inertia)
+
+
+@pytest.mark.parametrize("name", ["paper_example2_lphi", "studies/heavy_payload"])
+def test_a_run_with_moved_starts_and_payloads_is_the_same_from_the_cache(cache, monkeypatch, scenario_dict, name):
+    """The cache holds the world of the file's poses; a run of other poses and payloads loads it,
+    writes them in, and every result array equals the run of a fresh compile."""
+    data = scenario_dict(name)
+    data["duration"] = 0.5
+    api.run(scenario_mod.from_dict(data), backend="physics", write=False)  # fills the cache
+    moved = _moved(data, 7)
+    for rb in moved["robots"]:  # apart enough for the physics checks
+        rb["pose"][:2] = [3.0 * float(c) for c in rb["pose"][:2]]
+    sc = scenario_mod.from_dict(moved)
+    before = worldcache.compiles
+    cached = api.run(sc, backend="physics", write=False).result.arrays
+    assert worldcache.compiles == before
+    monkeypatch.setenv(worldcache.ENV, "off")
+    fresh = api.run(sc, backend="physics", write=False).result.arrays
+    assert set(fresh) == set(cached)
+    assert all(np.array_equal(fresh[k], cached[k]) for k in fresh if k != "names")
