@@ -11,10 +11,13 @@ Two dense layouts of N p3dx robots with random headings, first-order consensus b
         the barrier of several neighbours, so components are larger and go to the solver.
 
 Each run is timed as CPU time of this process (other jobs on a shared machine count less) over the
-whole loop, after a warm-up that loads every compiled kernel and the solver. Reported per tick
-(µs): without and with the filter, their ratio, the share of ticks that needed a QP, and of those
-the share solved entirely in closed form, split into several components, and given (in part) to the
-solver. `--obstacles M` also times the obstacle metrics (`obstacle_metrics`) of a run among M posts.
+whole loop, after a warm-up that loads every compiled kernel and the solver. Reported per completed
+tick (µs): without and with the filter, their ratio, the share of ticks that needed a QP, and of
+those the share solved without a solver call (closed forms, active-set search, the compiled dual
+active set), split into several components, and given (in part) to the solver. A run whose physics
+diverges (without the filter the hex fleet drives into itself and a robot tips over) is timed up to
+there and its row says why it stopped. `--obstacles M` also times the obstacle metrics
+(`obstacle_metrics`) of a run among M posts.
 """
 
 from __future__ import annotations
@@ -24,7 +27,8 @@ import time
 
 import numpy as np
 
-from mjformation import api
+from mjformation import api, safety
+from mjformation.backends.base import Diverged
 from mjformation.simulate import Loop
 
 
@@ -53,25 +57,39 @@ def dense_scenario(n: int, seconds: float, layout: str = "grid", seed: int = 0, 
 
 
 def timed_run(data: dict, backend: str):
-    """(CPU µs per tick, the filter's solve counts or None) of one run through the run loop."""
+    """(CPU µs per completed tick, the filter's solve counts or None, why the run stopped early or
+    None) of one run through the run loop. A run whose backend diverges is timed up to there."""
     sc = api.load(data)
     loop = Loop(sc, backend)
+    stopped = None
     try:
         start = time.process_time()
-        while loop.run(100):
-            pass
+        try:
+            while loop.run(100):
+                pass
+        except Diverged as exc:
+            stopped = str(exc)
         took = time.process_time() - start
         stats = dict(loop.safety.workspace.stats) if loop.safety is not None else None
     finally:
         loop.close()
-    return 1e6 * took / (sc.ticks + 1), stats
+    return 1e6 * took / max(loop.k, 1), stats, stopped
 
 
 def _warm_up(backend: str) -> None:
     """Load every compiled kernel and the solver once (numba reads its cache at a function's first
-    call, far slower than a call): short runs of both layouts above the all-pairs size."""
+    call, far slower than a call): short runs of both layouts above the all-pairs size, and the
+    filter's solver and relaxed paths on a ring of robots driving at its centre."""
     for layout in ("grid", "hex"):
         timed_run(dense_scenario(60, 0.1, layout), backend)
+    angles = 2 * np.pi * np.arange(8) / 8
+    pose = np.column_stack([np.cos(angles), np.sin(angles), angles + np.pi])
+    filtered = np.ones(8, dtype=bool)
+    barrier = safety.Barrier(np.full(8, 0.35), 0.05, 1.0, False, 4.0, filtered)
+    safety.safe_command(pose, np.tile([1.0, 0.0], (8, 1)), barrier)  # one component for the solver
+    pose[1, :2] = pose[0, :2] + 0.1  # overlapping discs of two unfiltered robots: infeasible, relaxed
+    filtered[1:] = False
+    safety.safe_command(pose, np.tile([1.0, 0.0], (8, 1)), barrier)
 
 
 def metrics_cost(m: int, seconds: float) -> float:
@@ -102,13 +120,15 @@ def main() -> None:
         _warm_up(backend)
         for layout in args.layout:
             for n in args.n:
-                plain, _ = timed_run(dense_scenario(n, args.seconds, layout, safe=False), backend)
-                guarded, st = timed_run(dense_scenario(n, args.seconds, layout), backend)
+                plain, _, plain_stop = timed_run(dense_scenario(n, args.seconds, layout, safe=False), backend)
+                guarded, st, guarded_stop = timed_run(dense_scenario(n, args.seconds, layout), backend)
                 qp = max(st["qp_ticks"], 1)
+                ticks = max(st["ticks"], 1)
+                notes = [f"{label}: {why}" for label, why in (("without", plain_stop), ("with", guarded_stop)) if why]
                 print(f"{backend:>9} {layout:>6} {n:>5} {plain:>9.0f} {guarded:>9.0f} {guarded / plain:>6.2f} "
-                      f"{st['qp_ticks'] / st['ticks']:>9.2f} {st['closed_form_ticks'] / qp:>7.2f} "
-                      f"{st['component_ticks'] / qp:>6.2f} {st['solver_ticks'] / qp:>7.2f} {st['largest_component']:>8}",
-                      flush=True)
+                      f"{st['qp_ticks'] / ticks:>9.2f} {st['closed_form_ticks'] / qp:>7.2f} "
+                      f"{st['component_ticks'] / qp:>6.2f} {st['solver_ticks'] / qp:>7.2f} {st['largest_component']:>8}"
+                      + (f"  stopped early ({'; '.join(notes)})" if notes else ""), flush=True)
     if args.obstacles:
         print(f"obstacle_metrics, 20 robots, {args.obstacles} posts, {args.seconds:g} s: "
               f"{metrics_cost(args.obstacles, args.seconds):.2f} s CPU")

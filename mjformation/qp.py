@@ -42,6 +42,7 @@ TIGHT_TOL = 1e-11  # Clarabel gap and feasibility tolerances of the first attemp
 SLACK_WEIGHT = 1e4  # penalty on the squared slack of the relaxed problem (per constraint, (m²/s)⁻²)
 CLOSED_FORM_TOL = 1e-12  # relative slack of the KKT tests of the closed forms
 ENUMERATED_ROWS = 6  # components of 3 to this many rows: exact KKT search over their active sets
+COMPILED_ROWS = 64  # components of ENUMERATED_ROWS + 1 to this many rows: compiled dual active set (Lawson–Hanson)
 _INFEASIBLE_STATUS = ("PrimalInfeasible", "AlmostPrimalInfeasible", "DualInfeasible", "AlmostDualInfeasible")
 
 
@@ -68,17 +69,24 @@ class Workspace:
         self.slot = np.full(n, -1, dtype=np.intp)
         self.robots = np.empty(n, dtype=np.intp)
         self.keys, self.order_n = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.intp)
-        self.pts, self.cs = np.empty((n, 2)), np.empty((n, 2))
+        self.pts, self.cs, self.vel = np.empty((n, 2)), np.empty((n, 2)), np.empty((n, 3))
+        self.sx, self.sy, self.cand = np.empty(n), np.empty(n), np.empty(n, dtype=np.intp)
         self.settings = (_settings(TIGHT_TOL), _settings(None))
         self._hessians: dict[tuple[int, int], csc_matrix] = {}
         self._dense: dict[int, np.ndarray] = {}
+        self.moved = np.zeros(n, dtype=np.bool_)
+        self.out, self.active, self.correction = np.zeros((n, 2)), np.zeros(n, dtype=np.bool_), np.zeros(n)
+        self.counts = np.zeros(len(STATS), dtype=np.int64)
+        # the tick in progress: constraint-generation round, rows in the table, rows listed in range,
+        # components of the last round
+        self.round = np.zeros(4, dtype=np.int64)
         self.rows = 0
         self._grow(64)
-        self.stats = {"ticks": 0, "qp_ticks": 0, "closed_form_ticks": 0, "component_ticks": 0, "solver_ticks": 0,
-                      "components": 0, "solver_calls": 0, "largest_component": 0, "infeasible_ticks": 0, "failed_ticks": 0}
 
     def _grow(self, k: int) -> None:
         self.rows = k
+        self.PI, self.PJ = np.empty(k, dtype=np.intp), np.empty(k, dtype=np.intp)
+        self.key, self.listed = np.empty(k, dtype=np.intp), np.zeros(k, dtype=np.bool_)
         self.I, self.J = np.empty(k, dtype=np.intp), np.empty(k, dtype=np.intp)
         self.AI, self.AJ, self.H = np.empty((k, 2)), np.empty((k, 2)), np.empty(k)
         self.fi, self.fj = np.empty(k, dtype=np.bool_), np.empty(k, dtype=np.bool_)
@@ -113,23 +121,37 @@ class Workspace:
             H = self._dense[robots] = np.diag(np.tile(self.weight, robots))
         return H
 
-    def note_tick(self, qp: bool, components: int, solver_calls: int, largest: int, infeasible: bool,
-                  failed: bool) -> None:
-        """Count one tick: whether it needed a QP, its components, the solver calls, the largest
-        component given to the solver, and whether it was infeasible or the solver failed."""
-        s = self.stats
-        s["ticks"] += 1
-        if not qp:
-            return
-        s["qp_ticks"] += 1
-        s["closed_form_ticks"] += solver_calls == 0
-        s["component_ticks"] += components > 1
-        s["solver_ticks"] += solver_calls > 0
-        s["components"] += components
-        s["solver_calls"] += solver_calls
-        s["largest_component"] = max(s["largest_component"], largest)
-        s["infeasible_ticks"] += infeasible
-        s["failed_ticks"] += failed
+    @property
+    def stats(self) -> dict[str, int]:
+        """How the ticks were solved: ticks, qp_ticks (ticks that needed a QP), and of those
+        closed_form_ticks (no solver call), component_ticks (several components), solver_ticks (a
+        solver call); components and solver_calls summed over the ticks; largest_component (rows)
+        given to the solver; infeasible_ticks and failed_ticks; dual_components: components solved
+        by the compiled dual active set (every round counted)."""
+        return dict(zip(STATS, self.counts.tolist()))
+
+
+STATS = ("ticks", "qp_ticks", "closed_form_ticks", "component_ticks", "solver_ticks", "components", "solver_calls",
+         "largest_component", "infeasible_ticks", "failed_ticks", "dual_components")
+
+
+@numba.njit(cache=True, nogil=True)
+def note_tick(counts, qp, components, solver_calls, largest, infeasible, failed):
+    """Count one tick in `counts` (the order of STATS): whether it needed a QP, its components, the
+    solver calls, the largest component given to the solver, whether it was infeasible or the
+    solver failed."""
+    counts[0] += 1
+    if not qp:
+        return
+    counts[1] += 1
+    counts[2] += solver_calls == 0
+    counts[3] += components > 1
+    counts[4] += solver_calls > 0
+    counts[5] += components
+    counts[6] += solver_calls
+    counts[7] = max(counts[7], largest)
+    counts[8] += infeasible
+    counts[9] += failed
 
 
 # --- components and the closed-form projections ---------------------------------------------------
@@ -300,19 +322,120 @@ def _active_set_search(rows, I, J, AI, AJ, fi, fj, r, il2, delta, G, M, lam):
 
 
 @numba.njit(cache=True, nogil=True)
-def closed_form(I, J, AI, AJ, fi, fj, r, start, order, count, l, delta, big):
+def _solve_subset(G, rr, S, m, M, z, idx):
+    """z_S from G_SS z_S = −r_S (Gaussian elimination with partial pivoting), z = 0 off S.
+    Returns False if G_SS is singular to rounding (dependent rows)."""
+    n = 0
+    for a in range(m):
+        z[a] = 0.0
+        if S[a]:
+            idx[n] = a
+            n += 1
+    for p in range(n):
+        for q in range(n):
+            M[p, q] = G[idx[p], idx[q]]
+        M[p, n] = -rr[idx[p]]
+    for p in range(n):
+        piv = p
+        for q in range(p + 1, n):
+            if abs(M[q, p]) > abs(M[piv, p]):
+                piv = q
+        if not abs(M[piv, p]) > 1e-12 * G[idx[p], idx[p]]:
+            return False
+        if piv != p:
+            for q in range(p, n + 1):
+                M[p, q], M[piv, q] = M[piv, q], M[p, q]
+        for q in range(p + 1, n):
+            f = M[q, p] / M[p, p]
+            for c in range(p, n + 1):
+                M[q, c] -= f * M[p, c]
+    for p in range(n - 1, -1, -1):
+        v = M[p, n]
+        for q in range(p + 1, n):
+            v -= M[p, q] * z[idx[q]]
+        z[idx[p]] = v / M[p, p]
+    return True
+
+
+@numba.njit(cache=True, nogil=True)
+def _dual_active_set(rows, I, J, AI, AJ, fi, fj, r, il2, delta, G, M, lam, z, rr, S, idx):
+    """The exact solution of a mid-size component through its dual: with G = A W⁻¹ Aᵀ over the
+    component's rows, the multipliers λ minimise ½ λᵀGλ + rᵀλ over λ ≥ 0 and δ = −W⁻¹ Aᵀ λ.
+    Lawson–Hanson's active-set method: add the row most violated at the current λ
+    ((Gλ + r)_k < 0 is row k's violation), solve G_SS λ_S = −r_S, and step back onto λ ≥ 0 where
+    a multiplier turns negative. Finite; at the end every row holds (to CLOSED_FORM_TOL) and
+    λ ≥ 0, the KKT conditions. Writes δ and returns True, or False if G_SS turns singular
+    (dependent rows) or the iterations run out: the solver decides."""
+    m = rows.shape[0]
+    scale = 0.0
+    for a in range(m):
+        rr[a] = r[rows[a]]
+        scale = max(scale, abs(rr[a]))
+        lam[a], S[a] = 0.0, False
+        for b in range(a, m):
+            G[a, b] = G[b, a] = _dot(rows[a], rows[b], I, J, AI, AJ, fi, fj, il2)
+    tol = CLOSED_FORM_TOL * scale
+    for _ in range(3 * m + 10):
+        worst, k = -tol, -1
+        for a in range(m):  # the most violated row outside the active set
+            if S[a]:
+                continue
+            w = rr[a]
+            for b in range(m):
+                w += G[a, b] * lam[b]
+            if w < worst:
+                worst, k = w, a
+        if k < 0:
+            for a in range(m):
+                if lam[a] > 0.0:
+                    _step(rows[a], lam[a], I, J, AI, AJ, fi, fj, il2, delta)
+            return True
+        S[k] = True
+        for _inner in range(m + 1):
+            if not _solve_subset(G, rr, S, m, M, z, idx):
+                return False
+            step = 1.0
+            for a in range(m):  # the longest step from λ towards z that keeps λ ≥ 0
+                if S[a] and z[a] <= 0.0:
+                    step = min(step, lam[a] / (lam[a] - z[a]) if lam[a] - z[a] > 0.0 else 0.0)
+            for a in range(m):
+                if S[a]:
+                    lam[a] += step * (z[a] - lam[a])
+            if step >= 1.0:
+                break
+            for a in range(m):  # multipliers that reached zero leave the active set
+                if S[a] and lam[a] <= 0.0:
+                    S[a], lam[a] = False, 0.0
+    return False
+
+
+@numba.njit(cache=True, nogil=True)
+def closed_form(I, J, AI, AJ, fi, fj, r, start, order, count, l, delta, big, counts, dual_rows):
     """Solve every component of one or two rows exactly in closed form, and of up to
     ENUMERATED_ROWS rows by their active set, writing δ; the others (and any that is degenerate:
     parallel rows, a row without a free coefficient) are listed in `big` for the solver. δ must be zero on the components' robots. Returns the number listed in `big`."""
     il2 = 1.0 / (l * l)
     nbig = 0
-    G, M = np.empty((ENUMERATED_ROWS, ENUMERATED_ROWS)), np.empty((ENUMERATED_ROWS, ENUMERATED_ROWS))
-    lam_s = np.empty(ENUMERATED_ROWS)
+    most = ENUMERATED_ROWS
+    for c in range(count):
+        size = start[c + 1] - start[c]
+        if size <= dual_rows:
+            most = max(most, size)
+    G, M = np.empty((most, most)), np.empty((most, most + 1))
+    lam_s, z, rr = np.empty(most), np.empty(most), np.empty(most)
+    S, idx = np.empty(most, dtype=np.bool_), np.empty(most, dtype=np.intp)
     for c in range(count):
         size = start[c + 1] - start[c]
         if size > 2:
-            if size > ENUMERATED_ROWS or not _active_set_search(order[start[c]:start[c + 1]], I, J, AI, AJ, fi, fj, r,
-                                                                il2, delta, G, M, lam_s):
+            rows = order[start[c]:start[c + 1]]
+            if size <= ENUMERATED_ROWS:
+                solved = _active_set_search(rows, I, J, AI, AJ, fi, fj, r, il2, delta, G, M, lam_s)
+            elif size <= dual_rows:
+                solved = _dual_active_set(rows, I, J, AI, AJ, fi, fj, r, il2, delta, G, M, lam_s, z, rr, S, idx)
+                counts[10] += solved
+            else:
+                solved = False
+            if not solved:
                 big[nbig] = c
                 nbig += 1
             continue
@@ -359,12 +482,13 @@ def closed_form(I, J, AI, AJ, fi, fj, r, start, order, count, l, delta, big):
 
 
 @numba.njit(cache=True, nogil=True)
-def closed_form_round(I, J, AI, AJ, fi, fj, r, work, parent, label, comp, start, order, l, delta, big):
+def closed_form_round(I, J, AI, AJ, fi, fj, r, work, parent, label, comp, start, order, l, delta, big, counts,
+                      dual_rows):
     """One round of constraint generation up to the solver: δ = 0, the working set's components,
     and the closed-form ones solved. Returns (components, how many are left in `big` for the solver)."""
     delta[:] = 0.0
     count = components(I, J, fi, fj, work, parent, label, comp, start, order)
-    return count, closed_form(I, J, AI, AJ, fi, fj, r, start, order, count, l, delta, big)
+    return count, closed_form(I, J, AI, AJ, fi, fj, r, start, order, count, l, delta, big, counts, dual_rows)
 
 
 @numba.njit(cache=True, nogil=True)

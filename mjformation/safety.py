@@ -172,19 +172,24 @@ def constraints(pose: np.ndarray, barrier: Barrier, obstacles=None) -> Constrain
     Pairs of two unfiltered robots are left out (nothing may change for them).
     """
     ws = qp.Workspace(len(pose), barrier.projection)
-    k, _ = _rows(pose, np.zeros((len(pose), 2)), barrier, ObstacleCells.of(obstacles, barrier), ws)
+    grid = ObstacleCells.of(obstacles, barrier) if isinstance(obstacles, ObstacleSet) else obstacles
+    nominal = np.zeros((len(pose), 2))
+    _first_pass(pose, nominal, barrier, grid, ws)
+    k = _materialise(nominal, barrier, grid, ws)
     return Constraints(ws.I[:k].copy(), ws.J[:k].copy(), ws.AI[:k].copy(), ws.AJ[:k].copy(), ws.b[:k].copy(),
                        ws.H[:k].copy())
 
 
 @dataclass(frozen=True)
 class ObstacleCells:
-    """A fleet's obstacles as the filter's kernels read them: the ObstacleSet's arrays and, where
-    robot × obstacle pairs are many, a cell list of the obstacle centres (cells of side 2 c, c = the
-    largest ρ plus the reach): an obstacle whose bound is at most c is found in the 3 × 3 cells
-    around a robot's point; the few larger ones (`large`) are checked against every robot."""
+    """A fleet's obstacles as the filter's kernels read them: `table` (M, 8) one row per obstacle
+    (centre x, y, half sizes x, y, cos and sin of the yaw, bound, kind) and, where robot × obstacle
+    pairs are many, a cell list of the obstacle centres (cells of side 2 c, c = the largest ρ plus
+    the reach): an obstacle whose bound is at most c is found in the 3 × 3 cells around a robot's
+    point; the few larger ones (`large`) are checked against every robot."""
 
     obstacles: ObstacleSet
+    table: np.ndarray
     cell: float
     keys: np.ndarray
     order: np.ndarray
@@ -197,77 +202,251 @@ class ObstacleCells:
         c = float(barrier.radius.max()) + barrier.reach
         small = obstacles.bound <= c
         keys, order = cells.cells_of(obstacles.center[small], 2.0 * c)
-        return cls(obstacles, 2.0 * c, keys, np.flatnonzero(small)[order], np.flatnonzero(~small))
+        return cls(obstacles, _table(obstacles), 2.0 * c, keys, np.flatnonzero(small)[order],
+                   np.flatnonzero(~small))
+
+
+def _table(o: ObstacleSet) -> np.ndarray:
+    return np.ascontiguousarray(np.column_stack([o.center, o.half, o.cos_yaw, o.sin_yaw, o.bound,
+                                                 o.kind.astype(float)]).reshape(-1, 8))
 
 
 _NO_OBSTACLES = ObstacleSet.of([])
-_NO_CELLS = ObstacleCells(_NO_OBSTACLES, 1.0, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.intp),
-                          np.zeros(0, dtype=np.intp))
+_NO_CELLS = ObstacleCells(_NO_OBSTACLES, np.zeros((0, 8)), 1.0, np.zeros(0, dtype=np.int64),
+                          np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp))
 
 
-def _rows(pose: np.ndarray, nominal: np.ndarray, barrier: Barrier, obstacles: ObstacleCells | None,
-          ws: qp.Workspace) -> tuple[int, bool]:
-    """Write the constraints (`constraints`) into the workspace's rows, and each row's part over
-    the free robots: r = b − A û, fi/fj, work = (r < 0). Returns (row count, any row violated).
+# --- one tick: the rows in range, the violated ones, constraint generation ------------------------
+#
+# The pairs and obstacles in range are listed (PI, PJ: robot i and robot j, or −1 − o for obstacle
+# o), but only the rows that matter are written into the table (I, J, AI, AJ, H, b, r, fi, fj,
+# work, key = the row's place in the list, kept in list order): first those the controller's
+# command violates, then, each round of constraint generation, those the round's solution
+# violates. A row can become violated only through a robot whose command changed, so each round
+# looks only at the listed rows of those robots: at N = 500 a tick lists ~13,000 rows, of which
+# ~10 enter the table.
 
-    One compiled call: every pair of a small fleet (and every robot × obstacle pair when they are
-    few), else cell lists; the rows buffers grow when a tick needs more."""
+
+def _first_pass(pose, nominal, barrier: Barrier, grid: "ObstacleCells | None", ws: qp.Workspace) -> int:
+    """`_tick` with every argument, growing the workspace until the tick's list fits; returns the
+    number of components left for the solver (0: the tick is done, ws.out holds the answer)."""
     l, rho, filt = barrier.projection, barrier.radius, barrier.filtered
     pose = np.ascontiguousarray(pose, dtype=float)
-    o = obstacles.obstacles if obstacles is not None else _NO_OBSTACLES
-    grid = obstacles if obstacles is not None else _NO_CELLS
-    use_grid = obstacles is not None and len(pose) * len(o) > BRUTE_FORCE_OBSTACLE_PAIRS
+    g = grid if grid is not None else _NO_CELLS
+    n = len(pose)
+    use_grid = grid is not None and n * len(g.table) > BRUTE_FORCE_OBSTACLE_PAIRS
     while True:
-        k, violated = _tick_rows(ws.pts, ws.cs, pose, nominal, rho, filt, l, barrier.reach, barrier.gain, barrier.cubic,
-                                 len(pose) <= BRUTE_FORCE_ROBOTS, o.kind, o.center, o.half, o.cos_yaw, o.sin_yaw,
-                                 o.bound, use_grid, grid.cell, grid.keys, grid.order, grid.large, ws.keys, ws.order_n,
-                                 ws.I, ws.J, ws.AI, ws.AJ, ws.H, ws.b, ws.fi, ws.fj, ws.r, ws.work)
-        if k <= ws.rows:
-            return k, violated
-        ws.ensure(k)
+        count, nbig = _tick(pose, nominal, rho, filt, l, barrier.reach, barrier.gain, barrier.cubic,
+                            n <= BRUTE_FORCE_ROBOTS, g.table, use_grid, g.cell, g.keys, g.order, g.large, MAX_ROUNDS,
+                            qp.COMPILED_ROWS, VIOLATION_TOL, ACTIVE_TOL, ws.pts, ws.cs, ws.vel, ws.sx, ws.sy, ws.cand,
+                            ws.keys, ws.order_n, ws.PI, ws.PJ, ws.key, ws.listed, ws.I, ws.J, ws.AI, ws.AJ, ws.H, ws.b,
+                            ws.fi, ws.fj, ws.r, ws.work, ws.parent, ws.slot, ws.comp, ws.start, ws.order, ws.delta,
+                            ws.big, ws.moved, ws.out, ws.active, ws.correction, ws.counts, ws.round)
+        if count <= ws.rows:
+            return nbig
+        ws.ensure(count)
+        ws.round[1] = 0
+
+
+def _resume(nominal, barrier: Barrier, grid: "ObstacleCells | None", ws: qp.Workspace) -> int:
+    """Constraint generation on from the solver's answer: the number of components left for the
+    solver in the next round, 0 when the round's answer satisfies every row."""
+    g = grid if grid is not None else _NO_CELLS
+    return _rounds(True, nominal, barrier.radius, barrier.filtered, barrier.projection, barrier.gain, barrier.cubic,
+                   g.table, MAX_ROUNDS, qp.COMPILED_ROWS, VIOLATION_TOL, ws.pts, ws.cs, ws.vel, ws.PI, ws.PJ, ws.key,
+                   ws.listed, ws.I, ws.J, ws.AI, ws.AJ, ws.H, ws.b, ws.fi, ws.fj, ws.r, ws.work, ws.parent, ws.slot,
+                   ws.comp, ws.start, ws.order, ws.delta, ws.big, ws.moved, ws.counts, ws.round)
+
+
+def _materialise(nominal, barrier: Barrier, grid: "ObstacleCells | None", ws: qp.Workspace) -> int:
+    """Write every listed row into the table (in list order, all in the working set); returns
+    their number."""
+    g = grid if grid is not None else _NO_CELLS
+    return _write_all(nominal, barrier.radius, barrier.filtered, barrier.projection, barrier.gain, barrier.cubic,
+                      g.table, ws.pts, ws.cs, ws.PI, ws.PJ, ws.key, ws.listed, ws.I, ws.J, ws.AI, ws.AJ, ws.H, ws.b,
+                      ws.fi, ws.fj, ws.r, ws.work, ws.round)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _pair_coefficients(i, j, pts, cs, nominal, rho, l, gain, cubic):
+    """Pair (i, j)'s row: (h, gradient for robot i (−2e times J_i), for robot j (+2e times J_j),
+    b = α(h), r = b − A û, the row in δ = u − û)."""
+    ex, ey = pts[i, 0] - pts[j, 0], pts[i, 1] - pts[j, 1]
+    D = rho[i] + rho[j]
+    h = ex * ex + ey * ey - D * D
+    c, s = cs[i, 0], cs[i, 1]
+    ai0, ai1 = -2.0 * (ex * c + ey * s), -2.0 * l * (ey * c - ex * s)
+    c, s = cs[j, 0], cs[j, 1]
+    aj0, aj1 = 2.0 * (ex * c + ey * s), 2.0 * l * (ey * c - ex * s)
+    b = gain * (h * h * h if cubic else h)
+    lhs = ai0 * nominal[i, 0] + ai1 * nominal[i, 1]
+    lhs += aj0 * nominal[j, 0] + aj1 * nominal[j, 1]
+    return h, ai0, ai1, aj0, aj1, b, b - lhs
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _clearly_kept(b, ex, ey, dvx, dvy, bound):
+    """Whether a pair's slack α(h) + 2eᵀ(J_i u_i − J_j u_j) = b + 2 eᵀ dv is positive by a margin far
+    above the rounding of the row's own slack (`bound`: |v| + l|w| summed over the pair's robots,
+    which bounds every term)."""
+    return b + 2.0 * (ex * dvx + ey * dvy) > 1e-9 * (abs(b) + 4.0 * (abs(ex) + abs(ey)) * bound)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _obstacle_coefficients(i, sd, nx, ny, cs, nominal, rho, l, gain, cubic):
+    """The row of robot i and an obstacle at signed distance sd, normal n: (h, gradient −h'(s) n
+    times J_i, 0, 0, b = α(h), r = b − A û)."""
+    h, slope = obstacle_barrier(sd, rho[i])
+    gx, gy = -slope * nx, -slope * ny
+    c, s = cs[i, 0], cs[i, 1]
+    ai0, ai1 = gx * c + gy * s, l * (gy * c - gx * s)
+    b = gain * (h * h * h if cubic else h)
+    lhs = ai0 * nominal[i, 0] + ai1 * nominal[i, 1]
+    return h, ai0, ai1, 0.0, 0.0, b, b - lhs
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _store(q, i, j, h, ai0, ai1, aj0, aj1, b, rq, fiq, fjq, I, J, AI, AJ, H, B, fi, fj, r):
+    """Write one row into table slot q."""
+    I[q], J[q], H[q], B[q], r[q] = i, j, h, b, rq
+    AI[q, 0], AI[q, 1], AJ[q, 0], AJ[q, 1] = ai0, ai1, aj0, aj1
+    fi[q], fj[q] = fiq, fjq
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _signed_distance(x, y, obs, o):
+    return point_obstacle(x, y, int(obs[o, 7]), obs[o, 0], obs[o, 1], obs[o, 2], obs[o, 3], obs[o, 4], obs[o, 5])
 
 
 @numba.njit(cache=True, nogil=True)
-def _tick_rows(pts, cs, pose, nominal, rho, filt, l, reach, gain, cubic, brute, kind, center, half, cyaw, syaw, bound,
-               use_grid, ocell, okeys, oorder, olarge, keys, order, I, J, AI, AJ, H, B, fi, fj, r, work):
-    """The rows of one tick (see `_rows`); returns (count, violated). Rows are written only while
-    they fit the buffers: a count beyond them asks for larger ones. pts and cs (N, 2) receive the
-    projected points and (cos θ, sin θ).
+def _listed_row(p, PI, PJ, pts, cs, nominal, rho, filt, l, gain, cubic, obs):
+    """List entry p's row: (i, j (−1 for an obstacle), h, a_i, a_j, b, r, fi, fj). Its
+    arguments are read-only and it is called once per row outside the hot loops."""
+    i, j = PI[p], PJ[p]
+    if j >= 0:
+        h, ai0, ai1, aj0, aj1, b, rq = _pair_coefficients(i, j, pts, cs, nominal, rho, l, gain, cubic)
+        return i, j, h, ai0, ai1, aj0, aj1, b, rq, filt[i], filt[j]
+    x, y = pts[i, 0], pts[i, 1]
+    o = -1 - j
+    sd, nx, ny = point_obstacle(x, y, int(obs[o, 7]), obs[o, 0], obs[o, 1], obs[o, 2], obs[o, 3], obs[o, 4], obs[o, 5])
+    h, ai0, ai1, aj0, aj1, b, rq = _obstacle_coefficients(i, sd, nx, ny, cs, nominal, rho, l, gain, cubic)
+    return i, -1, h, ai0, ai1, aj0, aj1, b, rq, True, False
 
-    The pairs and obstacles in range are listed first (I, J; an obstacle's row keeps its signed
-    distance and normal in H and AJ), then every row is written in one flat loop: the loops stay
-    free of calls, which cost more than the arithmetic here."""
-    n, cap = pose.shape[0], I.shape[0]
+
+@numba.njit(cache=True, nogil=True)
+def _write_all(nominal, rho, filt, l, gain, cubic, obs, pts, cs, PI, PJ, key, listed, I, J, AI, AJ, H, B, fi, fj, r,
+               work, state):
+    """Every listed row into the table, in list order, all in the working set (see `_materialise`)."""
+    P = state[2]
+    for p in range(P):
+        i, j, h, ai0, ai1, aj0, aj1, b, rq, fiq, fjq = _listed_row(p, PI, PJ, pts, cs, nominal, rho, filt, l, gain,
+                                                                    cubic, obs)
+        _store(p, i, j, h, ai0, ai1, aj0, aj1, b, rq, fiq, fjq, I, J, AI, AJ, H, B, fi, fj, r)
+        key[p], listed[p], work[p] = p, True, True
+    state[1] = P
+    return P
+
+
+@numba.njit(cache=True, nogil=True)
+def _tick(pose, nominal, rho, filt, l, reach, gain, cubic, brute, obs, use_grid, ocell, okeys, oorder, olarge,
+          max_rounds, dual_rows, violation_tol, active_tol, pts, cs, vel, sx, sy, cand, keys, order, PI, PJ, key,
+          listed, I, J, AI, AJ, H, B, fi, fj, r, work, parent, label, comp, start, qorder, delta, big, moved, out,
+          active, correction, counts, state):
+    """One tick up to the solver: list the rows in range, write the violated ones, and run
+    constraint generation while every component has a closed form. Returns (list length,
+    components left for the solver): a length beyond the buffers asks for larger ones (nothing
+    else is done); 0 components: the tick is done, out/active/correction hold the answer.
+
+    state: (round, table rows, list length, components of the last round). pts and cs (N, 2)
+    receive the projected points and (cos θ, sin θ)."""
+    n, cap = pose.shape[0], PI.shape[0]
+    for q in range(state[1]):  # the last tick's table leaves the list
+        listed[key[q]] = False
+    state[0], state[1], state[3] = 0, 0, 0
     for i in range(n):
-        cs[i, 0], cs[i, 1] = math.cos(pose[i, 2]), math.sin(pose[i, 2])
-        pts[i, 0], pts[i, 1] = pose[i, 0] + l * cs[i, 0], pose[i, 1] + l * cs[i, 1]
-    k = 0
+        co, si = math.cos(pose[i, 2]), math.sin(pose[i, 2])
+        cs[i, 0], cs[i, 1] = co, si
+        pts[i, 0], pts[i, 1] = pose[i, 0] + l * co, pose[i, 1] + l * si
+        v, w = nominal[i, 0], nominal[i, 1]
+        vel[i, 0], vel[i, 1], vel[i, 2] = co * v - l * si * w, si * v + l * co * w, abs(v) + l * abs(w)
+    # A pair listed in range gets its row written only if the controller's command may violate
+    # it: r = α(h) + 2eᵀ(J_i û_i − J_j û_j) from the projected velocities `vel` (J û, and |v| + l|w|
+    # which bounds every term) clears most pairs in a few operations; the margin is far above the
+    # rounding by which this r and the row's own (`_pair_coefficients`) can differ.
+    P, K = 0, 0
     if brute:
         for i in range(n):
             for j in range(i + 1, n):
                 ex, ey = pts[i, 0] - pts[j, 0], pts[i, 1] - pts[j, 1]
                 if (filt[i] or filt[j]) and math.sqrt(ex * ex + ey * ey) - (rho[i] + rho[j]) <= reach:
-                    if k < cap:
-                        I[k], J[k] = i, j
-                    k += 1
+                    if P < cap:
+                        PI[P], PJ[P] = i, j
+                        D = rho[i] + rho[j]
+                        h = ex * ex + ey * ey - D * D
+                        b = gain * (h * h * h if cubic else h)
+                        dvx, dvy = vel[i, 0] - vel[j, 0], vel[i, 1] - vel[j, 1]
+                        if _clearly_kept(b, ex, ey, dvx, dvy, vel[i, 2] + vel[j, 2]):
+                            P += 1
+                            continue
+                        h, ai0, ai1, aj0, aj1, b, rq = _pair_coefficients(i, j, pts, cs, nominal, rho, l, gain, cubic)
+                        if rq < 0.0:  # violated by the controller's command: into the table
+                            _store(K, i, j, h, ai0, ai1, aj0, aj1, b, rq, filt[i], filt[j], I, J, AI, AJ, H, B, fi, fj,
+                                   r)
+                            key[K], listed[P] = P, True
+                            K += 1
+                    P += 1
     else:  # cell list of the projected points, cells as wide as the largest pair cut-off
         cell = 2.0 * rho.max() + reach
+        near2 = cell * cell * (1.0 + 1e-9)  # beyond this squared distance no pair is in range
         cells.sort_into_cells(pts, cell, keys[:n], order[:n])
-        for i in range(n):
-            cx, cy = cells.coords(pts[i, 0], pts[i, 1], cell)
-            for dx in range(-1, 2):
-                for dy in range(-1, 2):
-                    lo, hi = cells.cell_range(keys[:n], cx + dx, cy + dy)
-                    for q in range(lo, hi):
-                        j = order[q]
-                        if j <= i:
-                            continue
+        for u in range(n):  # the points in cell order, contiguous for the distance sweeps below
+            sx[u], sy[u] = pts[order[u], 0], pts[order[u], 1]
+        lo = 0
+        while lo < n:  # cell by cell: its own pairs and those with 4 of its 8 neighbours (each pair once)
+            hi = lo + 1
+            while hi < n and keys[hi] == keys[lo]:
+                hi += 1
+            cx, cy = cells.coords(sx[lo], sy[lo], cell)
+            for nb in range(5):
+                if nb == 0:
+                    a, z = lo, hi
+                else:
+                    a, z = cells.cell_range(keys[:n], cx + (0 if nb == 4 else 1), cy + (nb - 2 if nb < 4 else 1))
+                for u in range(lo, hi):
+                    xu, yu = sx[u], sy[u]
+                    near = 0
+                    for q in range(a if nb else u + 1, z):  # branch-free: the candidates close enough
+                        dx, dy = xu - sx[q], yu - sy[q]
+                        cand[near] = q
+                        near += dx * dx + dy * dy <= near2
+                    i0 = order[u]
+                    for t in range(near):
+                        j0 = order[cand[t]]
+                        i, j = min(i0, j0), max(i0, j0)
                         ex, ey = pts[i, 0] - pts[j, 0], pts[i, 1] - pts[j, 1]
-                        if (filt[i] or filt[j]) and math.sqrt(ex * ex + ey * ey) - (rho[i] + rho[j]) <= reach:
-                            if k < cap:
-                                I[k], J[k] = i, j
-                            k += 1
-    m = kind.shape[0]
+                        d2 = ex * ex + ey * ey
+                        if not (filt[i] or filt[j]):
+                            continue
+                        if math.sqrt(d2) - (rho[i] + rho[j]) <= reach:
+                            if P < cap:
+                                PI[P], PJ[P] = i, j
+                                D = rho[i] + rho[j]
+                                h = d2 - D * D
+                                b = gain * (h * h * h if cubic else h)
+                                dvx, dvy = vel[i, 0] - vel[j, 0], vel[i, 1] - vel[j, 1]
+                                if _clearly_kept(b, ex, ey, dvx, dvy, vel[i, 2] + vel[j, 2]):
+                                    P += 1
+                                    continue
+                                h, ai0, ai1, aj0, aj1, b, rq = _pair_coefficients(i, j, pts, cs, nominal, rho, l, gain,
+                                                                                  cubic)
+                                if rq < 0.0:
+                                    _store(K, i, j, h, ai0, ai1, aj0, aj1, b, rq, filt[i], filt[j], I, J, AI, AJ, H, B,
+                                           fi, fj, r)
+                                    key[K], listed[P] = P, True
+                                    K += 1
+                            P += 1
+            lo = hi
+    m = obs.shape[0]
     for i in range(n if m else 0):
         if not filt[i]:
             continue
@@ -276,54 +455,122 @@ def _tick_rows(pts, cs, pose, nominal, rho, filt, l, reach, gain, cubic, brute, 
         for c in range(10 if use_grid else m):  # every obstacle in index order, or the 3 × 3 cells and the large ones
             if use_grid:
                 if c < 9:
-                    lo, hi = cells.cell_range(okeys, cx + c // 3 - 1, cy + c % 3 - 1)
+                    a, z = cells.cell_range(okeys, cx + c // 3 - 1, cy + c % 3 - 1)
                 else:
-                    lo, hi = 0, olarge.shape[0]
+                    a, z = 0, olarge.shape[0]
             else:
-                lo, hi = c, c + 1
-            for q in range(lo, hi):
+                a, z = c, c + 1
+            for q in range(a, z):
                 o = q if not use_grid else (oorder[q] if c < 9 else olarge[q])
-                dx, dy = pts[i, 0] - center[o, 0], pts[i, 1] - center[o, 1]
-                far = rho[i] + reach + bound[o]
+                dx, dy = pts[i, 0] - obs[o, 0], pts[i, 1] - obs[o, 1]
+                far = rho[i] + reach + obs[o, 6]
                 if not dx * dx + dy * dy <= far * far:  # centres too far apart for the shape to be in range
                     continue
-                sd, nx, ny = point_obstacle(pts[i, 0], pts[i, 1], kind[o], center[o, 0], center[o, 1], half[o, 0],
-                                            half[o, 1], cyaw[o], syaw[o])
+                sd, nx, ny = _signed_distance(pts[i, 0], pts[i, 1], obs, o)
                 if sd - rho[i] > reach:
                     continue
-                if k < cap:
-                    I[k], J[k], H[k], AJ[k, 0], AJ[k, 1] = i, -1, sd, nx, ny
-                k += 1
-    if k > cap:
-        return k, False
-    violated = False
-    for q in range(k):
-        i, j = I[q], J[q]
-        if j >= 0:  # pair: gradient −2e for robot i, +2e for robot j, times J_i and J_j
-            ex, ey = pts[i, 0] - pts[j, 0], pts[i, 1] - pts[j, 1]
-            D = rho[i] + rho[j]
-            H[q] = ex * ex + ey * ey - D * D
-            c, s = cs[i, 0], cs[i, 1]
-            AI[q, 0], AI[q, 1] = -2.0 * (ex * c + ey * s), -2.0 * l * (ey * c - ex * s)
-            c, s = cs[j, 0], cs[j, 1]
-            AJ[q, 0], AJ[q, 1] = 2.0 * (ex * c + ey * s), 2.0 * l * (ey * c - ex * s)
-        else:  # obstacle: gradient −h'(s) n
-            h, slope = obstacle_barrier(H[q], rho[i])
-            gx, gy = -slope * AJ[q, 0], -slope * AJ[q, 1]
-            H[q] = h
-            c, s = cs[i, 0], cs[i, 1]
-            AI[q, 0], AI[q, 1] = gx * c + gy * s, l * (gy * c - gx * s)
-            AJ[q, 0], AJ[q, 1] = 0.0, 0.0
-        h = H[q]
-        B[q] = gain * (h * h * h if cubic else h)
-        lhs = AI[q, 0] * nominal[i, 0] + AI[q, 1] * nominal[i, 1]  # r = b − A û: the row in δ = u − û
-        if j >= 0:
-            lhs += AJ[q, 0] * nominal[j, 0] + AJ[q, 1] * nominal[j, 1]
-        fi[q], fj[q] = filt[i], j >= 0 and filt[j]
-        r[q] = B[q] - lhs
-        work[q] = r[q] < 0.0
-        violated |= work[q]
-    return k, violated
+                if P < cap:
+                    h, ai0, ai1, aj0, aj1, b, rq = _obstacle_coefficients(i, sd, nx, ny, cs, nominal, rho, l, gain,
+                                                                          cubic)
+                    PI[P], PJ[P] = i, -1 - o
+                    if rq < 0.0:
+                        _store(K, i, -1, h, ai0, ai1, aj0, aj1, b, rq, True, False, I, J, AI, AJ, H, B, fi, fj, r)
+                        key[K], listed[P] = P, True
+                        K += 1
+                P += 1
+    if P > cap:
+        for q in range(K):
+            listed[key[q]] = False
+        return P, 0
+    state[1], state[2] = K, P
+    if K == 0:  # the controller's command satisfies every row: it is the answer
+        for i in range(n):
+            out[i, 0], out[i, 1] = nominal[i, 0], nominal[i, 1]
+            active[i], correction[i] = False, 0.0
+        qp.note_tick(counts, False, 0, 0, 0, False, False)
+        return P, 0
+    for q in range(K):
+        work[q] = True
+    if max_rounds == 0:
+        _write_all(nominal, rho, filt, l, gain, cubic, obs, pts, cs, PI, PJ, key, listed, I, J, AI, AJ, H, B, fi, fj, r,
+                   work, state)
+    nbig = _rounds(False, nominal, rho, filt, l, gain, cubic, obs, max_rounds, dual_rows, violation_tol, pts, cs, vel,
+                   PI, PJ, key, listed, I, J, AI, AJ, H, B, fi, fj, r, work, parent, label, comp, start, qorder, delta,
+                   big, moved, counts, state)
+    if nbig == 0:
+        _finish(nominal, delta, l * l, active_tol, out, active, correction)
+        qp.note_tick(counts, True, state[3], 0, 0, False, False)
+    return P, nbig
+
+
+@numba.njit(cache=True, nogil=True)
+def _rounds(resume, nominal, rho, filt, l, gain, cubic, obs, max_rounds, dual_rows, tol, pts, cs, vel, PI, PJ, key,
+            listed, I, J, AI, AJ, H, B, fi, fj, r, work, parent, label, comp, start, qorder, delta, big, moved, counts,
+            state):
+    """Rounds of constraint generation over the table (see `_solve`): each round δ = 0, the working
+    set's components, the closed-form ones solved; a round with components for the solver returns
+    their number (listed in `big`); `resume` goes on from the solver's answer to such a round.
+    Then the listed rows the answer violates by more than `tol` join the table; none: returns 0.
+    After max_rounds rounds every listed row joins."""
+    n = moved.shape[0]
+    while True:
+        K = state[1]
+        if not resume:
+            count, nbig = qp.closed_form_round(I[:K], J[:K], AI[:K], AJ[:K], fi[:K], fj[:K], r[:K], work[:K], parent,
+                                               label, comp, start, qorder, l, delta, big, counts, dual_rows)
+            state[3] = count
+            if nbig:
+                return nbig
+        resume = False
+        if K == state[2]:  # every listed row is in the table already
+            return 0
+        for i in range(n):  # projected velocities at u = û + δ, and a bound of every term, as in `_tick`
+            dv, dw = delta[i, 0], delta[i, 1]
+            moved[i] = dv != 0.0 or dw != 0.0
+            v, w = nominal[i, 0] + dv, nominal[i, 1] + dw
+            co, si = cs[i, 0], cs[i, 1]
+            vel[i, 0], vel[i, 1] = co * v - l * si * w, si * v + l * co * w
+            vel[i, 2] = abs(nominal[i, 0]) + abs(dv) + l * (abs(nominal[i, 1]) + abs(dw))
+        added = K
+        for p in range(state[2]):  # a row changes only through a robot whose command changed
+            i, j = PI[p], PJ[p]
+            if listed[p] or not (moved[i] or (j >= 0 and moved[j])):
+                continue
+            if j >= 0:  # a pair the answer certainly keeps: r − A δ = α(h) + 2eᵀ(J_i u_i − J_j u_j) > 0
+                ex, ey = pts[i, 0] - pts[j, 0], pts[i, 1] - pts[j, 1]
+                D = rho[i] + rho[j]
+                h = ex * ex + ey * ey - D * D
+                b = gain * (h * h * h if cubic else h)
+                dvx, dvy = vel[i, 0] - vel[j, 0], vel[i, 1] - vel[j, 1]
+                if _clearly_kept(b, ex, ey, dvx, dvy, vel[i, 2] + vel[j, 2]):
+                    continue
+            i, j, h, ai0, ai1, aj0, aj1, b, rq, fiq, fjq = _listed_row(p, PI, PJ, pts, cs, nominal, rho, filt, l, gain,
+                                                                        cubic, obs)
+            v = rq  # r − A δ, over the free robots of the row
+            if fiq:
+                v -= ai0 * delta[i, 0] + ai1 * delta[i, 1]
+            if fjq:
+                v -= aj0 * delta[j, 0] + aj1 * delta[j, 1]
+            if v < -tol:
+                _store(added, i, j, h, ai0, ai1, aj0, aj1, b, rq, fiq, fjq, I, J, AI, AJ, H, B, fi, fj, r)
+                key[added], listed[p], work[added] = p, True, True
+                added += 1
+        if added == K:
+            return 0
+        _sort_table(added, key, I, J, AI, AJ, H, B, fi, fj, r)
+        state[1] = added
+        state[0] += 1
+        if state[0] == max_rounds:
+            _write_all(nominal, rho, filt, l, gain, cubic, obs, pts, cs, PI, PJ, key, listed, I, J, AI, AJ, H, B, fi,
+                       fj, r, work, state)
+
+
+@numba.njit(cache=True, nogil=True)
+def _sort_table(K, key, I, J, AI, AJ, H, B, fi, fj, r):
+    """Put the table's first K rows in list order (all are in the working set)."""
+    perm = np.argsort(key[:K], kind="mergesort")
+    key[:K], I[:K], J[:K], H[:K], B[:K] = key[:K][perm], I[:K][perm], J[:K][perm], H[:K][perm], B[:K][perm]
+    AI[:K], AJ[:K], fi[:K], fj[:K], r[:K] = AI[:K][perm], AJ[:K][perm], fi[:K][perm], fj[:K][perm], r[:K][perm]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -335,6 +582,7 @@ def obstacle_barrier(s, rho):
     if s >= 0.0:
         return (s + rho) * (s + rho) - 4.0 * rho * rho, 2.0 * (s + rho)
     return 2.0 * rho * s - 3.0 * rho * rho, 2.0 * rho
+
 
 
 @dataclass
@@ -351,24 +599,27 @@ class Filtered:
     failed: bool = False
 
 
+
 def safe_command(pose: np.ndarray, cmd: np.ndarray, barrier: Barrier, obstacles=None,
                  workspace: qp.Workspace | None = None) -> Filtered:
     """The certificate's command for one tick: closest to `cmd` (N, 2) that keeps every barrier.
     `obstacles`: an ObstacleSet, or its ObstacleCells (the filter's, built once); `workspace` (the
     filter's, reused every tick) defaults to a fresh one."""
     nominal = np.ascontiguousarray(cmd, dtype=float)
-    n = len(nominal)
-    ws = workspace if workspace is not None else qp.Workspace(n, barrier.projection)
+    ws = workspace if workspace is not None else qp.Workspace(len(nominal), barrier.projection)
     if isinstance(obstacles, ObstacleSet):
         obstacles = ObstacleCells.of(obstacles, barrier)
-    K, violated = _rows(pose, nominal, barrier, obstacles, ws)
-    if not violated:
-        ws.note_tick(False, 0, 0, 0, False, False)
-        return Filtered(nominal.copy(), np.zeros(n, dtype=bool), np.zeros(n), False, False)
-    infeasible, failed = _solve(ws, K, nominal)
-    out, active, correction = np.empty((n, 2)), np.empty(n, dtype=np.bool_), np.empty(n)
-    _finish(nominal, ws.delta, barrier.projection ** 2, ACTIVE_TOL, out, active, correction)
-    return Filtered(out, active, correction, infeasible, failed)
+    infeasible, failed = _filter(pose, nominal, barrier, obstacles, ws)
+    return Filtered(ws.out.copy(), ws.active.copy(), ws.correction.copy(), infeasible, failed)
+
+
+def _filter(pose, nominal, barrier: Barrier, grid: "ObstacleCells | None", ws: qp.Workspace) -> tuple[bool, bool]:
+    """One tick into ws.out, ws.active, ws.correction; returns (infeasible, failed). The common
+    tick (no row violated, or every component in closed form) is one compiled call."""
+    nbig = _first_pass(pose, nominal, barrier, grid, ws)
+    if nbig == 0:
+        return False, False
+    return _solve(ws, nbig, nominal, barrier, grid)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -391,48 +642,48 @@ MAX_ROUNDS = 50  # constraint-generation rounds before the whole set is solved
 VIOLATION_TOL = 1e-10  # (m²/s) a constraint violated by less than this at a round's solution is not added
 
 
-def _solve(ws: qp.Workspace, K: int, nominal: np.ndarray) -> tuple[bool, bool]:
-    """Solve the QP by constraint generation, leaving the change of command δ in ws.delta; returns
-    (infeasible: the solver proved the QP has no solution, failed: the solver stopped without an
-    answer).
+def _solve(ws: qp.Workspace, nbig: int, nominal: np.ndarray, barrier: Barrier, grid) -> tuple[bool, bool]:
+    """Finish a tick whose round left `nbig` components for the solver; returns (infeasible: the
+    solver proved the QP has no solution, failed: the solver stopped without an answer).
 
-    Far more constraints are in range than bind, so each round solves only a working set: first
-    the constraints the controller's command violates, then, each round, those the last solution
-    violates. A solution that satisfies every constraint is optimal for the whole problem (its
-    feasible set lies inside the working set's), and the working set only grows, so this ends;
-    after MAX_ROUNDS the whole set is solved. The working set is solved by components (mjformation.qp).
-    No solution for a working set means none for the whole problem: then the relaxed problem over
-    every constraint of the robots involved (also where the solver failed); if the solver fails on
-    that too, those robots stop.
+    Constraint generation: far more constraints are in range than bind, so each round solves only
+    a working set: first the constraints the controller's command violates, then, each round,
+    those the last solution violates. A solution that satisfies every constraint is optimal for
+    the whole problem (its feasible set lies inside the working set's), and the working set only
+    grows, so this ends; after MAX_ROUNDS the whole set is solved. The working set is solved by
+    components (mjformation.qp), the closed forms in `_rounds`, the rest here. No solution for a
+    working set means none for the whole problem: then the relaxed problem over every constraint
+    of the robots involved (also where the solver failed); if the solver fails on that too, those
+    robots stop.
     """
-    I, J, AI, AJ, fi, fj, r = ws.I[:K], ws.J[:K], ws.AI[:K], ws.AJ[:K], ws.fi[:K], ws.fj[:K], ws.r[:K]
-    work = ws.work[:K]
-    status, count, calls, largest = qp.SOLVED, 0, 0, 0
-    for round_ in range(MAX_ROUNDS + 1):
-        if round_ == MAX_ROUNDS:
-            work[:] = True
-        count, nbig = qp.closed_form_round(I, J, AI, AJ, fi, fj, r, work, ws.parent, ws.slot, ws.comp, ws.start,
-                                           ws.order, ws.l, ws.delta, ws.big)
-        if nbig:
-            sizes = ws.start[ws.big[:nbig] + 1] - ws.start[ws.big[:nbig]]
-            largest = max(largest, int(sizes.max()))
-            for rows in _batches(ws.order, ws.start, ws.big[:nbig], sizes):
-                calls += 1
-                status = max(status, qp.solve_rows(ws, rows, relaxed=False))
-        if status != qp.SOLVED or not qp.grow(I, J, AI, AJ, fi, fj, r, ws.delta, work, VIOLATION_TOL):
+    status, calls, largest = qp.SOLVED, 0, 0
+    while nbig:
+        big = ws.big[:nbig]
+        sizes = ws.start[big + 1] - ws.start[big]
+        largest = max(largest, int(sizes.max()))
+        for rows in _batches(ws.order, ws.start, big, sizes):
+            calls += 1
+            status = max(status, qp.solve_rows(ws, rows, relaxed=False))
+        if status != qp.SOLVED:
             break
+        nbig = _resume(nominal, barrier, grid, ws)
     infeasible, failed = status == qp.INFEASIBLE, status == qp.FAILED
     if status != qp.SOLVED:  # relax every constraint of the robots involved
+        K = int(ws.round[1])
+        I, J, fi, fj, work = ws.I[:K], ws.J[:K], ws.fi[:K], ws.fj[:K], ws.work[:K]
         touched = np.zeros(ws.n, dtype=bool)
         touched[I[work & fi]] = True
         touched[J[work & fj]] = True
+        K = _materialise(nominal, barrier, grid, ws)
+        I, J, fi, fj = ws.I[:K], ws.J[:K], ws.fi[:K], ws.fj[:K]
         rows = np.flatnonzero((fi & touched[I]) | (fj & touched[np.maximum(J, 0)]))
         ws.delta[:] = 0.0
         calls += 1
         if qp.solve_rows(ws, rows, relaxed=True) != qp.SOLVED:  # no answer even relaxed: stop them
             ws.delta[touched] = -nominal[touched]
             failed = True
-    ws.note_tick(True, count, calls, largest, infeasible, failed)
+    _finish(nominal, ws.delta, barrier.projection ** 2, ACTIVE_TOL, ws.out, ws.active, ws.correction)
+    qp.note_tick(ws.counts, True, int(ws.round[3]), calls, largest, infeasible, failed)
     return infeasible, failed
 
 
@@ -493,7 +744,7 @@ class SafetyFilter:
         self.obstacles = ObstacleSet.of(obstacles) if obstacles else None
         self.cells = ObstacleCells.of(self.obstacles, self.barrier)
         self.workspace = qp.Workspace(self.n, self.barrier.projection)
-        self.last: Filtered | None = None
+        self.flags = (False, False)  # (infeasible, failed) of the last tick
 
     def series(self) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
         from .arrays import series
@@ -501,16 +752,23 @@ class SafetyFilter:
         return series("safety", {"N": self.n})
 
     def __call__(self, k: int, state, raw: np.ndarray) -> np.ndarray:
-        self.last = safe_command(state.pose, raw, self.barrier, self.cells, self.workspace)
-        return self.last.cmd
+        """The safe command of tick k (the workspace's buffer, valid until the next call)."""
+        self.flags = _filter(state.pose, np.ascontiguousarray(raw, dtype=float), self.barrier, self.cells,
+                             self.workspace)
+        return self.workspace.out
+
+    @property
+    def last(self) -> Filtered:
+        """The last tick's answer (copies)."""
+        ws = self.workspace
+        return Filtered(ws.out.copy(), ws.active.copy(), ws.correction.copy(), *self.flags)
 
     def record(self, k: int, out: dict[str, np.ndarray]) -> None:
-        f = self.last
-        out["safe_cmd"][k] = f.cmd
-        out["safety_active"][k] = f.active
-        out["safety_correction"][k] = f.correction
-        out["safety_infeasible"][k] = f.infeasible
-        out["safety_failed"][k] = f.failed
+        ws = self.workspace
+        out["safe_cmd"][k] = ws.out
+        out["safety_active"][k] = ws.active
+        out["safety_correction"][k] = ws.correction
+        out["safety_infeasible"][k], out["safety_failed"][k] = self.flags
 
 
 def make_safety(scenario) -> SafetyFilter | None:

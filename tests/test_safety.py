@@ -101,7 +101,8 @@ def test_matches_robotarium_certificate(rps_certificate):
 def test_matches_robotarium_certificate_with_several_components(rps_certificate):
     """Fleets of three to five clusters of 2–8 robots 3 m apart (rps sees every pair; ours only
     those in range): several components bind at once, solved exactly (closed form, active-set
-    search) and by the solver in the same tick, and the commands still equal rps's."""
+    search) and by the compiled dual active set in the same tick, and the commands still equal
+    rps's."""
     rng = np.random.default_rng(17)
     D = RPS_RADIUS + RPS_L
     worst, several, mixed = 0.0, 0, 0
@@ -112,10 +113,10 @@ def test_matches_robotarium_certificate_with_several_components(rps_certificate)
         ws = qp.Workspace(len(pose), RPS_L)
         worst = max(worst, _compare_with_rps(rps_certificate, pose, _rps_commands(rng, pose), ws)[1])
         several += ws.stats["component_ticks"]
-        mixed += 0 < ws.stats["solver_calls"] < ws.stats["components"]
+        mixed += 0 < ws.stats["dual_components"] < ws.stats["components"]
     assert worst <= TOL
     assert several > 20  # ticks with several binding components
-    assert mixed > 5  # exact small components and the solver in one tick
+    assert mixed > 5  # small components in closed form and a larger one by the dual active set in one tick
 
 
 def _p3dx_barrier(n, gain=2.0, cubic=False, l=0.05, reach=None, filtered=None):
@@ -216,7 +217,8 @@ def test_infeasible_problem_is_relaxed_and_finite():
 
 def _ring(n=3, radius=0.6):
     """n robots on a ring driving at its centre, and one far away: the ring's pair constraints
-    make one component (three rows: active-set search; more than qp.ENUMERATED_ROWS: the solver)."""
+    make one component (three rows: active-set search; more than qp.ENUMERATED_ROWS: the dual
+    active set, or the solver)."""
     angles = 2 * np.pi * np.arange(n) / n
     pose = np.column_stack([radius * np.cos(angles), radius * np.sin(angles), angles + np.pi])
     return np.concatenate([pose, [[8.0, 0.0, 0.0]]]), np.array([[1.0, 0.0]] * n + [[0.7, 0.1]])
@@ -226,6 +228,7 @@ def test_solver_failure_is_told_from_infeasibility_and_stops_the_robots(monkeypa
     """If the solver fails on the strict and the relaxed problem, those robots get (0, 0), the tick
     is recorded as a failure (not as infeasible); a robot outside the problem keeps its command."""
     monkeypatch.setattr(qp, "solve_rows", lambda *a, **k: qp.FAILED)
+    monkeypatch.setattr(qp, "COMPILED_ROWS", qp.ENUMERATED_ROWS)  # the ring's component goes to the solver
     pose, cmd = _ring(6, 1.0)
     out = safe_command(pose, cmd, _p3dx_barrier(7))
     assert out.failed and not out.infeasible
@@ -233,10 +236,13 @@ def test_solver_failure_is_told_from_infeasibility_and_stops_the_robots(monkeypa
 
 
 @pytest.mark.parametrize("speed", [1.0, 1e12, 1e20])
-def test_huge_commands_are_solved_not_infeasible(speed):
-    """The solver's problem is scaled: commands of 1e20 m/s are solved, neither infeasible nor
-    failed, and meet the barriers; a pair (closed form), a triangle (active-set search) and a ring
-    of six (solver) alike."""
+@pytest.mark.parametrize("dual", [True, False])
+def test_huge_commands_are_solved_not_infeasible(speed, dual, monkeypatch):
+    """The problem is scaled: commands of 1e20 m/s are solved, neither infeasible nor failed, and
+    meet the barriers; a pair (closed form), a triangle (active-set search) and a ring of six (the
+    dual active set, or with it off the solver) alike."""
+    if not dual:
+        monkeypatch.setattr(qp, "COMPILED_ROWS", qp.ENUMERATED_ROWS)
     for pose, cmd in (_ring(), _ring(6, 1.0), (np.array([[0.0, 0.0, 0.0], [1.0, 0.0, np.pi]]), np.array([[1.0, 0.0]] * 2))):
         barrier = _p3dx_barrier(len(pose))
         out = safe_command(pose, cmd * speed, barrier)
@@ -334,3 +340,17 @@ def test_cell_lists_and_every_pair_give_the_same_constraints(monkeypatch):
     cells = rows(constraints(pose, barrier, obs))
     assert len(every) > 50 and (every[:, 1] < 0).sum() > 5
     np.testing.assert_allclose(cells, every, rtol=0, atol=1e-12)
+
+
+def test_dual_active_set_gives_the_whole_problems_answer():
+    """A ring of 12 robots driving at its centre binds as one component of more than
+    qp.ENUMERATED_ROWS rows: the compiled dual active set solves it, without a solver call, to the
+    answer of one QP over every constraint."""
+    pose, cmd = _ring(12, 1.4)
+    barrier = _p3dx_barrier(len(pose))
+    ws = qp.Workspace(len(pose), barrier.projection)
+    out = safe_command(pose, cmd, barrier, workspace=ws)
+    whole, _ = _whole_problem(pose, cmd, barrier)
+    assert ws.stats["dual_components"] >= 1 and ws.stats["solver_calls"] == 0
+    assert ws.stats["largest_component"] == 0 and out.active[:12].all()
+    np.testing.assert_allclose(out.cmd, whole, atol=1e-7)
