@@ -12,9 +12,12 @@ Two dense layouts of N p3dx robots with random headings, first-order consensus b
 
 Each run is timed as CPU time of this process (other jobs on a shared machine count less) over the
 whole loop, after a warm-up that loads every compiled kernel and the solver. Reported per completed
-tick (µs): without and with the filter, their ratio, the share of ticks that needed a QP, and of
-those the share solved without a solver call (closed forms, active-set search, the compiled dual
-active set), split into several components, and given (in part) to the solver. A run whose physics
+tick (µs): without and with the filter, their ratio, the time inside the filter (its calls and
+records: `filter`, µs/tick) and that over the run without it (`share`: what the filter adds, read
+without the backend's own change of cost, e.g. the contacts of a fleet that collides without the
+filter), the share of ticks that needed a QP, and of those the share solved without a solver call
+(closed forms, active-set search, the compiled dual active set), split into several components,
+and given (in part) to the solver. A run whose physics
 diverges (without the filter the hex fleet drives into itself and a robot tips over) is timed up to
 there and its row says why it stopped. `--obstacles M` also times the obstacle metrics
 (`obstacle_metrics`) of a run among M posts.
@@ -56,11 +59,32 @@ def dense_scenario(n: int, seconds: float, layout: str = "grid", seed: int = 0, 
     return out
 
 
+class _TimedFilter:
+    """The run's safety filter, with the CPU time spent in its calls and records summed."""
+
+    def __init__(self, inner):
+        self.inner, self.workspace, self.seconds = inner, inner.workspace, 0.0
+
+    def __call__(self, k, state, raw):
+        start = time.process_time()
+        out = self.inner(k, state, raw)
+        self.seconds += time.process_time() - start
+        return out
+
+    def record(self, k, out):
+        start = time.process_time()
+        self.inner.record(k, out)
+        self.seconds += time.process_time() - start
+
+
 def timed_run(data: dict, backend: str):
-    """(CPU µs per completed tick, the filter's solve counts or None, why the run stopped early or
-    None) of one run through the run loop. A run whose backend diverges is timed up to there."""
+    """(CPU µs per completed tick, of which in the filter, the filter's solve counts or None, why
+    the run stopped early or None) of one run through the run loop. A run whose backend diverges is
+    timed up to there."""
     sc = api.load(data)
     loop = Loop(sc, backend)
+    if loop.safety is not None:
+        loop.safety = _TimedFilter(loop.safety)
     stopped = None
     try:
         start = time.process_time()
@@ -71,9 +95,11 @@ def timed_run(data: dict, backend: str):
             stopped = str(exc)
         took = time.process_time() - start
         stats = dict(loop.safety.workspace.stats) if loop.safety is not None else None
+        inside = loop.safety.seconds if loop.safety is not None else 0.0
     finally:
         loop.close()
-    return 1e6 * took / max(loop.k, 1), stats, stopped
+    ticks = max(loop.k, 1)
+    return 1e6 * took / ticks, 1e6 * inside / ticks, stats, stopped
 
 
 def _warm_up(backend: str) -> None:
@@ -81,7 +107,7 @@ def _warm_up(backend: str) -> None:
     call, far slower than a call): short runs of both layouts above the all-pairs size, and the
     filter's solver and relaxed paths on a ring of robots driving at its centre."""
     for layout in ("grid", "hex"):
-        timed_run(dense_scenario(60, 0.1, layout), backend)
+        timed_run(dense_scenario(safety.BRUTE_FORCE_ROBOTS + 10, 0.1, layout), backend)
     angles = 2 * np.pi * np.arange(8) / 8
     pose = np.column_stack([np.cos(angles), np.sin(angles), angles + np.pi])
     filtered = np.ones(8, dtype=bool)
@@ -114,18 +140,20 @@ def main() -> None:
     ap.add_argument("--layout", nargs="+", default=["grid", "hex"], choices=["grid", "hex"])
     ap.add_argument("--obstacles", type=int, default=0, help="also time the obstacle metrics among this many posts")
     args = ap.parse_args()
-    print(f"{'backend':>9} {'layout':>6} {'N':>5} {'µs/tick':>9} {'+filter':>9} {'ratio':>6} {'QP ticks':>9} "
+    print(f"{'backend':>9} {'layout':>6} {'N':>5} {'µs/tick':>9} {'+filter':>9} {'ratio':>6} {'filter':>7} "
+          f"{'share':>6} {'QP ticks':>9} "
           f"{'closed':>7} {'split':>6} {'solver':>7} {'largest':>8}")
     for backend in args.backend:
         _warm_up(backend)
         for layout in args.layout:
             for n in args.n:
-                plain, _, plain_stop = timed_run(dense_scenario(n, args.seconds, layout, safe=False), backend)
-                guarded, st, guarded_stop = timed_run(dense_scenario(n, args.seconds, layout), backend)
+                plain, _, _, plain_stop = timed_run(dense_scenario(n, args.seconds, layout, safe=False), backend)
+                guarded, inside, st, guarded_stop = timed_run(dense_scenario(n, args.seconds, layout), backend)
                 qp = max(st["qp_ticks"], 1)
                 ticks = max(st["ticks"], 1)
                 notes = [f"{label}: {why}" for label, why in (("without", plain_stop), ("with", guarded_stop)) if why]
                 print(f"{backend:>9} {layout:>6} {n:>5} {plain:>9.0f} {guarded:>9.0f} {guarded / plain:>6.2f} "
+                      f"{inside:>7.0f} {inside / plain:>6.3f} "
                       f"{st['qp_ticks'] / ticks:>9.2f} {st['closed_form_ticks'] / qp:>7.2f} "
                       f"{st['component_ticks'] / qp:>6.2f} {st['solver_ticks'] / qp:>7.2f} {st['largest_component']:>8}"
                       + (f"  stopped early ({'; '.join(notes)})" if notes else ""), flush=True)

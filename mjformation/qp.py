@@ -80,6 +80,7 @@ class Workspace:
         # the tick in progress: constraint-generation round, rows in the table, rows listed in range,
         # components of the last round
         self.round = np.zeros(4, dtype=np.int64)
+        self.tick_arguments = None  # the filter's kernel arguments gathered once (safety._tick_arguments)
         self.rows = 0
         self._grow(64)
 

@@ -61,7 +61,7 @@ from .schema import ScenarioError, check_range, join, option
 ACTIVE_TOL = 1e-6  # m/s: a change of the projected point's velocity below this counts as unchanged
 DEFAULT_GAIN = 1.0  # γ of the linear class-K function (1/s): low enough that the p3dx can brake (see README)
 DEFAULT_PROJECTION = 0.05  # l (m)
-BRUTE_FORCE_ROBOTS = 48  # up to this many robots every pair is checked in one compiled loop, beyond a cell list
+BRUTE_FORCE_ROBOTS = 128  # up to this many robots every pair is checked in one compiled loop, beyond a cell list
 BRUTE_FORCE_OBSTACLE_PAIRS = 4096  # up to this many robot × obstacle pairs likewise
 
 
@@ -230,22 +230,33 @@ _NO_CELLS = ObstacleCells(_NO_OBSTACLES, np.zeros((0, 8)), 1.0, np.zeros(0, dtyp
 def _first_pass(pose, nominal, barrier: Barrier, grid: "ObstacleCells | None", ws: qp.Workspace) -> int:
     """`_tick` with every argument, growing the workspace until the tick's list fits; returns the
     number of components left for the solver (0: the tick is done, ws.out holds the answer)."""
-    l, rho, filt = barrier.projection, barrier.radius, barrier.filtered
     pose = np.ascontiguousarray(pose, dtype=float)
-    g = grid if grid is not None else _NO_CELLS
-    n = len(pose)
-    use_grid = grid is not None and n * len(g.table) > BRUTE_FORCE_OBSTACLE_PAIRS
     while True:
-        count, nbig = _tick(pose, nominal, rho, filt, l, barrier.reach, barrier.gain, barrier.cubic,
-                            n <= BRUTE_FORCE_ROBOTS, g.table, use_grid, g.cell, g.keys, g.order, g.large, MAX_ROUNDS,
-                            qp.COMPILED_ROWS, VIOLATION_TOL, ACTIVE_TOL, ws.pts, ws.cs, ws.vel, ws.sx, ws.sy, ws.cand,
-                            ws.keys, ws.order_n, ws.PI, ws.PJ, ws.key, ws.listed, ws.I, ws.J, ws.AI, ws.AJ, ws.H, ws.b,
-                            ws.fi, ws.fj, ws.r, ws.work, ws.parent, ws.slot, ws.comp, ws.start, ws.order, ws.delta,
-                            ws.big, ws.moved, ws.out, ws.active, ws.correction, ws.counts, ws.round)
+        count, nbig = _tick(pose, nominal, *_tick_arguments(barrier, grid, ws))
         if count <= ws.rows:
             return nbig
         ws.ensure(count)
         ws.round[1] = 0
+
+
+def _tick_arguments(barrier: Barrier, grid: "ObstacleCells | None", ws: qp.Workspace) -> tuple:
+    """`_tick`'s arguments after the pose and the command: the fleet's constants and the
+    workspace's buffers, gathered once and kept while none of them changes (gathering them costs
+    more than a small fleet's tick)."""
+    key = (barrier, grid, ws.rows, ws.n, MAX_ROUNDS, qp.COMPILED_ROWS, BRUTE_FORCE_ROBOTS, BRUTE_FORCE_OBSTACLE_PAIRS)
+    cached = ws.tick_arguments
+    if cached is not None and all(x is y for x, y in zip(cached[0], key)):
+        return cached[1]
+    g = grid if grid is not None else _NO_CELLS
+    use_grid = grid is not None and ws.n * len(g.table) > BRUTE_FORCE_OBSTACLE_PAIRS
+    args = (barrier.radius, barrier.filtered, barrier.projection, barrier.reach, barrier.gain, barrier.cubic,
+            ws.n <= BRUTE_FORCE_ROBOTS, g.table, use_grid, g.cell, g.keys, g.order, g.large, MAX_ROUNDS,
+            qp.COMPILED_ROWS, VIOLATION_TOL, ACTIVE_TOL, ws.pts, ws.cs, ws.vel, ws.sx, ws.sy, ws.cand, ws.keys,
+            ws.order_n, ws.PI, ws.PJ, ws.key, ws.listed, ws.I, ws.J, ws.AI, ws.AJ, ws.H, ws.b, ws.fi, ws.fj, ws.r,
+            ws.work, ws.parent, ws.slot, ws.comp, ws.start, ws.order, ws.delta, ws.big, ws.moved, ws.out, ws.active,
+            ws.correction, ws.counts, ws.round)
+    ws.tick_arguments = (key, args)
+    return args
 
 
 def _resume(nominal, barrier: Barrier, grid: "ObstacleCells | None", ws: qp.Workspace) -> int:
