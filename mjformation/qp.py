@@ -10,12 +10,14 @@ working set split into connected components (union–find over the robots), and 
 its own. A component of one row is the projection onto a half-space, of two rows the projection
 onto the intersection of two (the active set among {}, {1}, {2}, {1, 2} that satisfies the KKT
 conditions), both exact in closed form; a component of three to ENUMERATED_ROWS rows is solved
-exactly by searching its active sets (smallest first) for the one that meets the KKT conditions.
-Larger components go to a solver: DAQP (a dual active-set
-method for dense QPs, exact up to rounding) up to DENSE_ROWS rows, which on the bench's components
-of 7–10 rows is 2–7× faster than Clarabel and agrees with quadprog (another active-set solver) to
-1e-15 where Clarabel stops within its tolerance (~5e-7); Clarabel (sparse interior point) beyond, and for the relaxed
-problem of an infeasible tick.
+exactly by searching its active sets (smallest first) for the one that meets the KKT conditions;
+one of up to COMPILED_ROWS rows by a compiled dual active set (Lawson–Hanson on the multipliers,
+`_dual_active_set`), in the same compiled call and without a solver's set-up. Larger components,
+and those whose rows are dependent, go to a solver: DAQP (a dual active-set method for dense QPs,
+exact up to rounding) up to DENSE_ROWS rows, which on components of 7–10 rows is 2–7× faster than
+Clarabel and agrees with quadprog (another active-set solver) to 1e-15 where Clarabel stops within
+its tolerance (~5e-7), but 5× slower than Clarabel on the hex bench's component of 657 rows;
+Clarabel (sparse interior point) beyond, and for the relaxed problem of an infeasible tick.
 
 The solvers are set up once per `Workspace`: Clarabel's settings, the diagonal Hessians cached by
 size, and buffers sized to the largest problem seen and sliced per call. Clarabel's data-update API

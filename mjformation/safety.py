@@ -23,8 +23,9 @@ closest to the controller's û that keeps every barrier's rate above −α(h),
     subject to ḣ ≥ −α(h) for every pair and obstacle in range,   α(h) = γ h  or  γ h³,
 
 a strictly convex QP with one linear inequality per pair, with a diagonal Hessian: it splits into
-independent components, solved in closed form (one or two binding constraints) or with Clarabel
-(sparse interior point) (mjformation.qp). This is the certificate of the Robotarium's `create_unicycle_barrier_certificate`
+independent components, solved exactly without a solver (closed forms for one or two binding
+constraints, active-set search up to six, a compiled dual active set up to 64) or with DAQP and
+Clarabel beyond (mjformation.qp). This is the certificate of the Robotarium's `create_unicycle_barrier_certificate`
 (rps), which solves the same problem in the projected points' velocities: with α cubic and
 ρ_i = (safety_radius_rps + l)/2 the commands agree (tests/test_safety.py).
 
@@ -32,7 +33,8 @@ Cost grows with neighbours, not N²: cell lists find the pairs and obstacles wit
 the default range no command within the robots' speed limits could violate the barrier, so those
 constraints cannot bind. If the controller's command already satisfies every constraint it is the
 solution and no QP is solved; otherwise the QP is solved over a working set of constraints, grown
-from the violated ones until its solution satisfies them all (constraint generation: exact). The
+from the violated ones until its solution satisfies them all (constraint generation: exact). Only
+the rows of the working set are written out; the others are listed and tested in place. The
 filter keeps its buffers and solver settings (`qp.Workspace`) from tick to tick.
 
 Infeasible QP (possible only when a barrier is already negative: otherwise u = 0 is feasible):
