@@ -96,10 +96,11 @@ def use_threads(data: mujoco.MjData, value: int | str) -> int:
 
     MuJoCo runs parts of mj_step (collision detection, the per-island constraint solve) as tasks
     on the pool, and the results are the same for any number of threads. Each step hands work to
-    the workers and waits for all of them several times, so the pool pays only when its threads
-    have cores of their own: with another busy process on the second core a worker waits for the
-    scheduler at every hand-off, and a 1,000-robot world stepped on 2 threads ran slower than on 1.
-    Hence the default of 1 thread; `auto` or a number is for a machine whose cores are free."""
+    the workers and waits for all of them several times; for a fleet of separate robots (one
+    island of a few constraint rows each) that costs about what it saves: on a 2-core machine,
+    idle, a 1,000-robot world stepped no faster on 2 threads than on 1, and with another busy
+    process on the second core it was slower (bench/bench_threads.py shows it stage by stage).
+    Hence the default of 1 thread; `auto` or a number is for a machine where the pool pays."""
     n = thread_count(value)
     if n > 1:
         mujoco.mju_threadpool(data, n)
