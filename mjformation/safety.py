@@ -117,9 +117,6 @@ class Barrier:
     reach: float
     filtered: np.ndarray
 
-    def alpha(self, h: np.ndarray) -> np.ndarray:
-        return self.gain * (h * h * h if self.cubic else h)
-
 
 def projected_points(pose: np.ndarray, l: float) -> np.ndarray:
     """p̃ = (x + l cos θ, y + l sin θ) for every robot: (N, 3) → (N, 2)."""
