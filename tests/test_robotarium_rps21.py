@@ -640,6 +640,19 @@ def test_sigterm_stops_a_bare_except_script_at_once_with_its_results(tmp_path):
     assert results.load(tmp_path / "run").metrics["status"] == "interrupted"
 
 
+def test_a_closed_stdout_cannot_keep_a_bare_except_script_from_stopping(tmp_path):
+    """At SIGTERM the results are written and their path printed; with the reader gone (stdout and
+    stderr closed) that print raises where the script is, inside its bare `except:`, and the
+    process must still end, with its results."""
+    proc, gate = start(tmp_path, STEP_FOREVER_IN_BARE_EXCEPT)
+    wait_for(gate / "reached", proc)
+    proc.stdout.close()
+    proc.stderr.close()
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=PATIENCE) == 143
+    assert results.load(tmp_path / "run").metrics["status"] == "interrupted"
+
+
 def test_a_scripts_keyboard_interrupt_clean_up_runs(tmp_path):
     proc, gate = start(tmp_path, """
     try:

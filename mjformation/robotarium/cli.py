@@ -131,7 +131,7 @@ def _run_one(script: Path, args, settings: Settings, backend: str, target, shown
     before = set(threading.enumerate())
     hooks = Hooks()
     if signals.program():  # a run the script will not let stop ends the process, with its results
-        hooks.stop = lambda run: _end_process(*_keep(run, target, backend, shown)[:2])
+        hooks.stop = lambda run: _stop_for_good(run, target, backend, shown)
     try:
         run = run_script(script, args.script_args, backend, args.seed, settings, hooks, check_physics)
     except (ScenarioError, results.RunDirError) as exc:  # not reached through the script: our own setup
@@ -186,6 +186,23 @@ def _write(r, status: str, error: str | None, target) -> Path:
     from .output import write
 
     return write(r.result(status, error), target, r.robotarium_metrics())
+
+
+def _stop_for_good(run, target, backend: str, shown: Shown):
+    """Write the run's results and end the process. It runs where the script is (a signal handler,
+    or the script's os._exit), so an exception escaping it would reach the script, whose bare
+    `except:` could swallow it and go on stepping: whatever writing or printing raises (a closed
+    stdout or stderr: BrokenPipeError), the process still ends, with the status the run's end
+    gives (128 + signum for a signal, the script's own status for os._exit)."""
+    if run.signum is not None:
+        code = signals.exit_status(run.signum)
+    else:
+        code = run.exit_code if isinstance(run.exit_code, int) else 1
+    try:
+        code, lines = _keep(run, target, backend, shown)[:2]
+        _end_process(code, lines)
+    finally:
+        _EXIT(code)
 
 
 def _end_process(code: int, lines: list[str]):
