@@ -5,6 +5,12 @@
 - `small_runs`: run directories of three short runs, by "kin", "phys" and "lphi".
 
 Compiled worlds go to a cache of this test session, never to the user's (subprocesses inherit it).
+
+The signal tests send SIGINT to the processes they start, as a terminal's Ctrl-C does. A shell
+that starts the suite in the background without job control (`pytest &` in a script) makes the
+suite ignore SIGINT, and an ignored signal is inherited and stays ignored (in mjformation as in
+Python): the suite then takes the interpreter's own handler back, so that the processes it starts
+receive SIGINT with the default disposition.
 """
 
 from __future__ import annotations
@@ -13,7 +19,9 @@ import atexit
 import copy
 import os
 import shutil
+import signal
 import tempfile
+import threading
 
 import pytest
 
@@ -22,6 +30,9 @@ from helpers import load_scenario_dict, small_consensus, small_lphi, write_yaml
 _CACHE = tempfile.mkdtemp(prefix="mjformation-test-cache-")
 os.environ["MJFORMATION_CACHE"] = _CACHE
 atexit.register(shutil.rmtree, _CACHE, True)
+
+if threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture
