@@ -50,6 +50,13 @@ def cell_range(keys, cx, cy):
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
+def column_range(keys, cx, cy0, cy1):
+    """The slice [lo, hi) of the sorted `keys` in cells (cx, cy0) to (cx, cy1): the cells of one
+    column are consecutive keys, so they are one slice (two searches instead of two per cell)."""
+    return np.searchsorted(keys, key_of(cx, cy0)), np.searchsorted(keys, key_of(cx, cy1), side="right")
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
 def coords(x, y, cell):
     return _coord(x, cell), _coord(y, cell)
 

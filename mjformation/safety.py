@@ -250,7 +250,7 @@ def _tick_arguments(barrier: Barrier, grid: "ObstacleCells | None", ws: qp.Works
     use_grid = grid is not None and ws.n * len(g.table) > BRUTE_FORCE_OBSTACLE_PAIRS
     args = (barrier.radius, barrier.filtered, barrier.projection, barrier.reach, barrier.gain, barrier.cubic,
             ws.n <= BRUTE_FORCE_ROBOTS, g.table, use_grid, g.cell, g.keys, g.order, g.large, MAX_ROUNDS,
-            qp.COMPILED_ROWS, VIOLATION_TOL, ACTIVE_TOL, ws.pts, ws.cs, ws.vel, ws.sx, ws.sy, ws.cand, ws.keys,
+            qp.COMPILED_ROWS, VIOLATION_TOL, ACTIVE_TOL, ws.pts, ws.cs, ws.vel, np.empty((7, ws.n)), ws.cand, ws.keys,
             ws.order_n, ws.PI, ws.PJ, ws.key, ws.listed, ws.I, ws.J, ws.AI, ws.AJ, ws.H, ws.b, ws.fi, ws.fj, ws.r,
             ws.work, ws.parent, ws.slot, ws.comp, ws.start, ws.order, ws.delta, ws.big, ws.moved, ws.out, ws.active,
             ws.correction, ws.counts, ws.round)
@@ -359,7 +359,7 @@ def _write_all(nominal, rho, filt, l, gain, cubic, obs, pts, cs, PI, PJ, key, li
 
 @numba.njit(cache=True, nogil=True)
 def _tick(pose, nominal, rho, filt, l, reach, gain, cubic, brute, obs, use_grid, ocell, okeys, oorder, olarge,
-          max_rounds, dual_rows, violation_tol, active_tol, pts, cs, vel, sx, sy, cand, keys, order, PI, PJ, key,
+          max_rounds, dual_rows, violation_tol, active_tol, pts, cs, vel, srt, cand, keys, order, PI, PJ, key,
           listed, I, J, AI, AJ, H, B, fi, fj, r, work, parent, label, comp, start, qorder, delta, big, moved, out,
           active, correction, counts, state):
     """One tick up to the solver: list the rows in range, write the violated ones, and run
@@ -407,46 +407,44 @@ def _tick(pose, nominal, rho, filt, l, reach, gain, cubic, brute, obs, use_grid,
                     P += 1
     else:  # cell list of the projected points, cells as wide as the largest pair cut-off
         cell = 2.0 * rho.max() + reach
-        near2 = cell * cell * (1.0 + 1e-9)  # beyond this squared distance no pair is in range
         cells.sort_into_cells(pts, cell, keys[:n], order[:n])
-        for u in range(n):  # the points in cell order, contiguous for the distance sweeps below
-            sx[u], sy[u] = pts[order[u], 0], pts[order[u], 1]
+        xs, ys, rs, vx, vy, bs, fs = srt[0], srt[1], srt[2], srt[3], srt[4], srt[5], srt[6]
+        for u in range(n):  # each point's data in cell order, contiguous for the sweeps below
+            p = order[u]
+            xs[u], ys[u], rs[u], fs[u] = pts[p, 0], pts[p, 1], rho[p], 1.0 if filt[p] else 0.0
+            vx[u], vy[u], bs[u] = vel[p, 0], vel[p, 1], vel[p, 2]
         lo = 0
         while lo < n:  # cell by cell: its own pairs and those with 4 of its 8 neighbours (each pair once)
             hi = lo + 1
             while hi < n and keys[hi] == keys[lo]:
                 hi += 1
-            cx, cy = cells.coords(sx[lo], sy[lo], cell)
-            for nb in range(5):
-                if nb == 0:
-                    a, z = lo, hi
+            cx, cy = cells.coords(xs[lo], ys[lo], cell)
+            for part in range(2):  # the cell itself and the one above it, then the column to the right
+                if part == 0:
+                    a, z = lo, cells.column_range(keys[:n], cx, cy, cy + 1)[1]
                 else:
-                    a, z = cells.cell_range(keys[:n], cx + (0 if nb == 4 else 1), cy + (nb - 2 if nb < 4 else 1))
+                    a, z = cells.column_range(keys[:n], cx + 1, cy - 1, cy + 1)
                 for u in range(lo, hi):
-                    xu, yu = sx[u], sy[u]
+                    xu, yu, ru, fu = xs[u], ys[u], rs[u], fs[u]
                     near = 0
-                    for q in range(a if nb else u + 1, z):  # branch-free: the candidates close enough
-                        dx, dy = xu - sx[q], yu - sy[q]
+                    for q in range(u + 1 if part == 0 else a, z):  # branch-free: the pairs in range
+                        dx, dy = xu - xs[q], yu - ys[q]
+                        cut = reach + ru + rs[q]  # |e| − (ρ_i + ρ_j) ≤ reach, squared
                         cand[near] = q
-                        near += dx * dx + dy * dy <= near2
-                    i0 = order[u]
+                        near += (dx * dx + dy * dy <= cut * cut) & (fu + fs[q] > 0.0)
                     for t in range(near):
-                        j0 = order[cand[t]]
-                        i, j = min(i0, j0), max(i0, j0)
-                        ex, ey = pts[i, 0] - pts[j, 0], pts[i, 1] - pts[j, 1]
-                        d2 = ex * ex + ey * ey
-                        if not (filt[i] or filt[j]):
-                            continue
-                        if math.sqrt(d2) - (rho[i] + rho[j]) <= reach:
-                            if P < cap:
-                                PI[P], PJ[P] = i, j
-                                D = rho[i] + rho[j]
-                                h = d2 - D * D
-                                b = gain * (h * h * h if cubic else h)
-                                dvx, dvy = vel[i, 0] - vel[j, 0], vel[i, 1] - vel[j, 1]
-                                if _clearly_kept(b, ex, ey, dvx, dvy, vel[i, 2] + vel[j, 2]):
-                                    P += 1
-                                    continue
+                        q = cand[t]
+                        if P < cap:
+                            i0, j0 = order[u], order[q]
+                            i, j = min(i0, j0), max(i0, j0)
+                            PI[P], PJ[P] = i, j
+                            # the test of `_clearly_kept` in cell order: e and the velocity difference
+                            # both change sign with the pair's order, so their product does not
+                            ex, ey = xu - xs[q], yu - ys[q]
+                            D = ru + rs[q]
+                            h = ex * ex + ey * ey - D * D
+                            b = gain * (h * h * h if cubic else h)
+                            if not _clearly_kept(b, ex, ey, vx[u] - vx[q], vy[u] - vy[q], bs[u] + bs[q]):
                                 h, ai0, ai1, aj0, aj1, b, rq = _pair_coefficients(i, j, pts, cs, nominal, rho, l, gain,
                                                                                   cubic)
                                 if rq < 0.0:
@@ -454,7 +452,7 @@ def _tick(pose, nominal, rho, filt, l, reach, gain, cubic, brute, obs, use_grid,
                                            fi, fj, r)
                                     key[K], listed[P] = P, True
                                     K += 1
-                            P += 1
+                        P += 1
             lo = hi
     m = obs.shape[0]
     for i in range(n if m else 0):
@@ -462,16 +460,16 @@ def _tick(pose, nominal, rho, filt, l, reach, gain, cubic, brute, obs, use_grid,
             continue
         if use_grid:
             cx, cy = cells.coords(pts[i, 0], pts[i, 1], ocell)
-        for c in range(10 if use_grid else m):  # every obstacle in index order, or the 3 × 3 cells and the large ones
+        for c in range(4 if use_grid else m):  # every obstacle in index order, or the 3 columns of 3 cells and the large ones
             if use_grid:
-                if c < 9:
-                    a, z = cells.cell_range(okeys, cx + c // 3 - 1, cy + c % 3 - 1)
+                if c < 3:
+                    a, z = cells.column_range(okeys, cx + c - 1, cy - 1, cy + 1)
                 else:
                     a, z = 0, olarge.shape[0]
             else:
                 a, z = c, c + 1
             for q in range(a, z):
-                o = q if not use_grid else (oorder[q] if c < 9 else olarge[q])
+                o = q if not use_grid else (oorder[q] if c < 3 else olarge[q])
                 dx, dy = pts[i, 0] - obs[o, 0], pts[i, 1] - obs[o, 1]
                 far = rho[i] + reach + obs[o, 6]
                 if not dx * dx + dy * dy <= far * far:  # centres too far apart for the shape to be in range

@@ -342,6 +342,30 @@ def test_cell_lists_and_every_pair_give_the_same_constraints(monkeypatch):
     np.testing.assert_allclose(cells, every, rtol=0, atol=1e-12)
 
 
+def test_cell_lists_give_the_all_pairs_and_the_whole_problems_answer(monkeypatch):
+    """240 robots on a jittered grid among posts (cell lists for pairs and obstacles): the filter
+    gives the command of the all-pairs loops, and without the posts that of one QP over every
+    constraint in range, to the solver's tolerance (Clarabel's, on ~10,000 rows: compared in the
+    objective's metric, where w counts times l)."""
+    rng = np.random.default_rng(8)
+    cols, rows = np.meshgrid(np.arange(16), np.arange(15))
+    xy = 1.2 * np.column_stack([cols.ravel(), rows.ravel()]) + rng.uniform(-0.1, 0.1, (240, 2))
+    pose = np.column_stack([xy, rng.uniform(-np.pi, np.pi, 240)])
+    cmd = np.column_stack([rng.uniform(-1, 1, 240), rng.uniform(-2, 2, 240)])
+    posts = ObstacleSet.of([Obstacle(shape="cylinder", center=tuple(1.2 * (np.array(c) + 0.5)), radius=0.1)
+                            for c in rng.integers(0, 14, (24, 2))])
+    barrier = _p3dx_barrier(240)
+    cells_posts, cells_alone = safe_command(pose, cmd, barrier, posts), safe_command(pose, cmd, barrier)
+    whole, _ = _whole_problem(pose, cmd, barrier)
+    monkeypatch.setattr(safety, "BRUTE_FORCE_ROBOTS", 10 ** 6)
+    monkeypatch.setattr(safety, "BRUTE_FORCE_OBSTACLE_PAIRS", 10 ** 9)
+    every = safe_command(pose, cmd, barrier, posts)
+    assert 20 < cells_posts.active.sum() < 200
+    np.testing.assert_allclose(cells_posts.cmd, every.cmd, rtol=0, atol=1e-9)
+    change = (cells_alone.cmd - whole) * [1.0, barrier.projection]  # in the objective's metric (m/s)
+    np.testing.assert_allclose(change, 0.0, rtol=0, atol=1e-7)
+
+
 def test_dual_active_set_gives_the_whole_problems_answer():
     """A ring of 12 robots driving at its centre binds as one component of more than
     qp.ENUMERATED_ROWS rows: the compiled dual active set solves it, without a solver call, to the
