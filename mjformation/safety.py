@@ -185,7 +185,8 @@ class ObstacleCells:
     (centre x, y, half sizes x, y, cos and sin of the yaw, bound, kind) and, where robot × obstacle
     pairs are many, a cell list of the obstacle centres (cells of side 2 c, c = the largest ρ plus
     the reach): an obstacle whose bound is at most c is found in the 3 × 3 cells around a robot's
-    point; the few larger ones (`large`) are checked against every robot."""
+    point; the few larger ones (`large`) are checked against every robot. `centres` (3, ·): the
+    cell-listed obstacles' centres and bounds in cell order (contiguous for the kernels' sweeps)."""
 
     obstacles: ObstacleSet
     table: np.ndarray
@@ -193,6 +194,7 @@ class ObstacleCells:
     keys: np.ndarray
     order: np.ndarray
     large: np.ndarray
+    centres: np.ndarray
 
     @classmethod
     def of(cls, obstacles: ObstacleSet | None, barrier: Barrier) -> "ObstacleCells | None":
@@ -201,8 +203,9 @@ class ObstacleCells:
         c = float(barrier.radius.max()) + barrier.reach
         small = obstacles.bound <= c
         keys, order = cells.cells_of(obstacles.center[small], 2.0 * c)
-        return cls(obstacles, _table(obstacles), 2.0 * c, keys, np.flatnonzero(small)[order],
-                   np.flatnonzero(~small))
+        listed = np.flatnonzero(small)[order]
+        centres = np.ascontiguousarray(np.vstack([obstacles.center[listed].T, obstacles.bound[listed]]))
+        return cls(obstacles, _table(obstacles), 2.0 * c, keys, listed, np.flatnonzero(~small), centres)
 
 
 def _table(o: ObstacleSet) -> np.ndarray:
@@ -212,7 +215,7 @@ def _table(o: ObstacleSet) -> np.ndarray:
 
 _NO_OBSTACLES = ObstacleSet.of([])
 _NO_CELLS = ObstacleCells(_NO_OBSTACLES, np.zeros((0, 8)), 1.0, np.zeros(0, dtype=np.int64),
-                          np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp))
+                          np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp), np.zeros((3, 0)))
 
 
 # --- one tick: the rows in range, the violated ones, constraint generation ------------------------
@@ -242,19 +245,20 @@ def _tick_arguments(barrier: Barrier, grid: "ObstacleCells | None", ws: qp.Works
     """`_tick`'s arguments after the pose and the command: the fleet's constants and the
     workspace's buffers, gathered once and kept while none of them changes (gathering them costs
     more than a small fleet's tick)."""
-    key = (barrier, grid, ws.rows, ws.n, MAX_ROUNDS, qp.COMPILED_ROWS, BRUTE_FORCE_ROBOTS, BRUTE_FORCE_OBSTACLE_PAIRS)
+    sizes = (ws.rows, ws.n, MAX_ROUNDS, qp.COMPILED_ROWS, BRUTE_FORCE_ROBOTS, BRUTE_FORCE_OBSTACLE_PAIRS)
     cached = ws.tick_arguments
-    if cached is not None and all(x is y for x, y in zip(cached[0], key)):
-        return cached[1]
+    if cached is not None and cached[0] is barrier and cached[1] is grid and cached[2] == sizes:
+        return cached[3]
     g = grid if grid is not None else _NO_CELLS
     use_grid = grid is not None and ws.n * len(g.table) > BRUTE_FORCE_OBSTACLE_PAIRS
     args = (barrier.radius, barrier.filtered, barrier.projection, barrier.reach, barrier.gain, barrier.cubic,
-            ws.n <= BRUTE_FORCE_ROBOTS, g.table, use_grid, g.cell, g.keys, g.order, g.large, MAX_ROUNDS,
+            ws.n <= BRUTE_FORCE_ROBOTS, g.table, use_grid, g.cell, g.keys, g.order, g.large, g.centres,
+            np.empty(len(g.table), dtype=np.intp), MAX_ROUNDS,
             qp.COMPILED_ROWS, VIOLATION_TOL, ACTIVE_TOL, ws.pts, ws.cs, ws.vel, np.empty((7, ws.n)), ws.cand, ws.keys,
             ws.order_n, ws.PI, ws.PJ, ws.key, ws.listed, ws.I, ws.J, ws.AI, ws.AJ, ws.H, ws.b, ws.fi, ws.fj, ws.r,
             ws.work, ws.parent, ws.slot, ws.comp, ws.start, ws.order, ws.delta, ws.big, ws.moved, ws.out, ws.active,
             ws.correction, ws.counts, ws.round)
-    ws.tick_arguments = (key, args)
+    ws.tick_arguments = (barrier, grid, sizes, args)
     return args
 
 
@@ -358,7 +362,8 @@ def _write_all(nominal, rho, filt, l, gain, cubic, obs, pts, cs, PI, PJ, key, li
 
 
 @numba.njit(cache=True, nogil=True)
-def _tick(pose, nominal, rho, filt, l, reach, gain, cubic, brute, obs, use_grid, ocell, okeys, oorder, olarge,
+def _tick(pose, nominal, rho, filt, l, reach, gain, cubic, brute, obs, use_grid, ocell, okeys, oorder, olarge, ocentres,
+          ocand,
           max_rounds, dual_rows, violation_tol, active_tol, pts, cs, vel, srt, cand, keys, order, PI, PJ, key,
           listed, I, J, AI, AJ, H, B, fi, fj, r, work, parent, label, comp, start, qorder, delta, big, moved, out,
           active, correction, counts, state):
@@ -386,9 +391,11 @@ def _tick(pose, nominal, rho, filt, l, reach, gain, cubic, brute, obs, use_grid,
     P, K = 0, 0
     if brute:
         for i in range(n):
+            xi, yi, ri, fi_ = pts[i, 0], pts[i, 1], rho[i] + reach, filt[i]
             for j in range(i + 1, n):
-                ex, ey = pts[i, 0] - pts[j, 0], pts[i, 1] - pts[j, 1]
-                if (filt[i] or filt[j]) and math.sqrt(ex * ex + ey * ey) - (rho[i] + rho[j]) <= reach:
+                ex, ey = xi - pts[j, 0], yi - pts[j, 1]
+                cut = ri + rho[j]  # |e| − (ρ_i + ρ_j) ≤ reach, squared
+                if ex * ex + ey * ey <= cut * cut and (fi_ or filt[j]):
                     if P < cap:
                         PI[P], PJ[P] = i, j
                         D = rho[i] + rho[j]
@@ -462,14 +469,21 @@ def _tick(pose, nominal, rho, filt, l, reach, gain, cubic, brute, obs, use_grid,
             cx, cy = cells.coords(pts[i, 0], pts[i, 1], ocell)
         for c in range(4 if use_grid else m):  # every obstacle in index order, or the 3 columns of 3 cells and the large ones
             if use_grid:
-                if c < 3:
+                if c < 3:  # a column's obstacles whose centres are close enough, branch-free from contiguous data
                     a, z = cells.column_range(okeys, cx + c - 1, cy - 1, cy + 1)
+                    near = 0
+                    for q in range(a, z):
+                        dx, dy = pts[i, 0] - ocentres[0, q], pts[i, 1] - ocentres[1, q]
+                        far = rho[i] + reach + ocentres[2, q]
+                        ocand[near] = oorder[q]
+                        near += dx * dx + dy * dy <= far * far
+                    a, z = 0, near
                 else:
                     a, z = 0, olarge.shape[0]
             else:
                 a, z = c, c + 1
             for q in range(a, z):
-                o = q if not use_grid else (oorder[q] if c < 3 else olarge[q])
+                o = q if not use_grid else (ocand[q] if c < 3 else olarge[q])
                 dx, dy = pts[i, 0] - obs[o, 0], pts[i, 1] - obs[o, 1]
                 far = rho[i] + reach + obs[o, 6]
                 if not dx * dx + dy * dy <= far * far:  # centres too far apart for the shape to be in range
