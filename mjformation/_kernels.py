@@ -93,13 +93,6 @@ def consensus_sums(received, x, dst, weight, w, u):
 
 
 @numba.njit(cache=True, nogil=True)
-def gather_rows(payload, src, out):
-    """out[e] = payload[src[e]] for every link e (the ideal channel: what each receiver gets)."""
-    for e in range(src.shape[0]):
-        out[e] = payload[src[e]]
-
-
-@numba.njit(cache=True, nogil=True)
 def consensus_step(received, x, dst, weight, k_heading, k_speed, dt, leader, w, u, cmd):
     """One tick of first-order consensus for the followers (SPEC §5.1 steps 2–4), x = (θ_i, s_i):
 

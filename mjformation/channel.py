@@ -24,7 +24,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._kernels import gather_rows
 from .schema import ScenarioError, convert, join, option, parse_number
 from .ticks import whole_ratio
 
@@ -170,9 +169,15 @@ class Channel:
         if self.ideal:
             out = self._gathered
             if payload.shape != self._payload_shape or out.dtype != payload.dtype:
+                if self.E and (payload.ndim == 0 or len(payload) <= self.src.max()):
+                    raise ValueError(f"a payload of shape {payload.shape} has no row for robot {self.src.max()}, "
+                                     "a sender of a link")
                 out = self._gathered = np.empty((self.E, *payload.shape[1:]), dtype=payload.dtype)
                 self._payload_shape = payload.shape
-            gather_rows(payload, self.src, out)
+            # NumPy's take, not a compiled kernel: nothing to compile for each dtype, layout and
+            # number of dimensions a controller's payload has; `clip` writes `out` unbuffered (the
+            # links' senders are robots of the fleet)
+            np.take(payload, self.src, axis=0, out=out, mode="clip")
             return out
         if self.held is None:  # t_0: receivers know their senders' initial states
             self.held = payload[self.src].copy()

@@ -21,55 +21,58 @@ _STACK = 256  # tasks and partial sums pending: twice the depth of the tree (log
 
 
 @numba.njit(cache=True, nogil=True)
-def _leaf(x, off, n, square, r, out):
+def _leaf(x, off, n, square, r, vals, nv):
     """NumPy's pairwise_sum of rows off … off + n − 1 of x (m, L), n ≤ 128, for each of the L
-    columns into out (L,), squared if `square`: fewer than 8 rows in sequence from 0.0, else eight
-    lanes over the multiples of 8, combined as ((0+1)+(2+3))+((4+5)+(6+7)), then the rest in
-    sequence. r (8, L) is scratch."""
+    columns into vals[nv] (squared if `square`): fewer than 8 rows in sequence from 0.0, else
+    eight lanes over the multiples of 8, combined as ((0+1)+(2+3))+((4+5)+(6+7)), then the rest in
+    sequence. r (8, L) is scratch. The same code for rows in a chunk and for rows gathered into a
+    leaf buffer, and `square` a branch rather than a second specialisation: one compile."""
     L = x.shape[1]
+    i = 0
     if n < 8:
-        out[:] = 0.0
-        for i in range(n):
-            for c in range(L):
-                v = x[off + i, c]
-                out[c] += v * v if square else v
-        return
-    for j in range(8):
         for c in range(L):
-            v = x[off + j, c]
-            r[j, c] = v * v if square else v
-    i = 8
-    while i < n - n % 8:
+            vals[nv, c] = 0.0
+    else:
         for j in range(8):
             for c in range(L):
-                v = x[off + i + j, c]
-                r[j, c] += v * v if square else v
-        i += 8
-    for c in range(L):
-        out[c] = ((r[0, c] + r[1, c]) + (r[2, c] + r[3, c])) + ((r[4, c] + r[5, c]) + (r[6, c] + r[7, c]))
+                v = x[off + j, c]
+                if square:
+                    v = v * v
+                r[j, c] = v
+        i = 8
+        while i < n - n % 8:
+            for j in range(8):
+                for c in range(L):
+                    v = x[off + i + j, c]
+                    if square:
+                        v = v * v
+                    r[j, c] += v
+            i += 8
+        for c in range(L):
+            vals[nv, c] = ((r[0, c] + r[1, c]) + (r[2, c] + r[3, c])) + ((r[4, c] + r[5, c]) + (r[6, c] + r[7, c]))
     while i < n:
         for c in range(L):
             v = x[off + i, c]
-            out[c] += v * v if square else v
+            if square:
+                v = v * v
+            vals[nv, c] += v
         i += 1
 
 
 @numba.njit(cache=True, nogil=True)
-def _pairwise_feed(chunk, square, final, tasks, vals, carry, state):
+def _pairwise_feed(chunk, square, final, tasks, vals, carry, leaf, r, state):
     """Advance the pairwise sums of the L columns by the rows of `chunk` (m, L) (squared if
     `square`); with `final`, every row not fed yet is 0. vals (STACK, L) holds the partial sums,
-    carry (128, L) the rows a leaf waits for, state = [tasks pending, sums pending, carry start,
-    carry count].
+    carry (128, L) the rows a leaf waits for, leaf (128, L) and r (8, L) are scratch, state =
+    [tasks pending, sums pending, carry start, carry count].
 
     The tree is NumPy's, the same for every column: a node of n > 128 rows is the sum of its first
     n2 = ⌊n/2⌋ − (⌊n/2⌋ mod 8) and of the rest. It is walked depth first, left to right, with an
     explicit stack of tasks (kind 0: sum a node (off, n); kind 1: add the two partial sums on top);
     a leaf waits until its rows have arrived, which are kept (fewer than 128) from one chunk to the
-    next."""
+    next. Written as scalar loops only (no slice assignments), which keeps numba's compile short."""
     nt, nv, carry_start, carry_count = state[0], state[1], state[2], state[3]
     L = chunk.shape[1]
-    leaf = np.empty((_LEAF, L))
-    r = np.empty((8, L))
     chunk_start = carry_start + carry_count
     have = chunk_start + chunk.shape[0]
     while nt > 0:
@@ -81,7 +84,8 @@ def _pairwise_feed(chunk, square, final, tasks, vals, carry, state):
                 vals[nv - 1, c] = vals[nv - 1, c] + vals[nv, c]
         elif final and off >= have:  # beyond the data: a sum of zeros
             nt -= 1
-            vals[nv, :] = 0.0
+            for c in range(L):
+                vals[nv, c] = 0.0
             nv += 1
         elif n > _LEAF:
             n2 = n // 2
@@ -90,29 +94,28 @@ def _pairwise_feed(chunk, square, final, tasks, vals, carry, state):
             tasks[nt, 0], tasks[nt, 1], tasks[nt, 2] = 0, off + n2, n - n2
             tasks[nt + 1, 0], tasks[nt + 1, 1], tasks[nt + 1, 2] = 0, off, n2
             nt += 2
-        elif off >= chunk_start and off + n <= have:  # a leaf within the chunk
+        elif final or off + n <= have:  # a leaf: its rows are in the chunk, or gathered into `leaf`
             nt -= 1
-            _leaf(chunk, off - chunk_start, n, square, r, vals[nv])
-            nv += 1
-        elif final or off + n <= have:  # a leaf across the carried rows, the chunk and the end
-            nt -= 1
-            for p in range(off, off + n):
-                if p >= have:
-                    leaf[p - off, :] = 0.0
-                elif p < chunk_start:
-                    leaf[p - off, :] = carry[p - carry_start]
-                else:
-                    leaf[p - off, :] = chunk[p - chunk_start]
-            _leaf(leaf, 0, n, square, r, vals[nv])
+            src, at = chunk, off - chunk_start
+            if off < chunk_start or off + n > have:  # across the carried rows, the chunk and the end
+                src, at = leaf, 0
+                for p in range(off, off + n):
+                    for c in range(L):
+                        if p >= have:
+                            leaf[p - off, c] = 0.0
+                        elif p < chunk_start:
+                            leaf[p - off, c] = carry[p - carry_start, c]
+                        else:
+                            leaf[p - off, c] = chunk[p - chunk_start, c]
+            _leaf(src, at, n, square, r, vals, nv)
             nv += 1
         else:
             break
-    if nt > 0:  # keep the rows of the leaf waiting, from its first one
+    if nt > 0:  # keep the rows of the leaf waiting, from its first one (moved down, in order)
         off = tasks[nt - 1, 1]
-        keep = np.empty((have - off, L))
         for p in range(off, have):
-            keep[p - off, :] = carry[p - carry_start] if p < chunk_start else chunk[p - chunk_start]
-        carry[: have - off] = keep
+            for c in range(L):
+                carry[p - off, c] = carry[p - carry_start, c] if p < chunk_start else chunk[p - chunk_start, c]
         carry_start, carry_count = off, have - off
     else:
         carry_start, carry_count = have, 0
@@ -134,6 +137,7 @@ class PairwiseSum:
         self._tasks[0] = (0, 0, self.size)
         self._vals = np.zeros((_STACK, width))
         self._carry = np.zeros((_LEAF, width))
+        self._leaf, self._r = np.zeros((_LEAF, width)), np.zeros((8, width))  # scratch of a leaf
         self._state = np.array([1, 0, 0, 0], dtype=np.int64)
         self.fed = 0
 
@@ -143,40 +147,49 @@ class PairwiseSum:
         rows = rows.reshape(-1, 1) if self.lanes is None else rows.reshape(len(rows), self.lanes)
         take = min(len(rows), self.size - self.fed)
         if take > 0:
-            _pairwise_feed(rows[:take], self.square, False, self._tasks, self._vals, self._carry, self._state)
+            _pairwise_feed(rows[:take], self.square, False, self._tasks, self._vals, self._carry, self._leaf, self._r, self._state)
             self.fed += take
 
     def total(self):
         """The sum (with `lanes`, the (L,) sums): np.sum of the elements fed followed by zeros up to
         `size` (call once, at the end)."""
         _pairwise_feed(np.zeros((0, self._vals.shape[1])), self.square, True, self._tasks, self._vals, self._carry,
-                       self._state)
+                       self._leaf, self._r, self._state)
         sums = 0.0 + self._vals[0]
         return float(sums[0]) if self.lanes is None else sums
 
 
 @numba.njit(cache=True, nogil=True)
-def _pair_bound(x, y):
-    """An upper bound of the closest distance at one tick: the closest of the pairs adjacent in x
-    order or in y order."""
-    bound = np.inf
-    for c in (x, y):
-        o = np.argsort(c)
-        for m in range(len(c) - 1):
-            bound = min(bound, math.hypot(x[o[m]] - x[o[m + 1]], y[o[m]] - y[o[m + 1]]))
-    return bound
+def _cell_keys(x, y, x0, y0, size, extent, key):
+    """Write each robot's cell (column-major) into key (N,), for cells of side `size`, at least 2⁻²⁰
+    of the fleet's `extent` (1 where every robot is on one point); return the cells a column
+    holds."""
+    cell = max(size, extent * 2.0**-20)
+    if cell <= 0.0:
+        cell = 1.0
+    ny = np.int64((y.max() - y0) / cell) + 3
+    for i in range(len(x)):
+        key[i] = (np.int64((x[i] - x0) / cell) + 1) * ny + np.int64((y[i] - y0) / cell) + 1
+    return ny
 
 
 @numba.njit(cache=True, nogil=True)
-def _closest_pairs(pose, k0, bound, order, best, who):
+def _cell_order(key):
+    """The robots in cell order (a stable sort of their keys)."""
+    return np.argsort(key, kind="mergesort")
+
+
+@numba.njit(cache=True, nogil=True)
+def _closest_pairs(pose, k0, order, best, who):
     """Carry the closest pair (best[0] = distance, who = i, j, tick) over the ticks k0, k0 + 1, …
     of `pose` (T, N, ≥2), N ≥ 2; `order` (N,) is the robots' cell order of the last tick, updated.
 
-    Tick 0 starts from `bound` (`_pair_bound` of tick 0); every later tick from the closest distance
-    so far. A pair at most that far apart lies in the same or adjacent cells of a grid of cells of
-    that size, so only those pairs are compared, each once: with the robots sorted by cell
-    (column-major keys), a robot's own cell and the one above it follow it in that order, and the
-    three cells of the next column are found by a pointer that only moves forward. The order of the
+    Tick 0 starts from an upper bound, the closest of the pairs adjacent in the order of a grid of
+    about one robot a cell; every later tick from the closest distance so far. A pair at most that
+    far apart lies in the same or adjacent cells of a grid of cells of that size, so only those
+    pairs are compared, each once: with the robots sorted by cell (column-major keys), a robot's
+    own cell and the one above it follow it in that order, and the three cells of the next column
+    are found by a pointer that only moves forward. The order of the
     previous tick is re-sorted by insertion (robots change cells rarely: O(N) a tick), by a full
     sort where that would cost more. Cells are at least 2⁻²⁰ of the fleet's extent, so that cell
     keys fit in 64 bits. Of equal distances, the first tick and then the lowest indices win."""
@@ -184,17 +197,18 @@ def _closest_pairs(pose, k0, bound, order, best, who):
     key = np.empty(N, np.int64)
     sk = np.empty(N, np.int64)
     for k in range(T):
-        limit = bound if k0 + k == 0 else best[0]
-        if limit <= 0.0 and k0 + k > 0:
-            break  # two robots on one point: nothing can be closer
         x, y = pose[k, :, 0], pose[k, :, 1]
-        x0, y0, x1, y1 = x.min(), y.min(), x.max(), y.max()
-        cell = max(limit, max(x1 - x0, y1 - y0) * 2.0**-20)
-        if cell <= 0.0:
-            cell = 1.0  # every robot on one point
-        ny = np.int64((y1 - y0) / cell) + 3
-        for i in range(N):
-            key[i] = (np.int64((x[i] - x0) / cell) + 1) * ny + np.int64((y[i] - y0) / cell) + 1
+        x0, y0 = x.min(), y.min()
+        extent = max(x.max() - x0, y.max() - y0)
+        limit = best[0]
+        if k0 + k == 0:  # the closest of the pairs adjacent in cell order, cells for about one robot each
+            ny = _cell_keys(x, y, x0, y0, extent / math.sqrt(N), extent, key)
+            o = _cell_order(key)
+            for m in range(N - 1):
+                limit = min(limit, math.hypot(x[o[m]] - x[o[m + 1]], y[o[m]] - y[o[m + 1]]))
+        elif limit <= 0.0:
+            break  # two robots on one point: nothing can be closer
+        ny = _cell_keys(x, y, x0, y0, limit, extent, key)
         moves, budget = 0, 16 * N
         for q in range(1, N):  # insertion sort of last tick's order
             r, kr, p = order[q], key[order[q]], q - 1
@@ -206,7 +220,7 @@ def _closest_pairs(pose, k0, bound, order, best, who):
             if moves > budget:
                 break
         if moves > budget:
-            order[:] = np.argsort(key, kind="mergesort")
+            order[:] = _cell_order(key)
         for q in range(N):
             sk[q] = key[order[q]]
         fd, fi, fj = np.inf, 0, 0
@@ -255,7 +269,6 @@ class ClosestPairs:
             self._pending_start = 0
         else:
             self.order = np.arange(n)
-            self.bound = np.inf
 
     def add(self, pose: np.ndarray) -> None:
         """Feed the next ticks' poses (rows, N, ≥2)."""
@@ -267,9 +280,7 @@ class ClosestPairs:
             finite = np.isfinite(pose[:, :, :2]).all(axis=(1, 2))
             last = rows if finite.all() else int(np.argmin(finite))  # stop at the first non-finite tick
             if last:
-                if self.k == 0:
-                    self.bound = _pair_bound(np.ascontiguousarray(pose[0, :, 0]), np.ascontiguousarray(pose[0, :, 1]))
-                _closest_pairs(pose[:last], self.k, self.bound, self.order, self.best, self.who)
+                _closest_pairs(pose[:last], self.k, self.order, self.best, self.who)
             self.stopped = last < rows
         else:
             self._add_grouped(pose[:, :, :2])
