@@ -202,6 +202,45 @@ def test_metrics_json_unchanged_by_reading_back(runs):
         assert run.scenario.name == "small-consensus" and run.scenario_data()["name"] == "small-consensus"
 
 
+def test_scenario_yaml_writer_gives_pyyamls_text_for_plain_and_awkward_data():
+    """to_yaml writes the entries it can itself and leaves the rest to PyYAML: the text is PyYAML's,
+    byte for byte, for words, quoted strings, flags and nulls, floats of every form, nested and
+    empty mappings and lists, lists of lists and long flow lines, and for a scenario of many robots
+    whose names need quotes."""
+    from mjformation.scenario import from_dict, model
+
+    def dumped(data):
+        return yaml.dump(data, Dumper=model._Dumper, sort_keys=False, allow_unicode=True, width=100)
+
+    awkward = {
+        "words": ["R0", "p3dx", "a-b", "x.y", "_u", "", "yes", "No", "null", "a b", "1", "θ", "on", "R:1", "#"],
+        "floats": [0.0, -0.0, 1e17, 1.5e-300, float("inf"), -float("inf"), float("nan"), 2.0 / 3.0],
+        "flags": {"t": True, "f": False, "n": None, "i": -7, "big": 10**30},
+        "nested": {"a": {"b": {"c": [1, 2]}, "d": []}, "e": {}, "rows": [[0.0, 0.5, 0.2], [1.0, 0.5, 0.2]]},
+        "items": [{"name": "L", "pose": [0.0, 1.0, 2.0], "wheels": {"r": 0.1}, "list": [{"k": 1}]},
+                  {"name": "F", "x": [[1, 2], [3, 4]]}, 5, "w"],
+        "nested_lists": [[[1]], {}],
+        "long": [1.0 / 3.0] * 8,
+        "many": list(range(9)),
+    }
+    written = []
+    for key, value in awkward.items():
+        try:
+            text = "".join(model._block(key, value, ""))
+        except model._NotPlain:
+            continue
+        assert text == dumped({key: value}), key
+        written.append(key)
+    assert {"floats", "flags", "nested", "items", "many"} <= set(written) and "words" not in written
+    data = small_consensus()
+    names = ["L0", "F1", "F2"] + [f"R{i}" for i in range(40)] + ["yes", "Off", "null", "nullx"]
+    data["robots"] = [{"name": n, "pose": [float(i), 0.1 * i, 0.0]} for i, n in enumerate(names)]
+    data["graph"] = {"edges": [[names[i // 2], names[i + 1]] for i in range(len(names) - 1)]}
+    sc = from_dict(data)
+    assert sc.to_yaml() == dumped(sc.to_dict())
+    assert from_dict(yaml.safe_load(sc.to_yaml())).to_dict() == sc.to_dict()
+
+
 def test_scenario_yaml_reads_back_and_is_pyyamls_text_for_the_bundled_scenarios():
     """scenario.yaml is written by LibYAML's emitter where PyYAML has it: the same text as PyYAML's
     Python emitter for every bundled scenario, and text that reads back to the same data wherever

@@ -8,6 +8,7 @@ downstream can trust it. `to_dict` / `to_yaml` write it back as the resolved sce
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 from contextvars import ContextVar
 from dataclasses import dataclass
@@ -533,7 +534,18 @@ class Scenario:
         return {k: data[k] for k in order if k in data}
 
     def to_yaml(self) -> str:
-        return yaml.dump(self.to_dict(), Dumper=_Dumper, sort_keys=False, allow_unicode=True, width=100)
+        """The text of `yaml.dump(to_dict(), Dumper=_Dumper, sort_keys=False, allow_unicode=True,
+        width=100)`. PyYAML's representer costs seconds for the 10,000 robots of a swarm, so each
+        top-level entry is written by `_block` where its data is of the plain kind `_block` writes
+        as that emitter does, and by PyYAML otherwise (a top-level entry's text does not depend on
+        the others)."""
+        parts = []
+        for key, value in self.to_dict().items():
+            try:
+                parts.extend(_block(key, value, ""))
+            except _NotPlain:
+                parts.append(yaml.dump({key: value}, Dumper=_Dumper, sort_keys=False, allow_unicode=True, width=100))
+        return "".join(parts)
 
 
 class _Dumper(getattr(yaml, "CSafeDumper", yaml.SafeDumper)):
@@ -541,9 +553,83 @@ class _Dumper(getattr(yaml, "CSafeDumper", yaml.SafeDumper)):
     emitter where PyYAML has it (the same text, ten times faster: a 10,000-robot scenario)."""
 
 
+def _flow(data: list) -> bool:
+    """A list written on one line: at most 8 numbers, names or flags."""
+    return all(isinstance(v, (int, float, str, bool)) for v in data) and len(data) <= 8
+
+
 def _represent_list(dumper, data):
-    flow = all(isinstance(v, (int, float, str, bool)) for v in data) and len(data) <= 8
-    return dumper.represent_sequence("tag:yaml.org,2002:seq", data, flow_style=flow)
+    return dumper.represent_sequence("tag:yaml.org,2002:seq", data, flow_style=_flow(data))
 
 
 _Dumper.add_representer(list, _represent_list)
+
+class _NotPlain(Exception):
+    """Data `_block` does not write (PyYAML writes it)."""
+
+
+_PLAIN = re.compile(r"[A-Za-z_][A-Za-z0-9_.\-]*\Z")  # a word the emitter writes as it is, unquoted...
+_RESOLVED = re.compile(r"(?:yes|no|true|false|on|off|null)\Z", re.IGNORECASE)  # ...unless it reads as a flag or null
+_LINE = 80  # longer flow lines may be folded at the emitter's width (100): PyYAML writes them
+
+
+def _scalar(value) -> str:
+    """SafeRepresenter's text of None, a bool, int or float, or of a plain word or '' (exactly
+    these types)."""
+    kind = type(value)
+    if kind is str:
+        if value == "":
+            return "''"
+        if _PLAIN.match(value) and not _RESOLVED.match(value):
+            return value
+    elif kind is float:
+        if value != value:
+            return ".nan"
+        if value in (math.inf, -math.inf):
+            return ".inf" if value > 0 else "-.inf"
+        text = repr(value).lower()  # with '.0' before an exponent that follows no point, as PyYAML
+        return text.replace("e", ".0e", 1) if "." not in text and "e" in text else text
+    elif kind is bool:
+        return "true" if value else "false"
+    elif kind is int:
+        return str(value)
+    elif value is None:
+        return "null"
+    raise _NotPlain
+
+
+def _inline(value) -> str:
+    """A scalar, an empty mapping, or a `_flow` list on one line."""
+    if type(value) is list and _flow(value):
+        return "[" + ", ".join(_scalar(v) for v in value) + "]"
+    if type(value) is dict and not value:
+        return "{}"
+    if type(value) in (list, dict):
+        raise _NotPlain
+    return _scalar(value)
+
+
+def _block(key, value, indent: str) -> list[str]:
+    """The lines (each ending in a line break) PyYAML's emitter writes for `key: value` in a block
+    mapping at `indent`: a non-empty mapping below it two spaces further in, a block list at the
+    key's own indent, one item a line ('- ' then the item's first entry for a mapping)."""
+    head = f"{indent}{_scalar(key)}:"
+    if type(value) is dict and value:
+        return [head + "\n"] + [line for k, v in value.items() for line in _block(k, v, indent + "  ")]
+    if type(value) is list and not _flow(value):
+        lines = [head + "\n"]
+        for item in value:
+            if type(item) is dict and item:
+                entries = [line for k, v in item.items() for line in _block(k, v, indent + "  ")]
+                lines.append(indent + "- " + entries[0][len(indent) + 2:])
+                lines.extend(entries[1:])
+            else:
+                lines.append(_short(f"{indent}- {_inline(item)}\n"))
+        return lines
+    return [_short(f"{head} {_inline(value)}\n")]
+
+
+def _short(line: str) -> str:
+    if len(line) > _LINE:
+        raise _NotPlain
+    return line
