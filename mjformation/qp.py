@@ -241,6 +241,46 @@ def _dot(k1, k2, I, J, AI, AJ, fi, fj, il2):
     return g
 
 
+@numba.njit(cache=True, nogil=True)
+def _gram(rows, I, J, AI, AJ, fi, fj, il2, G):
+    """G = A W⁻¹ Aᵀ over `rows` (G[:m, :m]), each entry as `_dot` computes it (the same
+    rounding), from the rows that share a robot only: the rows' (robot, row) entries sorted by robot,
+    O(m log m + m × rows per robot) where every pair would cost O(m²) `_dot`s."""
+    m = rows.shape[0]
+    G[:m, :m] = 0.0
+    robot = np.empty(2 * m, dtype=np.intp)
+    entry = np.empty(2 * m, dtype=np.intp)  # row position a, and 1 for its j side: 2 a + side
+    n = 0
+    for a in range(m):
+        k = rows[a]
+        g = 0.0  # the diagonal, its i side first as in `_dot`
+        if fi[k]:
+            g += AI[k, 0] * AI[k, 0] + AI[k, 1] * AI[k, 1] * il2
+            robot[n], entry[n] = I[k], 2 * a
+            n += 1
+        if fj[k]:
+            g += AJ[k, 0] * AJ[k, 0] + AJ[k, 1] * AJ[k, 1] * il2
+            robot[n], entry[n] = J[k], 2 * a + 1
+            n += 1
+        G[a, a] = g
+    perm = np.argsort(robot[:n], kind="mergesort")
+    lo = 0
+    while lo < n:
+        hi = lo + 1
+        while hi < n and robot[perm[hi]] == robot[perm[lo]]:
+            hi += 1
+        for p in range(lo, hi):
+            e1 = entry[perm[p]]
+            a, c1 = e1 >> 1, AJ if e1 & 1 else AI
+            for q in range(p + 1, hi):
+                e2 = entry[perm[q]]
+                b, c2 = e2 >> 1, AJ if e2 & 1 else AI
+                k1, k2 = rows[a], rows[b]
+                G[a, b] += c1[k1, 0] * c2[k2, 0] + c1[k1, 1] * c2[k2, 1] * il2
+                G[b, a] = G[a, b]
+        lo = hi
+
+
 @numba.njit(cache=True, nogil=True, inline="always")
 def _step(k, lam, I, J, AI, AJ, fi, fj, il2, delta):
     """δ −= λ W⁻¹ a_k on the robots of row k."""
@@ -325,90 +365,151 @@ def _active_set_search(rows, I, J, AI, AJ, fi, fj, r, il2, delta, G, M, lam):
 
 
 @numba.njit(cache=True, nogil=True)
-def _solve_subset(G, rr, S, m, M, z, idx):
-    """z_S from G_SS z_S = −r_S (Gaussian elimination with partial pivoting), z = 0 off S.
-    Returns False if G_SS is singular to rounding (dependent rows)."""
-    n = 0
-    for a in range(m):
-        z[a] = 0.0
-        if S[a]:
-            idx[n] = a
-            n += 1
-    for p in range(n):
-        for q in range(n):
-            M[p, q] = G[idx[p], idx[q]]
-        M[p, n] = -rr[idx[p]]
-    for p in range(n):
-        piv = p
-        for q in range(p + 1, n):
-            if abs(M[q, p]) > abs(M[piv, p]):
-                piv = q
-        if not abs(M[piv, p]) > 1e-12 * G[idx[p], idx[p]]:
-            return False
-        if piv != p:
-            for q in range(p, n + 1):
-                M[p, q], M[piv, q] = M[piv, q], M[p, q]
-        for q in range(p + 1, n):
-            f = M[q, p] / M[p, p]
-            for c in range(p, n + 1):
-                M[q, c] -= f * M[p, c]
-    for p in range(n - 1, -1, -1):
-        v = M[p, n]
-        for q in range(p + 1, n):
-            v -= M[p, q] * z[idx[q]]
-        z[idx[p]] = v / M[p, p]
+def _cholesky_add(L, s, G, idx, k):
+    """Grow the Cholesky factor L (G_SS = L Lᵀ over the rows idx[:s], in L[:s, :s]) by row k:
+    solve L l = G_Sk, d = G_kk − l·l. Returns False (idx and L[:s, :s] unchanged) if d is not above
+    1e-12 G_kk, row k depending on S to rounding."""
+    for p in range(s):
+        v = G[idx[p], k]
+        for q in range(p):
+            v -= L[p, q] * L[s, q]
+        L[s, p] = v / L[p, p]
+    d = G[k, k]
+    for q in range(s):
+        d -= L[s, q] * L[s, q]
+    if not d > 1e-12 * G[k, k]:
+        return False
+    L[s, s] = math.sqrt(d)
+    idx[s] = k
     return True
 
 
 @numba.njit(cache=True, nogil=True)
-def _dual_active_set(rows, I, J, AI, AJ, fi, fj, r, il2, delta, G, M, lam, z, rr, S, idx):
+def _cholesky_remove(L, s, idx, p):
+    """Remove position p from the Cholesky factor L[:s, :s] and from idx[:s]: the rows below p
+    move up one, which leaves one entry above the diagonal in each; Givens rotations of columns
+    (j, j + 1) clear them (an orthogonal factor on the right leaves L Lᵀ unchanged)."""
+    for i in range(p, s - 1):
+        idx[i] = idx[i + 1]
+        for q in range(i + 2):
+            L[i, q] = L[i + 1, q]
+    for j in range(p, s - 1):
+        a, b = L[j, j], L[j, j + 1]
+        h = math.hypot(a, b)
+        c, t = a / h, b / h
+        for i in range(j, s - 1):
+            x, y = L[i, j], L[i, j + 1]
+            L[i, j], L[i, j + 1] = c * x + t * y, c * y - t * x
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _forward(L, p, idx, rr, y):
+    """y[p] of L y = −r_S, given y[:p]."""
+    v = -rr[idx[p]]
+    for q in range(p):
+        v -= L[p, q] * y[q]
+    y[p] = v / L[p, p]
+
+
+@numba.njit(cache=True, nogil=True)
+def _back(L, s, y, z):
+    """z[:s] from Lᵀ z = y (L's rows read in order)."""
+    for p in range(s):
+        z[p] = y[p]
+    for p in range(s - 1, -1, -1):
+        z[p] /= L[p, p]
+        for q in range(p):
+            z[q] -= L[p, q] * z[p]
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _slack(k, I, J, AI, AJ, fi, fj, r, delta):
+    """r_k − a_k δ: row k's slack at δ (negative: violated)."""
+    v = r[k]
+    if fi[k]:
+        v -= AI[k, 0] * delta[I[k], 0] + AI[k, 1] * delta[I[k], 1]
+    if fj[k]:
+        v -= AJ[k, 0] * delta[J[k], 0] + AJ[k, 1] * delta[J[k], 1]
+    return v
+
+
+@numba.njit(cache=True, nogil=True)
+def _clear(rows, I, J, fi, fj, delta):
+    """δ = 0 on the robots of `rows`."""
+    for k in rows:
+        if fi[k]:
+            delta[I[k], 0] = delta[I[k], 1] = 0.0
+        if fj[k]:
+            delta[J[k], 0] = delta[J[k], 1] = 0.0
+
+
+@numba.njit(cache=True, nogil=True)
+def _dual_active_set(rows, I, J, AI, AJ, fi, fj, r, il2, delta, G, L, lam, y, z, rr, S, idx):
     """The exact solution of a mid-size component through its dual: with G = A W⁻¹ Aᵀ over the
     component's rows, the multipliers λ minimise ½ λᵀGλ + rᵀλ over λ ≥ 0 and δ = −W⁻¹ Aᵀ λ.
-    Lawson–Hanson's active-set method: add the row most violated at the current λ
-    ((Gλ + r)_k < 0 is row k's violation), solve G_SS λ_S = −r_S, and step back onto λ ≥ 0 where
-    a multiplier turns negative. Finite; at the end every row holds (to CLOSED_FORM_TOL) and
-    λ ≥ 0, the KKT conditions. Writes δ and returns True, or False if G_SS turns singular
-    (dependent rows) or the iterations run out: the solver decides."""
+    Lawson–Hanson's active-set method: add the row most violated at the current λ (its slack
+    r − A δ = r + Gλ most negative), solve G_SS λ_S = −r_S, and step back onto λ ≥ 0 where a
+    multiplier turns negative. G_SS's Cholesky factor L is kept from one iteration to the next
+    (grown by a row as it enters, rotated as one leaves), with y = L⁻¹(−r_S), and δ is kept with
+    λ (a row's slack costs O(1): it touches two robots), so an iteration costs O(|S|²) where a
+    factorisation would cost O(|S|³). Finite; at the end every row holds (to CLOSED_FORM_TOL
+    relative) and λ ≥ 0, the KKT conditions. Writes δ (recomputed from λ) and returns True, or
+    False with δ = 0 on the component if a row that enters depends on the active ones to rounding,
+    or the iterations run out: the solver decides. δ must be zero on the component's robots."""
     m = rows.shape[0]
     scale = 0.0
     for a in range(m):
         rr[a] = r[rows[a]]
         scale = max(scale, abs(rr[a]))
         lam[a], S[a] = 0.0, False
-        for b in range(a, m):
-            G[a, b] = G[b, a] = _dot(rows[a], rows[b], I, J, AI, AJ, fi, fj, il2)
+    _gram(rows, I, J, AI, AJ, fi, fj, il2, G)
     tol = CLOSED_FORM_TOL * scale
+    s = 0  # active rows idx[:s], G_SS = L[:s, :s] L[:s, :s]ᵀ, y[:s] = L⁻¹(−r_S), next multipliers z[:s]
     for _ in range(3 * m + 10):
         worst, k = -tol, -1
         for a in range(m):  # the most violated row outside the active set
-            if S[a]:
-                continue
-            w = rr[a]
-            for b in range(m):
-                w += G[a, b] * lam[b]
-            if w < worst:
-                worst, k = w, a
+            if not S[a]:
+                w = _slack(rows[a], I, J, AI, AJ, fi, fj, r, delta)
+                if w < worst:
+                    worst, k = w, a
         if k < 0:
-            for a in range(m):
-                if lam[a] > 0.0:
-                    _step(rows[a], lam[a], I, J, AI, AJ, fi, fj, il2, delta)
+            _clear(rows, I, J, fi, fj, delta)
+            for p in range(s):
+                _step(rows[idx[p]], lam[idx[p]], I, J, AI, AJ, fi, fj, il2, delta)
             return True
+        if not _cholesky_add(L, s, G, idx, k):
+            break
         S[k] = True
+        _forward(L, s, idx, rr, y)
+        s += 1
         for _inner in range(m + 1):
-            if not _solve_subset(G, rr, S, m, M, z, idx):
-                return False
-            step = 1.0
-            for a in range(m):  # the longest step from λ towards z that keeps λ ≥ 0
-                if S[a] and z[a] <= 0.0:
-                    step = min(step, lam[a] / (lam[a] - z[a]) if lam[a] - z[a] > 0.0 else 0.0)
-            for a in range(m):
-                if S[a]:
-                    lam[a] += step * (z[a] - lam[a])
-            if step >= 1.0:
+            _back(L, s, y, z)
+            step, block = 1.0, -1
+            for p in range(s):  # the longest step from λ towards z that keeps λ ≥ 0, and the row that stops it
+                a = idx[p]
+                if z[p] <= 0.0:
+                    t = lam[a] / (lam[a] - z[p]) if lam[a] - z[p] > 0.0 else 0.0
+                    if t < step:
+                        step, block = t, a
+            for p in range(s):  # λ and δ = −W⁻¹ Aᵀ λ move on together
+                a = idx[p]
+                new = 0.0 if a == block else lam[a] + step * (z[p] - lam[a])
+                _step(rows[a], new - lam[a], I, J, AI, AJ, fi, fj, il2, delta)
+                lam[a] = new
+            if block < 0:
                 break
-            for a in range(m):  # multipliers that reached zero leave the active set
-                if S[a] and lam[a] <= 0.0:
+            p = s - 1
+            while p >= 0:  # multipliers that reached zero leave the active set
+                a = idx[p]
+                if lam[a] <= 0.0:
+                    _step(rows[a], -lam[a], I, J, AI, AJ, fi, fj, il2, delta)
                     S[a], lam[a] = False, 0.0
+                    _cholesky_remove(L, s, idx, p)
+                    s -= 1
+                p -= 1
+            for p in range(s):
+                _forward(L, p, idx, rr, y)
+    _clear(rows, I, J, fi, fj, delta)
     return False
 
 
@@ -424,8 +525,8 @@ def closed_form(I, J, AI, AJ, fi, fj, r, start, order, count, l, delta, big, cou
         size = start[c + 1] - start[c]
         if size <= dual_rows:
             most = max(most, size)
-    G, M = np.empty((most, most)), np.empty((most, most + 1))
-    lam_s, z, rr = np.empty(most), np.empty(most), np.empty(most)
+    G, M = np.empty((most, most)), np.empty((most, most + 1))  # M: the search's elimination, the dual's factor
+    lam_s, y, z, rr = np.empty(most), np.empty(most), np.empty(most), np.empty(most)
     S, idx = np.empty(most, dtype=np.bool_), np.empty(most, dtype=np.intp)
     for c in range(count):
         size = start[c + 1] - start[c]
@@ -434,7 +535,7 @@ def closed_form(I, J, AI, AJ, fi, fj, r, start, order, count, l, delta, big, cou
             if size <= ENUMERATED_ROWS:
                 solved = _active_set_search(rows, I, J, AI, AJ, fi, fj, r, il2, delta, G, M, lam_s)
             elif size <= dual_rows:
-                solved = _dual_active_set(rows, I, J, AI, AJ, fi, fj, r, il2, delta, G, M, lam_s, z, rr, S, idx)
+                solved = _dual_active_set(rows, I, J, AI, AJ, fi, fj, r, il2, delta, G, M, lam_s, y, z, rr, S, idx)
                 counts[10] += solved
             else:
                 solved = False
