@@ -12,12 +12,16 @@ onto the intersection of two (the active set among {}, {1}, {2}, {1, 2} that sat
 conditions), both exact in closed form; a component of three to ENUMERATED_ROWS rows is solved
 exactly by searching its active sets (smallest first) for the one that meets the KKT conditions;
 one of up to COMPILED_ROWS rows by a compiled dual active set (Lawson–Hanson on the multipliers,
-`_dual_active_set`), in the same compiled call and without a solver's set-up. Larger components,
-and those whose rows are dependent, go to a solver: DAQP (a dual active-set method for dense QPs,
-exact up to rounding) up to DENSE_ROWS rows, which on components of 7–10 rows is 2–7× faster than
-Clarabel and agrees with quadprog (another active-set solver) to 1e-15 where Clarabel stops within
-its tolerance (~5e-7), but 5× slower than Clarabel on the hex bench's component of 657 rows;
-Clarabel (sparse interior point) beyond, and for the relaxed problem of an infeasible tick.
+`_dual_active_set`, with the Cholesky factor of the active rows' Gram matrix kept from one iteration
+to the next), in the same compiled call and without a solver's set-up. On the hex bench's
+components of 93–281 rows it is about 3× faster than DAQP and agrees with it to 1e-14; Clarabel is
+faster beyond about 200 rows (a sparse factorisation against a dense one) but stops within its
+tolerance (~1e-8 here). Larger components, and those whose rows are dependent, go to a solver:
+DAQP (a dual active-set method for dense QPs, exact up to rounding) up to DENSE_ROWS rows, which
+on components of 7–10 rows is 2–7× faster than Clarabel and agrees with quadprog (another
+active-set solver) to 1e-15 where Clarabel stops within its tolerance (~5e-7), but 5× slower than
+Clarabel on the hex bench's component of 657 rows; Clarabel (sparse interior point) beyond, and
+for the relaxed problem of an infeasible tick.
 
 The solvers are set up once per `Workspace`: Clarabel's settings, the diagonal Hessians cached by
 size, and buffers sized to the largest problem seen and sliced per call. Clarabel's data-update API
@@ -44,7 +48,7 @@ TIGHT_TOL = 1e-11  # Clarabel gap and feasibility tolerances of the first attemp
 SLACK_WEIGHT = 1e4  # penalty on the squared slack of the relaxed problem (per constraint, (m²/s)⁻²)
 CLOSED_FORM_TOL = 1e-12  # relative slack of the KKT tests of the closed forms
 ENUMERATED_ROWS = 6  # components of 3 to this many rows: exact KKT search over their active sets
-COMPILED_ROWS = 64  # components of ENUMERATED_ROWS + 1 to this many rows: compiled dual active set (Lawson–Hanson)
+COMPILED_ROWS = DENSE_ROWS  # components of ENUMERATED_ROWS + 1 to this many rows: compiled dual active set (Lawson–Hanson)
 _INFEASIBLE_STATUS = ("PrimalInfeasible", "AlmostPrimalInfeasible", "DualInfeasible", "AlmostDualInfeasible")
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import daqp
 import numpy as np
 import pytest
+import scipy.linalg
 
 from mjformation import qp
 
@@ -99,16 +100,16 @@ def assert_kkt(t, delta):
         assert not delta.any()
         return
     W = np.tile([1.0, L * L], t["robots"])
-    lam, *_ = np.linalg.lstsq(A[tight].T, -W * delta.ravel(), rcond=None)
+    lam = scipy.linalg.lstsq(A[tight].T, -W * delta.ravel(), lapack_driver="gelsy")[0]
     assert lam.min() >= -1e-7 * max(1.0, lam.max())
     assert np.abs(A[tight].T @ lam + W * delta.ravel()).max() <= 1e-8 * max(1.0, np.abs(W * delta.ravel()).max())
 
 
-@pytest.mark.parametrize("rows", [7, 12, 30, 64])
+@pytest.mark.parametrize("rows", [7, 12, 30, 64, 150, qp.COMPILED_ROWS])
 def test_random_components_equal_the_reference(rows):
     rng = np.random.default_rng(rows)
-    solved = 0
-    for trial in range(8):
+    solved, trials = 0, 8 if rows <= 64 else 2
+    for trial in range(trials):
         t = chain(max(3, rows // 3 + int(rng.integers(0, 4))), rows, rng, unfiltered=trial % 3)
         count, nbig, delta, counts = solve(t)
         assert count == 1
@@ -120,7 +121,7 @@ def test_random_components_equal_the_reference(rows):
         assert_kkt(t, delta)
         ref = reference(t)
         assert np.abs(delta - ref).max() <= 1e-8 * max(1.0, np.abs(ref).max())
-    assert solved >= 6
+    assert solved >= trials - 2 if trials > 2 else solved == trials
 
 
 def padded(rows_of_robot0, r0, robots=5):
