@@ -426,15 +426,24 @@ def _back(L, s, y, z):
             z[q] -= L[p, q] * z[p]
 
 
+@numba.njit(cache=True, nogil=True)
+def _compact(rows, I, J, AI, AJ, fi, fj, robot, coef):
+    """Each row of the component as two robots and four coefficients, zero on a side that is not
+    free (its robot then repeats the other), so that `_slack` reads them without a branch."""
+    for a in range(rows.shape[0]):
+        k = rows[a]
+        robot[a, 0] = I[k] if fi[k] else J[k]
+        robot[a, 1] = J[k] if fj[k] else robot[a, 0]
+        coef[a, 0], coef[a, 1] = (AI[k, 0], AI[k, 1]) if fi[k] else (0.0, 0.0)
+        coef[a, 2], coef[a, 3] = (AJ[k, 0], AJ[k, 1]) if fj[k] else (0.0, 0.0)
+
+
 @numba.njit(cache=True, nogil=True, inline="always")
-def _slack(k, I, J, AI, AJ, fi, fj, r, delta):
-    """r_k − a_k δ: row k's slack at δ (negative: violated)."""
-    v = r[k]
-    if fi[k]:
-        v -= AI[k, 0] * delta[I[k], 0] + AI[k, 1] * delta[I[k], 1]
-    if fj[k]:
-        v -= AJ[k, 0] * delta[J[k], 0] + AJ[k, 1] * delta[J[k], 1]
-    return v
+def _slack(a, robot, coef, rr, delta):
+    """r_a − a_a δ: the component's row a's slack at δ (negative: violated)."""
+    i, j = robot[a, 0], robot[a, 1]
+    return (rr[a] - (coef[a, 0] * delta[i, 0] + coef[a, 1] * delta[i, 1])
+            - (coef[a, 2] * delta[j, 0] + coef[a, 3] * delta[j, 1]))
 
 
 @numba.njit(cache=True, nogil=True)
@@ -467,13 +476,15 @@ def _dual_active_set(rows, I, J, AI, AJ, fi, fj, r, il2, delta, G, L, lam, y, z,
         scale = max(scale, abs(rr[a]))
         lam[a], S[a] = 0.0, False
     _gram(rows, I, J, AI, AJ, fi, fj, il2, G)
+    robot, coef = np.empty((m, 2), dtype=np.intp), np.empty((m, 4))
+    _compact(rows, I, J, AI, AJ, fi, fj, robot, coef)
     tol = CLOSED_FORM_TOL * scale
     s = 0  # active rows idx[:s], G_SS = L[:s, :s] L[:s, :s]ᵀ, y[:s] = L⁻¹(−r_S), next multipliers z[:s]
     for _ in range(3 * m + 10):
         worst, k = -tol, -1
         for a in range(m):  # the most violated row outside the active set
             if not S[a]:
-                w = _slack(rows[a], I, J, AI, AJ, fi, fj, r, delta)
+                w = _slack(a, robot, coef, rr, delta)
                 if w < worst:
                     worst, k = w, a
         if k < 0:
