@@ -464,8 +464,8 @@ def _dual_active_set(rows, I, J, AI, AJ, fi, fj, r, il2, delta, G, L, lam, y, z,
     r − A δ = r + Gλ most negative), solve G_SS λ_S = −r_S, and step back onto λ ≥ 0 where a
     multiplier turns negative. G_SS's Cholesky factor L is kept from one iteration to the next
     (grown by a row as it enters, rotated as one leaves), with y = L⁻¹(−r_S), and δ is kept with
-    λ (a row's slack costs O(1): it touches two robots), so an iteration costs O(|S|²) where a
-    factorisation would cost O(|S|³). Finite; at the end every row holds (to CLOSED_FORM_TOL
+    λ (a row's slack costs O(1): it touches two robots), so an iteration costs O(m + |S|²) where
+    a factorisation would cost O(|S|³). Finite; at the end every row holds (to CLOSED_FORM_TOL
     relative) and λ ≥ 0, the KKT conditions. Writes δ (recomputed from λ) and returns True, or
     False with δ = 0 on the component if a row that enters depends on the active ones to rounding,
     or the iterations run out: the solver decides. δ must be zero on the component's robots."""
