@@ -76,7 +76,8 @@ class Workspace:
         self.robots = np.empty(n, dtype=np.intp)
         self.keys, self.order_n = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.intp)
         self.pts, self.cs, self.vel = np.empty((n, 2)), np.empty((n, 2)), np.empty((n, 3))
-        self.sx, self.sy, self.cand = np.empty(n), np.empty(n), np.empty(n, dtype=np.intp)
+        # the points' x, y, ρ, projected velocity (x, y), speed bound and filtered flag in cell order
+        self.sorted, self.cand = np.empty((7, n)), np.empty(n, dtype=np.intp)
         self.settings = (_settings(TIGHT_TOL), _settings(None))
         self._hessians: dict[tuple[int, int], csc_matrix] = {}
         self._dense: dict[int, np.ndarray] = {}

@@ -254,7 +254,7 @@ def _tick_arguments(barrier: Barrier, grid: "ObstacleCells | None", ws: qp.Works
     args = (barrier.radius, barrier.filtered, barrier.projection, barrier.reach, barrier.gain, barrier.cubic,
             ws.n <= BRUTE_FORCE_ROBOTS, g.table, use_grid, g.cell, g.keys, g.order, g.large, g.centres,
             np.empty(len(g.table), dtype=np.intp), MAX_ROUNDS,
-            qp.COMPILED_ROWS, VIOLATION_TOL, ACTIVE_TOL, ws.pts, ws.cs, ws.vel, np.empty((7, ws.n)), ws.cand, ws.keys,
+            qp.COMPILED_ROWS, VIOLATION_TOL, ACTIVE_TOL, ws.pts, ws.cs, ws.vel, ws.sorted, ws.cand, ws.keys,
             ws.order_n, ws.PI, ws.PJ, ws.key, ws.listed, ws.I, ws.J, ws.AI, ws.AJ, ws.H, ws.b, ws.fi, ws.fj, ws.r,
             ws.work, ws.parent, ws.slot, ws.comp, ws.start, ws.order, ws.delta, ws.big, ws.moved, ws.out, ws.active,
             ws.correction, ws.counts, ws.round)
