@@ -307,12 +307,12 @@ def test_read_only_directory_for_this_user(tmp_path, capsys):
 # --- render and sweep -----------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("workers", [1, 2])
-@pytest.mark.parametrize("to", ["sweep", "group"])
+@pytest.mark.parametrize("to, workers", [("sweep", 1), ("group", 2)])
 def test_sweep_interrupt_keeps_finished_rows_and_resumes(tmp_path, workers, to):
     """SIGINT to the sweep (or to its whole process group, as Ctrl-C sends it) while runs are held at
     their gates and the first four rows exist: each finished run is recorded once, the message
-    counts the distinct finished runs, and the resume runs only the missing ones."""
+    counts the distinct finished runs, and the resume runs only the missing ones. Each target and
+    each pool size is taken once (a case costs a whole sweep and its resume: about 50 s of CI)."""
     from test_sweep import BEFORE_GATES, grid_ids, held_sweep, log_lines, resume_and_check
 
     cmd, out, gate, proc = held_sweep(tmp_path, workers)
