@@ -183,9 +183,10 @@ def constraints(pose: np.ndarray, barrier: Barrier, obstacles=None) -> Constrain
 class ObstacleCells:
     """A fleet's obstacles as the filter's kernels read them: `table` (M, 8) one row per obstacle
     (centre x, y, half sizes x, y, cos and sin of the yaw, bound, kind) and, where robot × obstacle
-    pairs are many, a cell list of the obstacle centres (cells of side 2 c, c = the largest ρ plus
-    the reach): an obstacle whose bound is at most c is found in the 3 × 3 cells around a robot's
-    point; the few larger ones (`large`) are checked against every robot. `centres` (3, ·): the
+    pairs are many, a cell list of the obstacle centres. With c = the largest ρ plus the reach, an
+    obstacle whose bound is at most c is in range of a point only if its centre is within c plus
+    the largest such bound, the cells' side, so it is found in the 3 × 3 cells around the point;
+    the few larger ones (`large`) are checked against every robot. `centres` (3, ·): the
     cell-listed obstacles' centres and bounds in cell order (contiguous for the kernels' sweeps)."""
 
     obstacles: ObstacleSet
@@ -202,10 +203,11 @@ class ObstacleCells:
             return None
         c = float(barrier.radius.max()) + barrier.reach
         small = obstacles.bound <= c
-        keys, order = cells.cells_of(obstacles.center[small], 2.0 * c)
+        cell = c + float(obstacles.bound[small].max()) if small.any() else 2.0 * c
+        keys, order = cells.cells_of(obstacles.center[small], cell)
         listed = np.flatnonzero(small)[order]
         centres = np.ascontiguousarray(np.vstack([obstacles.center[listed].T, obstacles.bound[listed]]))
-        return cls(obstacles, _table(obstacles), 2.0 * c, keys, listed, np.flatnonzero(~small), centres)
+        return cls(obstacles, _table(obstacles), cell, keys, listed, np.flatnonzero(~small), centres)
 
 
 def _table(o: ObstacleSet) -> np.ndarray:
@@ -325,6 +327,21 @@ def _store(q, i, j, h, ai0, ai1, aj0, aj1, b, rq, fiq, fjq, I, J, AI, AJ, H, B, 
     I[q], J[q], H[q], B[q], r[q] = i, j, h, b, rq
     AI[q, 0], AI[q, 1], AJ[q, 0], AJ[q, 1] = ai0, ai1, aj0, aj1
     fi[q], fj[q] = fiq, fjq
+
+
+@numba.njit(cache=True, nogil=True)
+def _sort_indices(a, n):
+    """Sort a[:n] in place: by insertion for the few obstacles a robot has near it (a library
+    sort's set-up costs more than that), else numpy's."""
+    if n > 32:
+        a[:n].sort()
+        return
+    for p in range(1, n):
+        v, q = a[p], p - 1
+        while q >= 0 and a[q] > v:
+            a[q + 1] = a[q]
+            q -= 1
+        a[q + 1] = v
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -465,41 +482,39 @@ def _tick(pose, nominal, rho, filt, l, reach, gain, cubic, brute, obs, use_grid,
     for i in range(n if m else 0):
         if not filt[i]:
             continue
-        if use_grid:
+        if use_grid:  # the obstacles in the 3 × 3 cells whose centres are close enough, and the large ones
             cx, cy = cells.coords(pts[i, 0], pts[i, 1], ocell)
-        for c in range(4 if use_grid else m):  # every obstacle in index order, or the 3 columns of 3 cells and the large ones
-            if use_grid:
-                if c < 3:  # a column's obstacles whose centres are close enough, branch-free from contiguous data
-                    a, z = cells.column_range(okeys, cx + c - 1, cy - 1, cy + 1)
-                    near = 0
-                    for q in range(a, z):
-                        dx, dy = pts[i, 0] - ocentres[0, q], pts[i, 1] - ocentres[1, q]
-                        far = rho[i] + reach + ocentres[2, q]
-                        ocand[near] = oorder[q]
-                        near += dx * dx + dy * dy <= far * far
-                    a, z = 0, near
-                else:
-                    a, z = 0, olarge.shape[0]
-            else:
-                a, z = c, c + 1
-            for q in range(a, z):
-                o = q if not use_grid else (ocand[q] if c < 3 else olarge[q])
-                dx, dy = pts[i, 0] - obs[o, 0], pts[i, 1] - obs[o, 1]
-                far = rho[i] + reach + obs[o, 6]
-                if not dx * dx + dy * dy <= far * far:  # centres too far apart for the shape to be in range
-                    continue
-                sd, nx, ny = _signed_distance(pts[i, 0], pts[i, 1], obs, o)
-                if sd - rho[i] > reach:
-                    continue
-                if P < cap:
-                    h, ai0, ai1, aj0, aj1, b, rq = _obstacle_coefficients(i, sd, nx, ny, cs, nominal, rho, l, gain,
-                                                                          cubic)
-                    PI[P], PJ[P] = i, -1 - o
-                    if rq < 0.0:
-                        _store(K, i, -1, h, ai0, ai1, aj0, aj1, b, rq, True, False, I, J, AI, AJ, H, B, fi, fj, r)
-                        key[K], listed[P] = P, True
-                        K += 1
-                P += 1
+            near = 0
+            for c in range(3):  # a column of cells at a time, branch-free from contiguous centres and bounds
+                a, z = cells.column_range(okeys, cx + c - 1, cy - 1, cy + 1)
+                for q in range(a, z):
+                    dx, dy = pts[i, 0] - ocentres[0, q], pts[i, 1] - ocentres[1, q]
+                    far = rho[i] + reach + ocentres[2, q]
+                    ocand[near] = oorder[q]
+                    near += dx * dx + dy * dy <= far * far
+            for q in range(olarge.shape[0]):
+                ocand[near] = olarge[q]
+                near += 1
+            _sort_indices(ocand, near)  # in index order, as without the cell list: the same list, the same answer
+        else:
+            near = m
+        for q in range(near):
+            o = ocand[q] if use_grid else q
+            dx, dy = pts[i, 0] - obs[o, 0], pts[i, 1] - obs[o, 1]
+            far = rho[i] + reach + obs[o, 6]
+            if not dx * dx + dy * dy <= far * far:  # centres too far apart for the shape to be in range
+                continue
+            sd, nx, ny = _signed_distance(pts[i, 0], pts[i, 1], obs, o)
+            if sd - rho[i] > reach:
+                continue
+            if P < cap:
+                h, ai0, ai1, aj0, aj1, b, rq = _obstacle_coefficients(i, sd, nx, ny, cs, nominal, rho, l, gain, cubic)
+                PI[P], PJ[P] = i, -1 - o
+                if rq < 0.0:
+                    _store(K, i, -1, h, ai0, ai1, aj0, aj1, b, rq, True, False, I, J, AI, AJ, H, B, fi, fj, r)
+                    key[K], listed[P] = P, True
+                    K += 1
+            P += 1
     if P > cap:
         for q in range(K):
             listed[key[q]] = False

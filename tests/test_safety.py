@@ -366,6 +366,32 @@ def test_cell_lists_give_the_all_pairs_and_the_whole_problems_answer(monkeypatch
     np.testing.assert_allclose(change, 0.0, rtol=0, atol=1e-7)
 
 
+def test_the_obstacle_cell_list_gives_the_all_obstacles_answer_exactly(monkeypatch):
+    """60 robots among 300 posts and a long wall (a cell list of the posts, the wall checked
+    against every robot): each robot's obstacles in range are listed in index order, as by the
+    loop over every obstacle, so the two list the same rows in the same order and give the same
+    command bit for bit."""
+    rng = np.random.default_rng(11)
+    cols, rows = np.meshgrid(np.arange(10), np.arange(6))
+    xy = 1.2 * np.column_stack([cols.ravel(), rows.ravel()]) + rng.uniform(-0.1, 0.1, (60, 2))
+    pose = np.column_stack([xy, rng.uniform(-np.pi, np.pi, 60)])
+    cmd = np.column_stack([rng.uniform(-1, 1, 60), rng.uniform(-2, 2, 60)])
+    centres = rng.uniform([-3.0, -3.0], [15.0, 9.0], (300, 2))
+    clear = np.min(np.linalg.norm(centres[:, None] - xy[None], axis=2), axis=1) > 0.5  # no post on a robot
+    posts = [Obstacle(shape="cylinder", center=tuple(c), radius=0.08) for c in centres[clear]]
+    wall = Obstacle(shape="box", center=(5.4, -0.9), size=(40.0, 0.3), yaw=0.0)  # larger than a cell
+    obstacles = ObstacleSet.of(posts[:150] + [wall] + posts[150:])
+    barrier = _p3dx_barrier(60)
+    assert 60 * len(obstacles) > safety.BRUTE_FORCE_OBSTACLE_PAIRS
+    cells, listed = safe_command(pose, cmd, barrier, obstacles), constraints(pose, barrier, obstacles)
+    monkeypatch.setattr(safety, "BRUTE_FORCE_OBSTACLE_PAIRS", 10 ** 9)
+    every, every_listed = safe_command(pose, cmd, barrier, obstacles), constraints(pose, barrier, obstacles)
+    assert 10 < cells.active.sum() < 60 and (listed.j < 0).sum() > 100
+    for name in ("i", "j", "ai", "aj", "b", "h"):
+        assert np.array_equal(getattr(listed, name), getattr(every_listed, name)), name
+    assert np.array_equal(cells.cmd, every.cmd) and np.array_equal(cells.correction, every.correction)
+
+
 def test_dual_active_set_gives_the_whole_problems_answer():
     """A ring of 12 robots driving at its centre binds as one component of more than
     qp.ENUMERATED_ROWS rows: the compiled dual active set solves it, without a solver call, to the
