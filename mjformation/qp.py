@@ -82,6 +82,7 @@ class Workspace:
         self._hessians: dict[tuple[int, int], csc_matrix] = {}
         self._dense: dict[int, np.ndarray] = {}
         self.moved = np.zeros(n, dtype=np.bool_)
+        self.dirty = np.zeros(n, dtype=np.bool_)  # robots of rows that joined the working set since the last round
         self.out, self.active, self.correction = np.zeros((n, 2)), np.zeros(n, dtype=np.bool_), np.zeros(n)
         self.counts = np.zeros(len(STATS), dtype=np.int64)
         # the tick in progress: constraint-generation round, rows in the table, rows listed in range,
@@ -101,7 +102,7 @@ class Workspace:
         self.b, self.r = np.empty(k), np.empty(k)
         self.work, self.comp = np.empty(k, dtype=np.bool_), np.empty(k, dtype=np.intp)
         self.start, self.order = np.empty(k + 1, dtype=np.intp), np.empty(k, dtype=np.intp)
-        self.big = np.empty(k, dtype=np.intp)
+        self.big, self.redo = np.empty(k, dtype=np.intp), np.empty(k, dtype=np.bool_)
         self.qp_rows = np.empty(k, dtype=np.intp)
         self.indices, self.data = np.empty(6 * k, dtype=np.int64), np.empty(6 * k)
         self.indptr = np.empty(5 * k + 1, dtype=np.int64)
@@ -530,10 +531,12 @@ def _dual_active_set(rows, I, J, AI, AJ, fi, fj, r, il2, delta, G, L, lam, y, z,
 
 
 @numba.njit(cache=True, nogil=True)
-def closed_form(I, J, AI, AJ, fi, fj, r, start, order, count, l, delta, big, counts, dual_rows):
+def closed_form(I, J, AI, AJ, fi, fj, r, start, order, count, l, delta, big, counts, dual_rows, redo):
     """Solve every component of one or two rows exactly in closed form, and of up to
     ENUMERATED_ROWS rows by their active set, writing δ; the others (and any that is degenerate:
-    parallel rows, a row without a free coefficient) are listed in `big` for the solver. δ must be zero on the components' robots. Returns the number listed in `big`."""
+    parallel rows, a row without a free coefficient) are listed in `big` for the solver. Only the
+    components c with redo[c] are solved (δ must be zero on their robots); the others keep their δ.
+    Returns the number listed in `big`."""
     il2 = 1.0 / (l * l)
     nbig = 0
     most = ENUMERATED_ROWS
@@ -545,6 +548,8 @@ def closed_form(I, J, AI, AJ, fi, fj, r, start, order, count, l, delta, big, cou
     lam_s, y, z, rr = np.empty(most), np.empty(most), np.empty(most), np.empty(most)
     S, idx = np.empty(most, dtype=np.bool_), np.empty(most, dtype=np.intp)
     for c in range(count):
+        if not redo[c]:
+            continue
         size = start[c + 1] - start[c]
         if size > 2:
             rows = order[start[c]:start[c + 1]]
@@ -603,12 +608,32 @@ def closed_form(I, J, AI, AJ, fi, fj, r, start, order, count, l, delta, big, cou
 
 @numba.njit(cache=True, nogil=True)
 def closed_form_round(I, J, AI, AJ, fi, fj, r, work, parent, label, comp, start, order, l, delta, big, counts,
-                      dual_rows):
-    """One round of constraint generation up to the solver: δ = 0, the working set's components,
-    and the closed-form ones solved. Returns (components, how many are left in `big` for the solver)."""
-    delta[:] = 0.0
+                      dual_rows, fresh, dirty, redo):
+    """One round of constraint generation up to the solver: the working set's components, and the
+    closed-form ones solved. Rows only join the working set, so a component none of whose robots
+    is marked in `dirty` (the free robots of the rows that joined since the last round) is one of
+    the last round's components unchanged, and its δ (closed form or solver) stands. The others are
+    cleared and solved: on the tick's first round (`fresh`) every component, from δ = 0. `dirty` is
+    left cleared. Returns (components, how many are left in `big` for the solver)."""
+    if fresh:
+        delta[:] = 0.0
     count = components(I, J, fi, fj, work, parent, label, comp, start, order)
-    return count, closed_form(I, J, AI, AJ, fi, fj, r, start, order, count, l, delta, big, counts, dual_rows)
+    for c in range(count):
+        rows = order[start[c]:start[c + 1]]
+        redo[c] = fresh
+        if not fresh:
+            for k in rows:
+                if (fi[k] and dirty[I[k]]) or (fj[k] and dirty[J[k]]):
+                    redo[c] = True
+                    break
+            if redo[c]:
+                _clear(rows, I, J, fi, fj, delta)
+    for k in range(I.shape[0]):
+        if fi[k]:
+            dirty[I[k]] = False
+        if fj[k]:
+            dirty[J[k]] = False
+    return count, closed_form(I, J, AI, AJ, fi, fj, r, start, order, count, l, delta, big, counts, dual_rows, redo)
 
 
 @numba.njit(cache=True, nogil=True)

@@ -258,8 +258,8 @@ def _tick_arguments(barrier: Barrier, grid: "ObstacleCells | None", ws: qp.Works
             np.empty(len(g.table), dtype=np.intp), MAX_ROUNDS,
             qp.COMPILED_ROWS, VIOLATION_TOL, ACTIVE_TOL, ws.pts, ws.cs, ws.vel, ws.sorted, ws.cand, ws.keys,
             ws.order_n, ws.PI, ws.PJ, ws.key, ws.listed, ws.I, ws.J, ws.AI, ws.AJ, ws.H, ws.b, ws.fi, ws.fj, ws.r,
-            ws.work, ws.parent, ws.slot, ws.comp, ws.start, ws.order, ws.delta, ws.big, ws.moved, ws.out, ws.active,
-            ws.correction, ws.counts, ws.round)
+            ws.work, ws.parent, ws.slot, ws.comp, ws.start, ws.order, ws.delta, ws.big, ws.moved, ws.dirty, ws.redo,
+            ws.out, ws.active, ws.correction, ws.counts, ws.round)
     ws.tick_arguments = (barrier, grid, sizes, args)
     return args
 
@@ -271,7 +271,7 @@ def _resume(nominal, barrier: Barrier, grid: "ObstacleCells | None", ws: qp.Work
     return _rounds(True, nominal, barrier.radius, barrier.filtered, barrier.projection, barrier.gain, barrier.cubic,
                    g.table, MAX_ROUNDS, qp.COMPILED_ROWS, VIOLATION_TOL, ws.pts, ws.cs, ws.vel, ws.PI, ws.PJ, ws.key,
                    ws.listed, ws.I, ws.J, ws.AI, ws.AJ, ws.H, ws.b, ws.fi, ws.fj, ws.r, ws.work, ws.parent, ws.slot,
-                   ws.comp, ws.start, ws.order, ws.delta, ws.big, ws.moved, ws.counts, ws.round)
+                   ws.comp, ws.start, ws.order, ws.delta, ws.big, ws.moved, ws.dirty, ws.redo, ws.counts, ws.round)
 
 
 def _materialise(nominal, barrier: Barrier, grid: "ObstacleCells | None", ws: qp.Workspace) -> int:
@@ -382,8 +382,8 @@ def _write_all(nominal, rho, filt, l, gain, cubic, obs, pts, cs, PI, PJ, key, li
 def _tick(pose, nominal, rho, filt, l, reach, gain, cubic, brute, obs, use_grid, ocell, okeys, oorder, olarge, ocentres,
           ocand,
           max_rounds, dual_rows, violation_tol, active_tol, pts, cs, vel, srt, cand, keys, order, PI, PJ, key,
-          listed, I, J, AI, AJ, H, B, fi, fj, r, work, parent, label, comp, start, qorder, delta, big, moved, out,
-          active, correction, counts, state):
+          listed, I, J, AI, AJ, H, B, fi, fj, r, work, parent, label, comp, start, qorder, delta, big, moved, dirty,
+          redo, out, active, correction, counts, state):
     """One tick up to the solver: list the rows in range, write the violated ones, and run
     constraint generation while every component has a closed form. Returns (list length,
     components left for the solver): a length beyond the buffers asks for larger ones (nothing
@@ -533,7 +533,7 @@ def _tick(pose, nominal, rho, filt, l, reach, gain, cubic, brute, obs, use_grid,
                    work, state)
     nbig = _rounds(False, nominal, rho, filt, l, gain, cubic, obs, max_rounds, dual_rows, violation_tol, pts, cs, vel,
                    PI, PJ, key, listed, I, J, AI, AJ, H, B, fi, fj, r, work, parent, label, comp, start, qorder, delta,
-                   big, moved, counts, state)
+                   big, moved, dirty, redo, counts, state)
     if nbig == 0:
         _finish(nominal, delta, l * l, active_tol, out, active, correction)
         qp.note_tick(counts, True, state[3], 0, 0, False, False)
@@ -542,8 +542,8 @@ def _tick(pose, nominal, rho, filt, l, reach, gain, cubic, brute, obs, use_grid,
 
 @numba.njit(cache=True, nogil=True)
 def _rounds(resume, nominal, rho, filt, l, gain, cubic, obs, max_rounds, dual_rows, tol, pts, cs, vel, PI, PJ, key,
-            listed, I, J, AI, AJ, H, B, fi, fj, r, work, parent, label, comp, start, qorder, delta, big, moved, counts,
-            state):
+            listed, I, J, AI, AJ, H, B, fi, fj, r, work, parent, label, comp, start, qorder, delta, big, moved, dirty,
+            redo, counts, state):
     """Rounds of constraint generation over the table (see `_solve`): each round δ = 0, the working
     set's components, the closed-form ones solved; a round with components for the solver returns
     their number (listed in `big`); `resume` goes on from the solver's answer to such a round.
@@ -553,8 +553,10 @@ def _rounds(resume, nominal, rho, filt, l, gain, cubic, obs, max_rounds, dual_ro
     while True:
         K = state[1]
         if not resume:
+            fresh = state[0] == 0 or state[0] == max_rounds  # the tick's first round, or every row joined
             count, nbig = qp.closed_form_round(I[:K], J[:K], AI[:K], AJ[:K], fi[:K], fj[:K], r[:K], work[:K], parent,
-                                               label, comp, start, qorder, l, delta, big, counts, dual_rows)
+                                               label, comp, start, qorder, l, delta, big, counts, dual_rows, fresh,
+                                               dirty, redo)
             state[3] = count
             if nbig:
                 return nbig
@@ -591,6 +593,9 @@ def _rounds(resume, nominal, rho, filt, l, gain, cubic, obs, max_rounds, dual_ro
             if v < -tol:
                 _store(added, i, j, h, ai0, ai1, aj0, aj1, b, rq, fiq, fjq, I, J, AI, AJ, H, B, fi, fj, r)
                 key[added], listed[p], work[added] = p, True, True
+                dirty[i] |= fiq
+                if j >= 0:
+                    dirty[j] |= fjq
                 added += 1
         if added == K:
             return 0
@@ -688,7 +693,8 @@ def _solve(ws: qp.Workspace, nbig: int, nominal: np.ndarray, barrier: Barrier, g
     those the last solution violates. A solution that satisfies every constraint is optimal for
     the whole problem (its feasible set lies inside the working set's), and the working set only
     grows, so this ends; after MAX_ROUNDS the whole set is solved. The working set is solved by
-    components (mjformation.qp), the closed forms in `_rounds`, the rest here. No solution for a
+    components (mjformation.qp), the closed forms in `_rounds`, the rest here; a component that no
+    row joined since the last round keeps that round's answer. No solution for a
     working set means none for the whole problem: then the relaxed problem over every constraint
     of the robots involved (also where the solver failed); if the solver fails on that too, those
     robots stop.

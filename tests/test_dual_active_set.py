@@ -63,7 +63,7 @@ def solve(t, dual_rows=qp.COMPILED_ROWS):
         t["I"], t["J"], t["AI"], t["AJ"], t["fi"], t["fj"], t["r"], np.ones(K, dtype=np.bool_),
         np.empty(n, dtype=np.intp), np.full(n, -1, dtype=np.intp), np.empty(K, dtype=np.intp),
         np.empty(K + 1, dtype=np.intp), np.empty(K, dtype=np.intp), L, delta, np.empty(K, dtype=np.intp), counts,
-        dual_rows)
+        dual_rows, True, np.zeros(n, dtype=np.bool_), np.empty(K, dtype=np.bool_))
     return count, nbig, delta, counts
 
 
