@@ -307,9 +307,7 @@ def _active_set_search(rows, I, J, AI, AJ, fi, fj, r, il2, delta, G, M, lam):
     independent set of rows). Writes δ and returns True, or False if no set qualifies (infeasible,
     or degenerate to rounding: the solver decides)."""
     m = rows.shape[0]
-    for a in range(m):
-        for b in range(a, m):
-            G[a, b] = G[b, a] = _dot(rows[a], rows[b], I, J, AI, AJ, fi, fj, il2)
+    _gram(rows, I, J, AI, AJ, fi, fj, il2, G)
     scale = 0.0
     for a in range(m):
         scale = max(scale, abs(r[rows[a]]))
