@@ -1,7 +1,7 @@
 """Cost of the safety filter per tick: the same run with and without it, on both backends.
 
     .venv/bin/python bench/bench_safety.py [--n 5 50 500] [--seconds 2] [--backend kinematic physics]
-                                           [--layout grid hex] [--obstacles 10000]
+                                           [--layout grid hex] [--repeat 1] [--obstacles 10000]
 
 Two dense layouts of N p3dx robots with random headings, first-order consensus behind a leader at
 1 m/s (the robots turn into each other while their headings converge):
@@ -19,8 +19,10 @@ filter), the share of ticks that needed a QP, and of those the share solved with
 (closed forms, active-set search, the compiled dual active set), split into several components,
 and given (in part) to the solver. A run whose physics
 diverges (without the filter the hex fleet drives into itself and a robot tips over) is timed up to
-there and its row says why it stopped. `--obstacles M` also times the obstacle metrics
-(`obstacle_metrics`) of a run among M posts.
+there and its row says why it stopped. `--repeat K` runs the pair K times, alternating, and
+reports the fastest run of each (on a shared or busy machine the same run scatters by up to 1.5×
+from one process state to the next; the fastest is the least disturbed). `--obstacles M` also
+times the obstacle metrics (`obstacle_metrics`) of a run among M posts.
 """
 
 from __future__ import annotations
@@ -118,6 +120,13 @@ def _warm_up(backend: str) -> None:
     safety.safe_command(pose, np.tile([1.0, 0.0], (8, 1)), barrier)
 
 
+def fastest_pair(n: int, seconds: float, layout: str, backend: str, repeat: int) -> tuple:
+    """`timed_run` without and with the filter, `repeat` times alternating: the fastest of each."""
+    runs = [(timed_run(dense_scenario(n, seconds, layout, safe=False), backend),
+             timed_run(dense_scenario(n, seconds, layout), backend)) for _ in range(repeat)]
+    return tuple(min((run[side] for run in runs), key=lambda timed: timed[0]) for side in (0, 1))
+
+
 def metrics_cost(m: int, seconds: float) -> float:
     """Seconds of `obstacle_metrics` for a kinematic run of 20 robots among m posts."""
     from mjformation.metrics import obstacle_metrics
@@ -138,6 +147,7 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=2.0, help="simulated seconds per run")
     ap.add_argument("--backend", nargs="+", default=["kinematic", "physics"], choices=["kinematic", "physics"])
     ap.add_argument("--layout", nargs="+", default=["grid", "hex"], choices=["grid", "hex"])
+    ap.add_argument("--repeat", type=int, default=1, help="runs of each, alternating; the fastest is reported")
     ap.add_argument("--obstacles", type=int, default=0, help="also time the obstacle metrics among this many posts")
     args = ap.parse_args()
     print(f"{'backend':>9} {'layout':>6} {'N':>5} {'µs/tick':>9} {'+filter':>9} {'ratio':>6} {'filter':>7} "
@@ -147,8 +157,9 @@ def main() -> None:
         _warm_up(backend)
         for layout in args.layout:
             for n in args.n:
-                plain, _, _, plain_stop = timed_run(dense_scenario(n, args.seconds, layout, safe=False), backend)
-                guarded, inside, st, guarded_stop = timed_run(dense_scenario(n, args.seconds, layout), backend)
+                plain, guarded = fastest_pair(n, args.seconds, layout, backend, max(args.repeat, 1))
+                plain, _, _, plain_stop = plain
+                guarded, inside, st, guarded_stop = guarded
                 qp = max(st["qp_ticks"], 1)
                 ticks = max(st["ticks"], 1)
                 notes = [f"{label}: {why}" for label, why in (("without", plain_stop), ("with", guarded_stop)) if why]
