@@ -544,8 +544,9 @@ def _tick(pose, nominal, rho, filt, l, reach, gain, cubic, brute, obs, use_grid,
 def _rounds(resume, nominal, rho, filt, l, gain, cubic, obs, max_rounds, dual_rows, tol, pts, cs, vel, PI, PJ, key,
             listed, I, J, AI, AJ, H, B, fi, fj, r, work, parent, label, comp, start, qorder, delta, big, moved, dirty,
             redo, counts, state):
-    """Rounds of constraint generation over the table (see `_solve`): each round δ = 0, the working
-    set's components, the closed-form ones solved; a round with components for the solver returns
+    """Rounds of constraint generation over the table (see `_solve`): each round the working set's
+    components, those that rows joined solved again (all on the tick's first round, or once every
+    listed row joined), the closed-form ones here; a round with components for the solver returns
     their number (listed in `big`); `resume` goes on from the solver's answer to such a round.
     Then the listed rows the answer violates by more than `tol` join the table; none: returns 0.
     After max_rounds rounds every listed row joins."""

@@ -366,6 +366,28 @@ def test_cell_lists_give_the_all_pairs_and_the_whole_problems_answer(monkeypatch
     np.testing.assert_allclose(change, 0.0, rtol=0, atol=1e-7)
 
 
+def test_a_component_no_row_joins_keeps_its_answer_through_the_rounds():
+    """A ring of 12 robots driving at its centre (one component for the dual active set) and, far
+    away, three robots in a line where the first drives into the second: the answer pushes the
+    second into the third, so a second round adds that row. The ring gains no row, so it is solved
+    once and keeps its answer, bit for bit that of the ring alone, and the whole answer is that of
+    one QP over every constraint."""
+    ring, ring_cmd = _ring(12, 1.4)
+    ring, ring_cmd = ring[:12], ring_cmd[:12]
+    line = np.array([[30.0, 0.0, 0.0], [30.75, 0.0, 0.0], [31.5, 0.0, 0.0]])
+    pose = np.concatenate([ring, line])
+    cmd = np.concatenate([ring_cmd, [[1.0, 0.0], [0.0, 0.0], [0.0, 0.0]]])
+    barrier = _p3dx_barrier(len(pose))
+    ws = qp.Workspace(len(pose), barrier.projection)
+    out = safe_command(pose, cmd, barrier, workspace=ws)
+    assert ws.round[0] >= 1 and out.active[12:].all()  # a second round, and the third robot pushed
+    assert ws.stats["dual_components"] == 1 and ws.stats["solver_calls"] == 0
+    alone = safe_command(ring, ring_cmd, _p3dx_barrier(12))
+    assert np.array_equal(out.cmd[:12], alone.cmd)
+    whole, _ = _whole_problem(pose, cmd, barrier)
+    np.testing.assert_allclose(out.cmd, whole, atol=1e-7)
+
+
 def test_the_obstacle_cell_list_gives_the_all_obstacles_answer_exactly(monkeypatch):
     """60 robots among 300 posts and a long wall (a cell list of the posts, the wall checked
     against every robot): each robot's obstacles in range are listed in index order, as by the
