@@ -371,16 +371,42 @@ def _active_set_search(rows, I, J, AI, AJ, fi, fj, r, il2, delta, G, M, lam):
 @numba.njit(cache=True, nogil=True)
 def _cholesky_add(L, s, G, idx, k):
     """Grow the Cholesky factor L (G_SS = L Lᵀ over the rows idx[:s], in L[:s, :s]) by row k:
-    solve L l = G_Sk, d = G_kk − l·l. Returns False (idx and L[:s, :s] unchanged) if d is not above
+    solve L l = G_Sk, d = G_kk − l·l. The forward substitution takes four rows of L at a time, so
+    that four sums proceed together instead of each addition waiting for the one before; each sum
+    still adds its terms in the same order, so l is the same to the last bit. Returns False (idx and L[:s, :s] unchanged) if d is not above
     1e-12 G_kk, row k depending on S to rounding."""
-    for p in range(s):
-        v = G[idx[p], k]
+    new = L[s]
+    p = 0
+    while p + 4 <= s:  # four rows at a time: four independent sums, each in `q` order as one alone
+        r0, r1, r2, r3 = L[p], L[p + 1], L[p + 2], L[p + 3]
+        v0, v1, v2, v3 = G[idx[p], k], G[idx[p + 1], k], G[idx[p + 2], k], G[idx[p + 3], k]
         for q in range(p):
-            v -= L[p, q] * L[s, q]
-        L[s, p] = v / L[p, p]
+            x = new[q]
+            v0 -= r0[q] * x
+            v1 -= r1[q] * x
+            v2 -= r2[q] * x
+            v3 -= r3[q] * x
+        new[p] = v0 / r0[p]
+        v1 -= r1[p] * new[p]
+        v2 -= r2[p] * new[p]
+        v3 -= r3[p] * new[p]
+        new[p + 1] = v1 / r1[p + 1]
+        v2 -= r2[p + 1] * new[p + 1]
+        v3 -= r3[p + 1] * new[p + 1]
+        new[p + 2] = v2 / r2[p + 2]
+        v3 -= r3[p + 2] * new[p + 2]
+        new[p + 3] = v3 / r3[p + 3]
+        p += 4
+    while p < s:
+        v = G[idx[p], k]
+        row = L[p]
+        for q in range(p):
+            v -= row[q] * new[q]
+        new[p] = v / row[p]
+        p += 1
     d = G[k, k]
     for q in range(s):
-        d -= L[s, q] * L[s, q]
+        d -= new[q] * new[q]
     if not d > 1e-12 * G[k, k]:
         return False
     L[s, s] = math.sqrt(d)
@@ -421,9 +447,11 @@ def _back(L, s, y, z):
     for p in range(s):
         z[p] = y[p]
     for p in range(s - 1, -1, -1):
-        z[p] /= L[p, p]
+        row = L[p]  # a row view: the loop below then compiles to vector instructions
+        zp = z[p] / row[p]
+        z[p] = zp
         for q in range(p):
-            z[q] -= L[p, q] * z[p]
+            z[q] -= row[q] * zp
 
 
 @numba.njit(cache=True, nogil=True)

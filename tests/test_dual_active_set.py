@@ -190,3 +190,52 @@ def test_components_beyond_the_compiled_size_go_to_the_solver():
     count, nbig, delta, counts = solve(t)
     assert (count, nbig) == (1, 1)
     assert not delta.any() and counts[qp.STATS.index("dual_components")] == 0
+
+
+def scalar_cholesky_row(L, s, G, idx, k):
+    """Row s of the factor by the textbook forward substitution, one sum at a time in Python floats
+    (IEEE doubles, each operation rounded as written): the reference for the compiled kernel."""
+    new = [0.0] * s
+    for p in range(s):
+        v = G[idx[p], k]
+        for q in range(p):
+            v -= L[p, q] * new[q]
+        new[p] = v / L[p, p]
+    d = G[k, k]
+    for q in range(s):
+        d -= new[q] * new[q]
+    return new, d
+
+
+@pytest.mark.parametrize("m", [1, 4, 5, 11, 18])
+def test_the_interleaved_factor_is_the_textbook_factor_bit_for_bit(m):
+    """`_cholesky_add` takes four rows at a time (and the rest one by one); every entry must be the
+    one the one-sum-at-a-time substitution gives, for every size modulo four, and L Lᵀ = G."""
+    rng = np.random.default_rng(m)
+    B = rng.normal(size=(m, m + 3))
+    G = np.ascontiguousarray(B @ B.T)
+    F = np.zeros((m, m + 1))
+    idx = np.zeros(m, dtype=np.intp)
+    for s in range(m):
+        expect, d = scalar_cholesky_row(F, s, G, idx, s)
+        assert qp._cholesky_add(F, s, G, idx, s)
+        assert F[s, :s].tolist() == expect and F[s, s] == np.sqrt(d)
+    np.testing.assert_allclose(F[:, :m] @ F[:, :m].T, G, rtol=0, atol=1e-12 * np.abs(G).max())
+
+
+def test_the_back_substitution_is_the_textbook_one_bit_for_bit():
+    """`_back` (vectorised along each row of L) against Lᵀ z = y solved entry by entry in Python."""
+    rng = np.random.default_rng(3)
+    m = 13
+    F = np.zeros((m, m + 1))
+    F[:, :m] = np.tril(rng.normal(size=(m, m))) + 4.0 * np.eye(m)
+    y, z = rng.normal(size=m), np.empty(m)
+    qp._back(F, m, y, z)
+    ref = y.tolist()
+    for p in range(m - 1, -1, -1):
+        ref[p] /= F[p, p]
+        for q in range(p):
+            ref[q] -= F[p, q] * ref[p]
+    assert z.tolist() == ref
+    np.testing.assert_allclose(F[:, :m].T @ z, y, atol=1e-12)
+
