@@ -248,14 +248,29 @@ def _dot(k1, k2, I, J, AI, AJ, fi, fj, il2):
 
 
 @numba.njit(cache=True, nogil=True)
-def _gram(rows, I, J, AI, AJ, fi, fj, il2, G):
+def _order_by(key, n, perm):
+    """perm[:n]: the positions of key[:n] in increasing key, equal keys in position order (a stable
+    sort): by insertion for the few entries of a small component, else numpy's merge sort."""
+    if n > 32:
+        perm[:n] = np.argsort(key[:n], kind="mergesort")
+        return
+    for p in range(n):
+        v, q = key[p], p - 1
+        while q >= 0 and key[perm[q]] > v:
+            perm[q + 1] = perm[q]
+            q -= 1
+        perm[q + 1] = p
+
+
+@numba.njit(cache=True, nogil=True)
+def _gram(rows, I, J, AI, AJ, fi, fj, il2, G, scratch):
     """G = A W⁻¹ Aᵀ over `rows` (G[:m, :m]), each entry as `_dot` computes it (the same
     rounding), from the rows that share a robot only: the rows' (robot, row) entries sorted by robot,
-    O(m log m + m × rows per robot) where every pair would cost O(m²) `_dot`s."""
+    O(m log m + m × rows per robot) where every pair would cost O(m²) `_dot`s. `scratch`: (3, ≥ 2m)
+    integers, the entries' robots, the entries and their order."""
     m = rows.shape[0]
     G[:m, :m] = 0.0
-    robot = np.empty(2 * m, dtype=np.intp)
-    entry = np.empty(2 * m, dtype=np.intp)  # row position a, and 1 for its j side: 2 a + side
+    robot, entry, perm = scratch[0], scratch[1], scratch[2]  # entry: row position a, and 1 for its j side: 2 a + side
     n = 0
     for a in range(m):
         k = rows[a]
@@ -269,7 +284,7 @@ def _gram(rows, I, J, AI, AJ, fi, fj, il2, G):
             robot[n], entry[n] = J[k], 2 * a + 1
             n += 1
         G[a, a] = g
-    perm = np.argsort(robot[:n], kind="mergesort")
+    _order_by(robot, n, perm)
     lo = 0
     while lo < n:
         hi = lo + 1
@@ -299,7 +314,7 @@ def _step(k, lam, I, J, AI, AJ, fi, fj, il2, delta):
 
 
 @numba.njit(cache=True, nogil=True)
-def _active_set_search(rows, I, J, AI, AJ, fi, fj, r, il2, delta, G, M, lam):
+def _active_set_search(rows, I, J, AI, AJ, fi, fj, r, il2, delta, G, M, lam, scratch):
     """The exact solution of a small component by its active set: the first set S (smallest
     first) whose rows' Gram matrix G_SS = A_S W⁻¹ A_Sᵀ is regular, whose multipliers λ_S (from
     G_SS λ = −r_S) are non-negative and whose δ = −W⁻¹ A_Sᵀ λ satisfies every other row satisfies
@@ -307,7 +322,7 @@ def _active_set_search(rows, I, J, AI, AJ, fi, fj, r, il2, delta, G, M, lam):
     independent set of rows). Writes δ and returns True, or False if no set qualifies (infeasible,
     or degenerate to rounding: the solver decides)."""
     m = rows.shape[0]
-    _gram(rows, I, J, AI, AJ, fi, fj, il2, G)
+    _gram(rows, I, J, AI, AJ, fi, fj, il2, G, scratch)
     scale = 0.0
     for a in range(m):
         scale = max(scale, abs(r[rows[a]]))
@@ -485,7 +500,7 @@ def _clear(rows, I, J, fi, fj, delta):
 
 
 @numba.njit(cache=True, nogil=True)
-def _dual_active_set(rows, I, J, AI, AJ, fi, fj, r, il2, delta, G, L, lam, y, z, rr, S, idx):
+def _dual_active_set(rows, I, J, AI, AJ, fi, fj, r, il2, delta, G, L, lam, y, z, rr, S, idx, scratch):
     """The exact solution of a mid-size component through its dual: with G = A W⁻¹ Aᵀ over the
     component's rows, the multipliers λ minimise ½ λᵀGλ + rᵀλ over λ ≥ 0 and δ = −W⁻¹ Aᵀ λ.
     Lawson–Hanson's active-set method: add the row most violated at the current λ (its slack
@@ -503,7 +518,7 @@ def _dual_active_set(rows, I, J, AI, AJ, fi, fj, r, il2, delta, G, L, lam, y, z,
         rr[a] = r[rows[a]]
         scale = max(scale, abs(rr[a]))
         lam[a], S[a] = 0.0, False
-    _gram(rows, I, J, AI, AJ, fi, fj, il2, G)
+    _gram(rows, I, J, AI, AJ, fi, fj, il2, G, scratch)
     robot, coef = np.empty((m, 2), dtype=np.intp), np.empty((m, 4))
     _compact(rows, I, J, AI, AJ, fi, fj, robot, coef)
     tol = CLOSED_FORM_TOL * scale
@@ -573,6 +588,7 @@ def closed_form(I, J, AI, AJ, fi, fj, r, start, order, count, l, delta, big, cou
     G, M = np.empty((most, most)), np.empty((most, most + 1))  # M: the search's elimination, the dual's factor
     lam_s, y, z, rr = np.empty(most), np.empty(most), np.empty(most), np.empty(most)
     S, idx = np.empty(most, dtype=np.bool_), np.empty(most, dtype=np.intp)
+    scratch = np.empty((3, 2 * most), dtype=np.intp)
     for c in range(count):
         if not redo[c]:
             continue
@@ -580,9 +596,10 @@ def closed_form(I, J, AI, AJ, fi, fj, r, start, order, count, l, delta, big, cou
         if size > 2:
             rows = order[start[c]:start[c + 1]]
             if size <= ENUMERATED_ROWS:
-                solved = _active_set_search(rows, I, J, AI, AJ, fi, fj, r, il2, delta, G, M, lam_s)
+                solved = _active_set_search(rows, I, J, AI, AJ, fi, fj, r, il2, delta, G, M, lam_s, scratch)
             elif size <= dual_rows:
-                solved = _dual_active_set(rows, I, J, AI, AJ, fi, fj, r, il2, delta, G, M, lam_s, y, z, rr, S, idx)
+                solved = _dual_active_set(rows, I, J, AI, AJ, fi, fj, r, il2, delta, G, M, lam_s, y, z, rr, S, idx,
+                                          scratch)
                 counts[10] += solved
             else:
                 solved = False

@@ -239,3 +239,12 @@ def test_the_back_substitution_is_the_textbook_one_bit_for_bit():
     assert z.tolist() == ref
     np.testing.assert_allclose(F[:, :m].T @ z, y, atol=1e-12)
 
+
+@pytest.mark.parametrize("n", [0, 1, 7, 32, 33, 200])
+def test_the_gram_entry_order_is_a_stable_sort(n):
+    """`_order_by` (insertion up to 32 entries, merge sort above) is numpy's stable argsort: equal
+    robots keep their rows' order, so the Gram matrix adds its terms in the same order either way."""
+    key = np.random.default_rng(n).integers(0, max(n // 3, 1), size=n).astype(np.intp)
+    perm = np.full(n, -1, dtype=np.intp)
+    qp._order_by(key, n, perm)
+    assert np.array_equal(perm, np.argsort(key, kind="mergesort"))
