@@ -669,13 +669,14 @@ def closed_form_round(I, J, AI, AJ, fi, fj, r, work, parent, label, comp, start,
                 if (fi[k] and dirty[I[k]]) or (fj[k] and dirty[J[k]]):
                     redo[c] = True
                     break
-            if redo[c]:
-                _clear(rows, I, J, fi, fj, delta)
-    for k in range(I.shape[0]):
-        if fi[k]:
-            dirty[I[k]] = False
-        if fj[k]:
-            dirty[J[k]] = False
+        if redo[c]:  # every marked robot is in such a component: clearing them here clears them all
+            for k in rows:
+                if fi[k]:
+                    delta[I[k], 0] = delta[I[k], 1] = 0.0
+                    dirty[I[k]] = False
+                if fj[k]:
+                    delta[J[k], 0] = delta[J[k], 1] = 0.0
+                    dirty[J[k]] = False
     return count, closed_form(I, J, AI, AJ, fi, fj, r, start, order, count, l, delta, big, counts, dual_rows, redo)
 
 

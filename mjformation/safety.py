@@ -482,7 +482,7 @@ def _tick(pose, nominal, rho, filt, l, reach, gain, cubic, brute, obs, use_grid,
     for i in range(n if m else 0):
         if not filt[i]:
             continue
-        if use_grid:  # the obstacles in the 3 × 3 cells whose centres are close enough, and the large ones
+        if use_grid:  # the obstacles whose centres are close enough: from the 3 × 3 cells, and the large ones
             cx, cy = cells.coords(pts[i, 0], pts[i, 1], ocell)
             near = 0
             for c in range(3):  # a column of cells at a time, branch-free from contiguous centres and bounds
@@ -493,17 +493,21 @@ def _tick(pose, nominal, rho, filt, l, reach, gain, cubic, brute, obs, use_grid,
                     ocand[near] = oorder[q]
                     near += dx * dx + dy * dy <= far * far
             for q in range(olarge.shape[0]):
-                ocand[near] = olarge[q]
-                near += 1
+                o = olarge[q]
+                dx, dy = pts[i, 0] - obs[o, 0], pts[i, 1] - obs[o, 1]
+                far = rho[i] + reach + obs[o, 6]
+                ocand[near] = o
+                near += dx * dx + dy * dy <= far * far
             _sort_indices(ocand, near)  # in index order, as without the cell list: the same list, the same answer
         else:
             near = m
         for q in range(near):
             o = ocand[q] if use_grid else q
-            dx, dy = pts[i, 0] - obs[o, 0], pts[i, 1] - obs[o, 1]
-            far = rho[i] + reach + obs[o, 6]
-            if not dx * dx + dy * dy <= far * far:  # centres too far apart for the shape to be in range
-                continue
+            if not use_grid:  # (the cell list's candidates passed this test as they were gathered)
+                dx, dy = pts[i, 0] - obs[o, 0], pts[i, 1] - obs[o, 1]
+                far = rho[i] + reach + obs[o, 6]
+                if not dx * dx + dy * dy <= far * far:  # centres too far apart for the shape to be in range
+                    continue
             sd, nx, ny = _signed_distance(pts[i, 0], pts[i, 1], obs, o)
             if sd - rho[i] > reach:
                 continue
