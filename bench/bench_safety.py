@@ -150,6 +150,8 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=1, help="runs of each, alternating; the fastest is reported")
     ap.add_argument("--obstacles", type=int, default=0, help="also time the obstacle metrics among this many posts")
     args = ap.parse_args()
+    if args.repeat < 1:
+        ap.error(f"--repeat must be at least 1 (got {args.repeat})")
     print(f"{'backend':>9} {'layout':>6} {'N':>5} {'µs/tick':>9} {'+filter':>9} {'ratio':>6} {'filter':>7} "
           f"{'share':>6} {'QP ticks':>9} "
           f"{'closed':>7} {'split':>6} {'solver':>7} {'largest':>8}")
@@ -157,7 +159,7 @@ def main() -> None:
         _warm_up(backend)
         for layout in args.layout:
             for n in args.n:
-                plain, guarded = fastest_pair(n, args.seconds, layout, backend, max(args.repeat, 1))
+                plain, guarded = fastest_pair(n, args.seconds, layout, backend, args.repeat)
                 plain, _, _, plain_stop = plain
                 guarded, inside, st, guarded_stop = guarded
                 qp = max(st["qp_ticks"], 1)
