@@ -270,7 +270,7 @@ def _gram(rows, I, J, AI, AJ, fi, fj, il2, G, scratch):
     integers, the entries' robots, the entries and their order."""
     m = rows.shape[0]
     G[:m, :m] = 0.0
-    robot, entry, perm = scratch[0], scratch[1], scratch[2]  # entry: row position a, and 1 for its j side: 2 a + side
+    robot, entry, perm = scratch[0], scratch[1], scratch[2]  # entry: 2 × row position a, + 1 for its j side
     n = 0
     for a in range(m):
         k = rows[a]
@@ -388,8 +388,8 @@ def _cholesky_add(L, s, G, idx, k):
     """Grow the Cholesky factor L (G_SS = L Lᵀ over the rows idx[:s], in L[:s, :s]) by row k:
     solve L l = G_Sk, d = G_kk − l·l. The forward substitution takes four rows of L at a time, so
     that four sums proceed together instead of each addition waiting for the one before; each sum
-    still adds its terms in the same order, so l is the same to the last bit. Returns False (idx and L[:s, :s] unchanged) if d is not above
-    1e-12 G_kk, row k depending on S to rounding."""
+    still adds its terms in the same order, so l is the same to the last bit. Returns False (idx
+    and L[:s, :s] unchanged) if d is not above 1e-12 G_kk, row k depending on S to rounding."""
     new = L[s]
     p = 0
     while p + 4 <= s:  # four rows at a time: four independent sums, each in `q` order as one alone
