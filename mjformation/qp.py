@@ -103,6 +103,7 @@ class Workspace:
         self.work, self.comp = np.empty(k, dtype=np.bool_), np.empty(k, dtype=np.intp)
         self.start, self.order = np.empty(k + 1, dtype=np.intp), np.empty(k, dtype=np.intp)
         self.big, self.redo = np.empty(k, dtype=np.intp), np.empty(k, dtype=np.bool_)
+        self.mult = np.zeros(k)  # each table row's multiplier from the dual active set this tick (0: none)
         self.qp_rows = np.empty(k, dtype=np.intp)
         self.indices, self.data = np.empty(6 * k, dtype=np.int64), np.empty(6 * k)
         self.indptr = np.empty(5 * k + 1, dtype=np.int64)
@@ -500,7 +501,43 @@ def _clear(rows, I, J, fi, fj, delta):
 
 
 @numba.njit(cache=True, nogil=True)
-def _dual_active_set(rows, I, J, AI, AJ, fi, fj, r, il2, delta, G, L, lam, y, z, rr, S, idx, scratch):
+def _warm_start(rows, I, J, AI, AJ, fi, fj, il2, delta, L, G, lam, y, z, rr, S, idx, mult):
+    """Lawson–Hanson's state from the multipliers an earlier round of the tick found (`mult`, by
+    table row): rows only join a component, so the rows that were active, from one or several
+    earlier components (whose Gram blocks are independent), solve the restricted problem again,
+    and each then costs one row of a factorisation instead of an iteration (a search, a forward
+    and a back substitution). Their factor is built in row order (a row dependent on those before
+    it is left out), z = G_SS⁻¹(−r_S) is solved, and a row whose z is not positive (possible only
+    to rounding) leaves until all are: then λ_S = z > 0, λ = 0 elsewhere, δ = −W⁻¹ Aᵀ λ and
+    y = L⁻¹(−r_S), the state each iteration starts from. Returns |S| (0 on a component new to the
+    dual: the cold start, λ = 0)."""
+    m = rows.shape[0]
+    s = 0
+    for a in range(m):
+        if mult[rows[a]] > 0.0 and _cholesky_add(L, s, G, idx, a):
+            S[a] = True
+            s += 1
+    while s:
+        for p in range(s):
+            _forward(L, p, idx, rr, y)
+        _back(L, s, y, z)
+        dropped = False
+        for p in range(s - 1, -1, -1):  # from the end, so that the positions still to test stay
+            if not z[p] > 0.0:
+                S[idx[p]] = False
+                _cholesky_remove(L, s, idx, p)
+                s -= 1
+                dropped = True
+        if not dropped:
+            break
+    for p in range(s):
+        lam[idx[p]] = z[p]
+        _step(rows[idx[p]], z[p], I, J, AI, AJ, fi, fj, il2, delta)
+    return s
+
+
+@numba.njit(cache=True, nogil=True)
+def _dual_active_set(rows, I, J, AI, AJ, fi, fj, r, il2, delta, G, L, lam, y, z, rr, S, idx, scratch, mult):
     """The exact solution of a mid-size component through its dual: with G = A W⁻¹ Aᵀ over the
     component's rows, the multipliers λ minimise ½ λᵀGλ + rᵀλ over λ ≥ 0 and δ = −W⁻¹ Aᵀ λ.
     Lawson–Hanson's active-set method: add the row most violated at the current λ (its slack
@@ -508,10 +545,12 @@ def _dual_active_set(rows, I, J, AI, AJ, fi, fj, r, il2, delta, G, L, lam, y, z,
     multiplier turns negative. G_SS's Cholesky factor L is kept from one iteration to the next
     (grown by a row as it enters, rotated as one leaves), with y = L⁻¹(−r_S), and δ is kept with
     λ (a row's slack costs O(1): it touches two robots), so an iteration costs O(m + |S|²) where
-    a factorisation would cost O(|S|³). Finite; at the end every row holds (to CLOSED_FORM_TOL
-    relative) and λ ≥ 0, the KKT conditions. Writes δ (recomputed from λ) and returns True, or
-    False with δ = 0 on the component if a row that enters depends on the active ones to rounding,
-    or the iterations run out: the solver decides. δ must be zero on the component's robots."""
+    a factorisation would cost O(|S|³). A component that grew from earlier rounds' starts from
+    their active rows (`_warm_start`). Finite; at the end every row holds (to CLOSED_FORM_TOL
+    relative) and λ ≥ 0, the KKT conditions. Writes δ (recomputed from λ) and the rows' multipliers
+    into `mult` and returns True, or False with δ = 0 on the component (and its `mult` cleared) if a
+    row that enters depends on the active ones to rounding, or the iterations run out: the solver
+    decides. δ must be zero on the component's robots."""
     m = rows.shape[0]
     scale = 0.0
     for a in range(m):
@@ -522,7 +561,8 @@ def _dual_active_set(rows, I, J, AI, AJ, fi, fj, r, il2, delta, G, L, lam, y, z,
     robot, coef = np.empty((m, 2), dtype=np.intp), np.empty((m, 4))
     _compact(rows, I, J, AI, AJ, fi, fj, robot, coef)
     tol = CLOSED_FORM_TOL * scale
-    s = 0  # active rows idx[:s], G_SS = L[:s, :s] L[:s, :s]ᵀ, y[:s] = L⁻¹(−r_S), next multipliers z[:s]
+    # active rows idx[:s], G_SS = L[:s, :s] L[:s, :s]ᵀ, y[:s] = L⁻¹(−r_S), next multipliers z[:s]
+    s = _warm_start(rows, I, J, AI, AJ, fi, fj, il2, delta, L, G, lam, y, z, rr, S, idx, mult)
     for _ in range(3 * m + 10):
         worst, k = -tol, -1
         for a in range(m):  # the most violated row outside the active set
@@ -534,6 +574,8 @@ def _dual_active_set(rows, I, J, AI, AJ, fi, fj, r, il2, delta, G, L, lam, y, z,
             _clear(rows, I, J, fi, fj, delta)
             for p in range(s):
                 _step(rows[idx[p]], lam[idx[p]], I, J, AI, AJ, fi, fj, il2, delta)
+            for a in range(m):
+                mult[rows[a]] = lam[a]
             return True
         if not _cholesky_add(L, s, G, idx, k):
             break
@@ -568,11 +610,13 @@ def _dual_active_set(rows, I, J, AI, AJ, fi, fj, r, il2, delta, G, L, lam, y, z,
             for p in range(s):
                 _forward(L, p, idx, rr, y)
     _clear(rows, I, J, fi, fj, delta)
+    for a in range(m):
+        mult[rows[a]] = 0.0
     return False
 
 
 @numba.njit(cache=True, nogil=True)
-def closed_form(I, J, AI, AJ, fi, fj, r, start, order, count, l, delta, big, counts, dual_rows, redo):
+def closed_form(I, J, AI, AJ, fi, fj, r, start, order, count, l, delta, big, counts, dual_rows, redo, mult):
     """Solve every component of one or two rows exactly in closed form, and of up to
     ENUMERATED_ROWS rows by their active set, writing δ; the others (and any that is degenerate:
     parallel rows, a row without a free coefficient) are listed in `big` for the solver. Only the
@@ -599,7 +643,7 @@ def closed_form(I, J, AI, AJ, fi, fj, r, start, order, count, l, delta, big, cou
                 solved = _active_set_search(rows, I, J, AI, AJ, fi, fj, r, il2, delta, G, M, lam_s, scratch)
             elif size <= dual_rows:
                 solved = _dual_active_set(rows, I, J, AI, AJ, fi, fj, r, il2, delta, G, M, lam_s, y, z, rr, S, idx,
-                                          scratch)
+                                          scratch, mult)
                 counts[10] += solved
             else:
                 solved = False
@@ -651,7 +695,7 @@ def closed_form(I, J, AI, AJ, fi, fj, r, start, order, count, l, delta, big, cou
 
 @numba.njit(cache=True, nogil=True)
 def closed_form_round(I, J, AI, AJ, fi, fj, r, work, parent, label, comp, start, order, l, delta, big, counts,
-                      dual_rows, fresh, dirty, redo):
+                      dual_rows, fresh, dirty, redo, mult):
     """One round of constraint generation up to the solver: the working set's components, and the
     closed-form ones solved. Rows only join the working set, so a component none of whose robots
     is marked in `dirty` (the free robots of the rows that joined since the last round) is one of
@@ -660,6 +704,7 @@ def closed_form_round(I, J, AI, AJ, fi, fj, r, work, parent, label, comp, start,
     left cleared. Returns (components, how many are left in `big` for the solver)."""
     if fresh:
         delta[:] = 0.0
+        mult[:] = 0.0
     count = components(I, J, fi, fj, work, parent, label, comp, start, order)
     for c in range(count):
         rows = order[start[c]:start[c + 1]]
@@ -677,7 +722,8 @@ def closed_form_round(I, J, AI, AJ, fi, fj, r, work, parent, label, comp, start,
                 if fj[k]:
                     delta[J[k], 0] = delta[J[k], 1] = 0.0
                     dirty[J[k]] = False
-    return count, closed_form(I, J, AI, AJ, fi, fj, r, start, order, count, l, delta, big, counts, dual_rows, redo)
+    return count, closed_form(I, J, AI, AJ, fi, fj, r, start, order, count, l, delta, big, counts, dual_rows, redo,
+                              mult)
 
 
 @numba.njit(cache=True, nogil=True)

@@ -259,7 +259,7 @@ def _tick_arguments(barrier: Barrier, grid: "ObstacleCells | None", ws: qp.Works
             qp.COMPILED_ROWS, VIOLATION_TOL, ACTIVE_TOL, ws.pts, ws.cs, ws.vel, ws.sorted, ws.cand, ws.keys,
             ws.order_n, ws.PI, ws.PJ, ws.key, ws.listed, ws.I, ws.J, ws.AI, ws.AJ, ws.H, ws.b, ws.fi, ws.fj, ws.r,
             ws.work, ws.parent, ws.slot, ws.comp, ws.start, ws.order, ws.delta, ws.big, ws.moved, ws.dirty, ws.redo,
-            ws.out, ws.active, ws.correction, ws.counts, ws.round)
+            ws.mult, ws.out, ws.active, ws.correction, ws.counts, ws.round)
     ws.tick_arguments = (barrier, grid, sizes, args)
     return args
 
@@ -271,7 +271,8 @@ def _resume(nominal, barrier: Barrier, grid: "ObstacleCells | None", ws: qp.Work
     return _rounds(True, nominal, barrier.radius, barrier.filtered, barrier.projection, barrier.gain, barrier.cubic,
                    g.table, MAX_ROUNDS, qp.COMPILED_ROWS, VIOLATION_TOL, ws.pts, ws.cs, ws.vel, ws.PI, ws.PJ, ws.key,
                    ws.listed, ws.I, ws.J, ws.AI, ws.AJ, ws.H, ws.b, ws.fi, ws.fj, ws.r, ws.work, ws.parent, ws.slot,
-                   ws.comp, ws.start, ws.order, ws.delta, ws.big, ws.moved, ws.dirty, ws.redo, ws.counts, ws.round)
+                   ws.comp, ws.start, ws.order, ws.delta, ws.big, ws.moved, ws.dirty, ws.redo, ws.mult, ws.counts,
+                   ws.round)
 
 
 def _materialise(nominal, barrier: Barrier, grid: "ObstacleCells | None", ws: qp.Workspace) -> int:
@@ -383,7 +384,7 @@ def _tick(pose, nominal, rho, filt, l, reach, gain, cubic, brute, obs, use_grid,
           ocand,
           max_rounds, dual_rows, violation_tol, active_tol, pts, cs, vel, srt, cand, keys, order, PI, PJ, key,
           listed, I, J, AI, AJ, H, B, fi, fj, r, work, parent, label, comp, start, qorder, delta, big, moved, dirty,
-          redo, out, active, correction, counts, state):
+          redo, mult, out, active, correction, counts, state):
     """One tick up to the solver: list the rows in range, write the violated ones, and run
     constraint generation while every component has a closed form. Returns (list length,
     components left for the solver): a length beyond the buffers asks for larger ones (nothing
@@ -537,7 +538,7 @@ def _tick(pose, nominal, rho, filt, l, reach, gain, cubic, brute, obs, use_grid,
                    work, state)
     nbig = _rounds(False, nominal, rho, filt, l, gain, cubic, obs, max_rounds, dual_rows, violation_tol, pts, cs, vel,
                    PI, PJ, key, listed, I, J, AI, AJ, H, B, fi, fj, r, work, parent, label, comp, start, qorder, delta,
-                   big, moved, dirty, redo, counts, state)
+                   big, moved, dirty, redo, mult, counts, state)
     if nbig == 0:
         _finish(nominal, delta, l * l, active_tol, out, active, correction)
         qp.note_tick(counts, True, state[3], 0, 0, False, False)
@@ -547,7 +548,7 @@ def _tick(pose, nominal, rho, filt, l, reach, gain, cubic, brute, obs, use_grid,
 @numba.njit(cache=True, nogil=True)
 def _rounds(resume, nominal, rho, filt, l, gain, cubic, obs, max_rounds, dual_rows, tol, pts, cs, vel, PI, PJ, key,
             listed, I, J, AI, AJ, H, B, fi, fj, r, work, parent, label, comp, start, qorder, delta, big, moved, dirty,
-            redo, counts, state):
+            redo, mult, counts, state):
     """Rounds of constraint generation over the table (see `_solve`): each round the working set's
     components, those that rows joined solved again (all on the tick's first round, or once every
     listed row joined), the closed-form ones here; a round with components for the solver returns
@@ -561,7 +562,7 @@ def _rounds(resume, nominal, rho, filt, l, gain, cubic, obs, max_rounds, dual_ro
             fresh = state[0] == 0 or state[0] == max_rounds  # the tick's first round, or every row joined
             count, nbig = qp.closed_form_round(I[:K], J[:K], AI[:K], AJ[:K], fi[:K], fj[:K], r[:K], work[:K], parent,
                                                label, comp, start, qorder, l, delta, big, counts, dual_rows, fresh,
-                                               dirty, redo)
+                                               dirty, redo, mult[:K])
             state[3] = count
             if nbig:
                 return nbig
@@ -597,14 +598,14 @@ def _rounds(resume, nominal, rho, filt, l, gain, cubic, obs, max_rounds, dual_ro
                 v -= aj0 * delta[j, 0] + aj1 * delta[j, 1]
             if v < -tol:
                 _store(added, i, j, h, ai0, ai1, aj0, aj1, b, rq, fiq, fjq, I, J, AI, AJ, H, B, fi, fj, r)
-                key[added], listed[p], work[added] = p, True, True
+                key[added], listed[p], work[added], mult[added] = p, True, True, 0.0
                 dirty[i] |= fiq
                 if j >= 0:
                     dirty[j] |= fjq
                 added += 1
         if added == K:
             return 0
-        _sort_table(added, key, I, J, AI, AJ, H, B, fi, fj, r)
+        _sort_table(added, key, I, J, AI, AJ, H, B, fi, fj, r, mult)
         state[1] = added
         state[0] += 1
         if state[0] == max_rounds:
@@ -613,9 +614,10 @@ def _rounds(resume, nominal, rho, filt, l, gain, cubic, obs, max_rounds, dual_ro
 
 
 @numba.njit(cache=True, nogil=True)
-def _sort_table(K, key, I, J, AI, AJ, H, B, fi, fj, r):
+def _sort_table(K, key, I, J, AI, AJ, H, B, fi, fj, r, mult):
     """Put the table's first K rows in list order (all are in the working set)."""
     perm = np.argsort(key[:K], kind="mergesort")
+    mult[:K] = mult[:K][perm]
     key[:K], I[:K], J[:K], H[:K], B[:K] = key[:K][perm], I[:K][perm], J[:K][perm], H[:K][perm], B[:K][perm]
     AI[:K], AJ[:K], fi[:K], fj[:K], r[:K] = AI[:K][perm], AJ[:K][perm], fi[:K][perm], fj[:K][perm], r[:K][perm]
 

@@ -54,16 +54,20 @@ def table(I, J, AI, AJ, fi, fj, r, robots):
                 r=np.asarray(r, dtype=float), robots=robots)
 
 
-def solve(t, dual_rows=qp.COMPILED_ROWS):
-    """(components, left for the solver, δ) of one closed-form round over every row of `t`."""
+def solve(t, dual_rows=qp.COMPILED_ROWS, mult=None, work=None):
+    """(components, left for the solver, δ) of one closed-form round over the rows of `t` (those in
+    `work`, default all). With `mult` (the table rows' multipliers of an earlier round, updated in
+    place) the round is a later one of the tick, every robot marked as touched by a joining row."""
     K, n = len(t["r"]), t["robots"]
     delta = np.zeros((n, 2))
     counts = np.zeros(len(qp.STATS), dtype=np.int64)
+    fresh = mult is None
     count, nbig = qp.closed_form_round(
-        t["I"], t["J"], t["AI"], t["AJ"], t["fi"], t["fj"], t["r"], np.ones(K, dtype=np.bool_),
+        t["I"], t["J"], t["AI"], t["AJ"], t["fi"], t["fj"], t["r"],
+        np.ones(K, dtype=np.bool_) if work is None else work,
         np.empty(n, dtype=np.intp), np.full(n, -1, dtype=np.intp), np.empty(K, dtype=np.intp),
         np.empty(K + 1, dtype=np.intp), np.empty(K, dtype=np.intp), L, delta, np.empty(K, dtype=np.intp), counts,
-        dual_rows, True, np.zeros(n, dtype=np.bool_), np.empty(K, dtype=np.bool_))
+        dual_rows, fresh, np.full(n, not fresh), np.empty(K, dtype=np.bool_), np.zeros(K) if fresh else mult)
     return count, nbig, delta, counts
 
 
@@ -248,3 +252,34 @@ def test_the_gram_entry_order_is_a_stable_sort(n):
     perm = np.full(n, -1, dtype=np.intp)
     qp._order_by(key, n, perm)
     assert np.array_equal(perm, np.argsort(key, kind="mergesort"))
+
+
+@pytest.mark.parametrize("rows", [12, 40, 150])
+def test_a_component_that_grew_starts_from_the_last_rounds_multipliers(rows):
+    """A later round warm-starts the dual from the multipliers the earlier round found for its rows
+    (`qp._warm_start`): solved first over 70 % of the rows, then over all of them, the component
+    gets the reference's answer; started from the full problem's own multipliers, the warm start
+    alone is that answer (its active rows solve the restricted problem again)."""
+    rng = np.random.default_rng(rows + 1)
+    t = chain(rows // 3 + 2, rows, rng)
+    K, n = len(t["r"]), t["robots"]
+    ref = reference(t)
+    mult = np.zeros(K)
+    first = np.zeros(K, dtype=np.bool_)
+    first[: int(0.7 * K)] = True
+    first[: t["robots"] - 1] = True  # keep the chain's pair rows: one component
+    _, nbig, _, _ = solve(t, mult=mult, work=first)
+    assert nbig == 0 and (mult[first] > 0).any() and not mult[~first].any()
+    count, nbig, delta, counts = solve(t, mult=mult)
+    assert (count, nbig) == (1, 0) and counts[qp.STATS.index("dual_components")] == 1
+    assert_kkt(t, delta)
+    assert np.abs(delta - ref).max() <= 1e-8 * max(1.0, np.abs(ref).max())
+    rows_, il2, m = np.arange(K), 1.0 / (L * L), K
+    G, F = np.empty((m, m)), np.empty((m, m + 1))
+    lam, y, z, rr = np.zeros(m), np.empty(m), np.empty(m), t["r"].copy()
+    S, idx, warm = np.zeros(m, dtype=np.bool_), np.empty(m, dtype=np.intp), np.zeros((n, 2))
+    qp._gram(rows_, t["I"], t["J"], t["AI"], t["AJ"], t["fi"], t["fj"], il2, G, np.empty((3, 2 * m), dtype=np.intp))
+    s = qp._warm_start(rows_, t["I"], t["J"], t["AI"], t["AJ"], t["fi"], t["fj"], il2, warm, F, G, lam, y, z, rr, S,
+                       idx, mult)
+    assert s == np.count_nonzero(mult) and np.array_equal(S, mult > 0)
+    assert np.abs(warm - delta).max() <= 1e-10 * max(1.0, np.abs(ref).max())
