@@ -545,8 +545,8 @@ def _dual_active_set(rows, I, J, AI, AJ, fi, fj, r, il2, delta, G, L, lam, y, z,
     multiplier turns negative. G_SS's Cholesky factor L is kept from one iteration to the next
     (grown by a row as it enters, rotated as one leaves), with y = L⁻¹(−r_S), and δ is kept with
     λ (a row's slack costs O(1): it touches two robots), so an iteration costs O(m + |S|²) where
-    a factorisation would cost O(|S|³). A component that grew from earlier rounds' starts from
-    their active rows (`_warm_start`). Finite; at the end every row holds (to CLOSED_FORM_TOL
+    a factorisation would cost O(|S|³). A component that grew from components of earlier rounds
+    starts from the rows active there (`_warm_start`). Finite; at the end every row holds (to CLOSED_FORM_TOL
     relative) and λ ≥ 0, the KKT conditions. Writes δ (recomputed from λ) and the rows' multipliers
     into `mult` and returns True, or False with δ = 0 on the component (and its `mult` cleared) if a
     row that enters depends on the active ones to rounding, or the iterations run out: the solver
