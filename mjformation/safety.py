@@ -346,6 +346,15 @@ def _sort_indices(a, n):
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
+def _centres_near(i, o, pts, rho, reach, obs):
+    """Whether robot i's projected point is near enough obstacle o's centre for the shape to be in
+    range: within ρ_i + reach + the obstacle's bound."""
+    dx, dy = pts[i, 0] - obs[o, 0], pts[i, 1] - obs[o, 1]
+    far = rho[i] + reach + obs[o, 6]
+    return dx * dx + dy * dy <= far * far
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
 def _signed_distance(x, y, obs, o):
     return point_obstacle(x, y, int(obs[o, 7]), obs[o, 0], obs[o, 1], obs[o, 2], obs[o, 3], obs[o, 4], obs[o, 5])
 
@@ -494,21 +503,15 @@ def _tick(pose, nominal, rho, filt, l, reach, gain, cubic, brute, obs, use_grid,
                     ocand[near] = oorder[q]
                     near += dx * dx + dy * dy <= far * far
             for q in range(olarge.shape[0]):
-                o = olarge[q]
-                dx, dy = pts[i, 0] - obs[o, 0], pts[i, 1] - obs[o, 1]
-                far = rho[i] + reach + obs[o, 6]
-                ocand[near] = o
-                near += dx * dx + dy * dy <= far * far
+                ocand[near] = olarge[q]
+                near += _centres_near(i, olarge[q], pts, rho, reach, obs)
             _sort_indices(ocand, near)  # in index order, as without the cell list: the same list, the same answer
         else:
             near = m
         for q in range(near):
             o = ocand[q] if use_grid else q
-            if not use_grid:  # (the cell list's candidates passed this test as they were gathered)
-                dx, dy = pts[i, 0] - obs[o, 0], pts[i, 1] - obs[o, 1]
-                far = rho[i] + reach + obs[o, 6]
-                if not dx * dx + dy * dy <= far * far:  # centres too far apart for the shape to be in range
-                    continue
+            if not use_grid and not _centres_near(i, o, pts, rho, reach, obs):  # (the cell list's passed as gathered)
+                continue
             sd, nx, ny = _signed_distance(pts[i, 0], pts[i, 1], obs, o)
             if sd - rho[i] > reach:
                 continue
